@@ -1,0 +1,171 @@
+use std::path::PathBuf;
+
+use schemars::JsonSchema;
+use serde::{Deserialize, Serialize};
+
+use crate::capacity::INSTRUCTION_MAX_TOKENS;
+use crate::validate::{Rule, ensure, within_int};
+
+/// The agent that drives: which one, its weights, its encoders and its sizes. The sizes of the
+/// default are the `small` profile; `configs/paper.toml` holds the paper's.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, JsonSchema)]
+#[serde(default, deny_unknown_fields)]
+pub struct AgentConfig {
+    /// Which agent drives [choice].
+    pub kind: AgentKind,
+    /// Size profile; weights record theirs and must match [choice].
+    pub profile: Profile,
+    /// Directory with the agent's safetensors weights [path].
+    pub weights_dir: PathBuf,
+    /// The reasoner answers once every this many control ticks [ticks].
+    pub reasoner_period: u32,
+    /// Instruction text encoder [choice].
+    pub text_encoder: TextEncoder,
+    /// RGB encoder [choice].
+    pub rgb_encoder: RgbEncoder,
+    /// Side of the square image the RGB encoder takes; frames are resized to it [px].
+    pub rgb_input_px: u32,
+    /// Side of the square image the depth encoder takes; frames are resized to it [px].
+    pub depth_input_px: u32,
+    /// Instruction tokens kept; longer instructions are cut [tokens].
+    pub max_instruction_tokens: u32,
+    /// Side of the square spatial grid the visual encoders pool to [cells].
+    pub visual_grid: u32,
+    /// Width of the cross-modal transformer [features].
+    pub d_model: u32,
+    /// Attention heads; must divide `d_model` [heads].
+    pub heads: u32,
+    /// Width of the transformer's feed-forward layer [features].
+    pub ff_dim: u32,
+    /// Dropout probability during training [probability].
+    pub dropout: f64,
+    /// Hidden size of the high-level LSTM [features].
+    pub high_hidden: u32,
+    /// Hidden size of the low-level LSTM [features].
+    pub low_hidden: u32,
+    /// Stacked layers of the low-level LSTM [layers].
+    pub low_layers: u32,
+    /// Global RGB feature the low level consumes [features].
+    pub rgb_feature_dim: u32,
+    /// Global depth feature the low level consumes [features].
+    pub depth_feature_dim: u32,
+    /// Embedding of the high-level sub-goal the low level consumes [features].
+    pub subgoal_embedding_dim: u32,
+}
+
+/// The agents robovln can run.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, JsonSchema)]
+#[serde(rename_all = "snake_case")]
+pub enum AgentKind {
+    /// The oracle's sub-goals and the feedback controller on the reference path.
+    Expert,
+    /// The Hierarchical Cross-Modal agent.
+    Hcm,
+    /// Flat Seq2Seq baseline.
+    Seq2seq,
+    /// Flat Progress Monitor baseline.
+    Pm,
+    /// Flat Cross-Modal Attention baseline.
+    Cma,
+    /// Uniformly random velocities.
+    Random,
+    /// HCM ablation without vision.
+    HcmNovision,
+    /// HCM ablation with the hierarchy flattened (sub-goal supervision kept).
+    HcmFlat,
+    /// HCM ablation with early RGB-D fusion.
+    HcmEarlyFusion,
+}
+
+/// Model size profiles.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, JsonSchema)]
+#[serde(rename_all = "snake_case")]
+pub enum Profile {
+    /// 64×64 RGB-D, d_model 128, LSTM 256; trained weights ship in `assets/`.
+    Small,
+    /// The paper's sizes: RGB 224², depth 256², d_model 256, FF 1024, LSTM 512.
+    Paper,
+}
+
+/// Instruction encoders.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, JsonSchema)]
+#[serde(rename_all = "snake_case")]
+pub enum TextEncoder {
+    /// Word embeddings learned over the dataset's vocabulary.
+    Learned,
+    /// all-MiniLM-L6-v2 (384-d), from `robovln assets fetch`.
+    Minilm,
+}
+
+/// RGB encoders.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, JsonSchema)]
+#[serde(rename_all = "snake_case")]
+pub enum RgbEncoder {
+    /// A small CNN trained with the agent.
+    Cnn,
+    /// torchvision's ImageNet MobileNetV2, frozen, from `robovln assets fetch`.
+    MobilenetV2,
+}
+
+impl Default for AgentConfig {
+    fn default() -> Self {
+        Self {
+            kind: AgentKind::Expert,
+            profile: Profile::Small,
+            weights_dir: "assets/small".into(),
+            reasoner_period: 1,
+            text_encoder: TextEncoder::Learned,
+            rgb_encoder: RgbEncoder::Cnn,
+            rgb_input_px: 64,
+            depth_input_px: 64,
+            max_instruction_tokens: INSTRUCTION_MAX_TOKENS,
+            visual_grid: 4,
+            d_model: 128,
+            heads: 4,
+            ff_dim: 512,
+            dropout: 0.25,
+            high_hidden: 256,
+            low_hidden: 256,
+            low_layers: 1,
+            rgb_feature_dim: 128,
+            depth_feature_dim: 64,
+            subgoal_embedding_dim: 32,
+        }
+    }
+}
+
+impl AgentConfig {
+    pub(crate) fn validate(&self) -> Rule {
+        within_int("agent.reasoner_period", self.reasoner_period, 1, 10_000)?;
+        within_int("agent.rgb_input_px", self.rgb_input_px, 16, 1024)?;
+        within_int("agent.depth_input_px", self.depth_input_px, 16, 1024)?;
+        within_int(
+            "agent.max_instruction_tokens",
+            self.max_instruction_tokens,
+            1,
+            INSTRUCTION_MAX_TOKENS,
+        )?;
+        within_int("agent.visual_grid", self.visual_grid, 1, 16)?;
+        within_int("agent.d_model", self.d_model, 1, 8192)?;
+        within_int("agent.heads", self.heads, 1, self.d_model)?;
+        ensure(
+            self.d_model % self.heads == 0,
+            "agent.heads",
+            self.heads,
+            format_args!("must divide agent.d_model ({})", self.d_model),
+        )?;
+        within_int("agent.ff_dim", self.ff_dim, 1, 65_536)?;
+        ensure(
+            self.dropout.is_finite() && (0.0..1.0).contains(&self.dropout),
+            "agent.dropout",
+            self.dropout,
+            "must be at least 0 and below 1",
+        )?;
+        within_int("agent.high_hidden", self.high_hidden, 1, 8192)?;
+        within_int("agent.low_hidden", self.low_hidden, 1, 8192)?;
+        within_int("agent.low_layers", self.low_layers, 1, 8)?;
+        within_int("agent.rgb_feature_dim", self.rgb_feature_dim, 1, 8192)?;
+        within_int("agent.depth_feature_dim", self.depth_feature_dim, 1, 8192)?;
+        within_int("agent.subgoal_embedding_dim", self.subgoal_embedding_dim, 1, 1024)
+    }
+}

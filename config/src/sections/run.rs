@@ -1,0 +1,86 @@
+use std::path::PathBuf;
+
+use schemars::JsonSchema;
+use serde::{Deserialize, Serialize};
+
+use crate::validate::{Rule, ensure};
+
+/// What to run, with which seed, and where its outputs go.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, JsonSchema)]
+#[serde(default, deny_unknown_fields)]
+pub struct RunConfig {
+    /// Run name; outputs go under `{out_dir}/{name}/` [text].
+    pub name: String,
+    /// Directory holding the runs [path].
+    pub out_dir: PathBuf,
+    /// How the roles are clocked: `lockstep` (simulated time, deterministic) or `realtime`
+    /// (each role on the monotonic clock) [mode].
+    pub mode: Mode,
+    /// Dataset split to evaluate, such as `val_unseen` [split name].
+    pub split: String,
+    /// Episodes to run from the split, in file order; 0 runs them all [episodes].
+    pub episodes: u32,
+    /// Seed for everything random in the run [integer].
+    pub seed: u64,
+    /// Run the roles as threads of one process instead of separate processes [bool].
+    pub in_process: bool,
+    /// Worker threads for dataset building, rendering and evaluation; 0 uses every core [threads].
+    pub threads: u32,
+}
+
+/// How the roles share time.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, JsonSchema)]
+#[serde(rename_all = "snake_case")]
+pub enum Mode {
+    /// Simulated time; every role waits for its peer, so runs are bit-for-bit repeatable.
+    Lockstep,
+    /// Every role on `CLOCK_MONOTONIC` with latest-value inputs and staleness limits.
+    Realtime,
+}
+
+impl Default for RunConfig {
+    fn default() -> Self {
+        Self {
+            name: "default".into(),
+            out_dir: "runs".into(),
+            mode: Mode::Lockstep,
+            split: "val_unseen".into(),
+            episodes: 10,
+            seed: 0,
+            in_process: false,
+            threads: 0,
+        }
+    }
+}
+
+impl RunConfig {
+    pub(crate) fn validate(&self) -> Rule {
+        ensure(
+            is_file_name(&self.name),
+            "run.name",
+            format_args!("{:?}", self.name),
+            "must be a plain directory name: letters, digits, '-', '_' or '.', not starting with '.'",
+        )?;
+        ensure(
+            !self.out_dir.as_os_str().is_empty(),
+            "run.out_dir",
+            "\"\"",
+            "must not be empty",
+        )?;
+        ensure(
+            is_file_name(&self.split),
+            "run.split",
+            format_args!("{:?}", self.split),
+            "must be a split name such as train, val_seen or val_unseen",
+        )
+    }
+}
+
+/// A single path component that is safe on every file system and never climbs out of its parent.
+pub(crate) fn is_file_name(name: &str) -> bool {
+    !name.is_empty()
+        && !name.starts_with('.')
+        && name
+            .chars()
+            .all(|c| c.is_ascii_alphanumeric() || matches!(c, '-' | '_' | '.'))
+}

@@ -1,0 +1,78 @@
+use schemars::JsonSchema;
+use serde::{Deserialize, Serialize};
+
+use crate::validate::{Rule, ensure, positive, within_int};
+
+/// Procedural apartments and the navigability grid built from every scene.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, JsonSchema)]
+#[serde(default, deny_unknown_fields)]
+pub struct SceneConfig {
+    /// Fewest rooms in a procedural apartment, at least 3 [rooms].
+    pub rooms_min: u32,
+    /// Most rooms in a procedural apartment, at most 8 [rooms].
+    pub rooms_max: u32,
+    /// Wall height of procedural apartments [m].
+    pub wall_height_m: f64,
+    /// Wall thickness of procedural apartments [m].
+    pub wall_thickness_m: f64,
+    /// Width of a door opening in procedural apartments [m].
+    pub door_width_m: f64,
+    /// Fewest pieces of furniture in a procedural room [objects].
+    pub furniture_min: u32,
+    /// Most pieces of furniture in a procedural room [objects].
+    pub furniture_max: u32,
+    /// Cell size of the navigability grid (the reference navmesh used 0.05 m) [m].
+    pub nav_cell_m: f64,
+    /// Geometry lower than this above the floor does not block the robot (thresholds, rugs) [m].
+    pub nav_step_height_m: f64,
+}
+
+impl Default for SceneConfig {
+    fn default() -> Self {
+        Self {
+            rooms_min: 3,
+            rooms_max: 8,
+            wall_height_m: 2.5,
+            wall_thickness_m: 0.1,
+            door_width_m: 0.9,
+            furniture_min: 1,
+            furniture_max: 4,
+            nav_cell_m: 0.05,
+            nav_step_height_m: 0.05,
+        }
+    }
+}
+
+impl SceneConfig {
+    pub(crate) fn validate(&self, robot_radius_m: f64, robot_height_m: f64) -> Rule {
+        within_int("scene.rooms_min", self.rooms_min, 3, 8)?;
+        within_int("scene.rooms_max", self.rooms_max, self.rooms_min, 8)?;
+        positive("scene.wall_height_m", self.wall_height_m)?;
+        positive("scene.wall_thickness_m", self.wall_thickness_m)?;
+        ensure(
+            self.door_width_m.is_finite() && self.door_width_m > 2.0 * robot_radius_m,
+            "scene.door_width_m",
+            self.door_width_m,
+            format_args!(
+                "must be wider than the robot (2 × robot.radius_m = {})",
+                2.0 * robot_radius_m
+            ),
+        )?;
+        within_int("scene.furniture_max", self.furniture_max, self.furniture_min, 32)?;
+        positive("scene.nav_cell_m", self.nav_cell_m)?;
+        ensure(
+            self.nav_cell_m <= robot_radius_m,
+            "scene.nav_cell_m",
+            self.nav_cell_m,
+            format_args!("must not exceed robot.radius_m ({robot_radius_m})"),
+        )?;
+        ensure(
+            self.nav_step_height_m.is_finite()
+                && self.nav_step_height_m >= 0.0
+                && self.nav_step_height_m < robot_height_m,
+            "scene.nav_step_height_m",
+            self.nav_step_height_m,
+            format_args!("must be at least 0 and below robot.height_m ({robot_height_m})"),
+        )
+    }
+}

@@ -1,0 +1,71 @@
+use std::path::PathBuf;
+
+use schemars::JsonSchema;
+use serde::{Deserialize, Serialize};
+
+use crate::validate::{Rule, ensure, non_negative, positive, within_int};
+
+/// Imitation learning from the expert's demonstrations.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, JsonSchema)]
+#[serde(default, deny_unknown_fields)]
+pub struct TrainConfig {
+    /// Directory of collected demonstrations (`robovln collect`) [path].
+    pub demos_dir: PathBuf,
+    /// Seed for initialisation and episode order [integer].
+    pub seed: u64,
+    /// AdamW learning rate [1/step].
+    pub learning_rate: f64,
+    /// AdamW decoupled weight decay [fraction].
+    pub weight_decay: f64,
+    /// Most passes over the training episodes [epochs].
+    pub max_epochs: u32,
+    /// Stop after this many epochs without a lower `val_seen` loss [epochs].
+    pub patience: u32,
+    /// Truncated backpropagation through time, in chunks of this many steps [steps].
+    pub tbptt_steps: u32,
+    /// Episodes per optimiser step (the reference code used one) [episodes].
+    pub batch_episodes: u32,
+    /// Weight of the stop term beside the (v, ω) regression [weight].
+    pub stop_loss_weight: f64,
+    /// Weight of the Progress Monitor's auxiliary progress loss [weight].
+    pub progress_loss_weight: f64,
+    /// Threads for training; training is deterministic for a seed on one thread [threads].
+    pub threads: u32,
+}
+
+impl Default for TrainConfig {
+    fn default() -> Self {
+        Self {
+            demos_dir: ".robovln/demos".into(),
+            seed: 0,
+            learning_rate: 1e-4,
+            weight_decay: 0.01,
+            max_epochs: 30,
+            patience: 3,
+            tbptt_steps: 100,
+            batch_episodes: 1,
+            stop_loss_weight: 1.0,
+            progress_loss_weight: 0.5,
+            threads: 1,
+        }
+    }
+}
+
+impl TrainConfig {
+    pub(crate) fn validate(&self) -> Rule {
+        ensure(
+            !self.demos_dir.as_os_str().is_empty(),
+            "train.demos_dir",
+            "\"\"",
+            "must not be empty",
+        )?;
+        positive("train.learning_rate", self.learning_rate)?;
+        non_negative("train.weight_decay", self.weight_decay)?;
+        within_int("train.max_epochs", self.max_epochs, 1, 100_000)?;
+        within_int("train.tbptt_steps", self.tbptt_steps, 1, 100_000)?;
+        within_int("train.batch_episodes", self.batch_episodes, 1, 4096)?;
+        non_negative("train.stop_loss_weight", self.stop_loss_weight)?;
+        non_negative("train.progress_loss_weight", self.progress_loss_weight)?;
+        within_int("train.threads", self.threads, 1, 1024)
+    }
+}
