@@ -71,7 +71,11 @@ pub fn reference_markdown() -> String {
          carries.\n",
     );
     for table in tables() {
-        out.push_str(&format!("\n## `[{}]`\n\n{}\n\n", table.path, flatten(&table.doc)));
+        out.push_str(&format!(
+            "\n## `[{}]`\n\n{}\n\n",
+            table.path,
+            flatten(&table.doc)
+        ));
         out.push_str("| Key | Type | Default | Meaning |\n|---|---|---|---|\n");
         for key in &table.keys {
             let mut meaning = flatten(&key.doc);
@@ -108,8 +112,8 @@ pub fn reference_markdown() -> String {
 
 /// Every table of the config in declaration order, nested tables right after their parent.
 fn tables() -> Vec<Table> {
-    let schema = serde_json::to_value(schemars::schema_for!(Config))
-        .expect("a JSON schema is always JSON");
+    let schema =
+        serde_json::to_value(schemars::schema_for!(Config)).expect("a JSON schema is always JSON");
     let defaults = toml::Table::try_from(Config::default())
         .expect("the default config always serialises to a table");
     let mut out = Vec::new();
@@ -188,9 +192,7 @@ fn type_name(schema: &Json, choices: &[(String, String)], value: &toml::Value) -
     }
     match (schema["type"].as_str(), value) {
         (Some("array"), _) => "array".into(),
-        (Some("integer"), _) if schema["minimum"].as_f64() == Some(0.0) => {
-            "integer ≥ 0".into()
-        }
+        (Some("integer"), _) if schema["minimum"].as_f64() == Some(0.0) => "integer ≥ 0".into(),
         (_, toml::Value::Integer(_)) => "integer".into(),
         (_, toml::Value::Float(_)) => "float".into(),
         (_, toml::Value::Boolean(_)) => "bool".into(),

@@ -4,9 +4,9 @@ use std::path::Path;
 
 use toml::de::{DeTable, DeValue};
 
+use crate::Config;
 use crate::error::{ConfigError, Location};
 use crate::validate::Invalid;
-use crate::Config;
 
 /// One command-line override of a single key, applied over the file.
 #[derive(Debug, Clone, PartialEq)]

@@ -1,12 +1,16 @@
 //! The checked-in `configs/default.toml` and `docs/configuration.md` are what the doc comments
 //! generate. `ROBOVLN_BLESS=1` rewrites them instead of failing.
 
+#![allow(clippy::unwrap_used)] // a test that cannot unwrap has failed
+
 use std::path::PathBuf;
 
 use robovln_config::{Config, DEFAULT_TOML, default_toml, reference_markdown};
 
 fn repo_file(relative: &str) -> PathBuf {
-    PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("..").join(relative)
+    PathBuf::from(env!("CARGO_MANIFEST_DIR"))
+        .join("..")
+        .join(relative)
 }
 
 fn check_generated(relative: &str, generated: &str) {
@@ -35,7 +39,10 @@ fn configuration_reference_is_generated_from_the_doc_comments() {
 
 #[test]
 fn embedded_default_parses_to_the_defaults() {
-    assert_eq!(Config::from_toml(DEFAULT_TOML, "default.toml").unwrap(), Config::default());
+    assert_eq!(
+        Config::from_toml(DEFAULT_TOML, "default.toml").unwrap(),
+        Config::default()
+    );
 }
 
 #[test]
@@ -49,7 +56,10 @@ fn embedded_default_writes_out_every_key() {
 fn every_key_documents_its_unit() {
     // A key's doc comment ends with its unit in brackets, such as "[m/s]." or "[bool]."
     let mut undocumented = Vec::new();
-    for line in reference_markdown().lines().filter(|l| l.starts_with("| `")) {
+    for line in reference_markdown()
+        .lines()
+        .filter(|l| l.starts_with("| `"))
+    {
         let cells: Vec<&str> = line.split(" | ").collect();
         let meaning = cells[3].split("<br>").next().unwrap();
         let has_unit = meaning
@@ -71,10 +81,18 @@ fn reference_lists_every_key_once() {
     let defaults = toml::Table::try_from(Config::default()).unwrap();
     let mut keys = Vec::new();
     leaf_keys("", &defaults, &mut keys);
-    assert!(keys.len() > 100, "expected the full config, found {} keys", keys.len());
+    assert!(
+        keys.len() > 100,
+        "expected the full config, found {} keys",
+        keys.len()
+    );
     for key in keys {
         let row = format!("| `{key}` |");
-        assert_eq!(markdown.matches(&row).count(), 1, "{key} in docs/configuration.md");
+        assert_eq!(
+            markdown.matches(&row).count(),
+            1,
+            "{key} in docs/configuration.md"
+        );
     }
 }
 

@@ -1,9 +1,14 @@
 //! The config hash depends on the effective values only.
 
+#![allow(clippy::unwrap_used)] // a test that cannot unwrap has failed
+
 use robovln_config::Config;
 
 fn hash_of(text: &str) -> String {
-    Config::from_toml(text, "test.toml").unwrap().hash().to_string()
+    Config::from_toml(text, "test.toml")
+        .unwrap()
+        .hash()
+        .to_string()
 }
 
 #[test]
@@ -41,8 +46,11 @@ fn any_changed_value_changes_the_hash() {
 
 #[test]
 fn canonical_toml_round_trips() {
-    let c = Config::from_toml("[sensor]\nwidth = 128\n[timing]\ncpu_affinity = [0, 1]\n", "t")
-        .unwrap();
+    let c = Config::from_toml(
+        "[sensor]\nwidth = 128\n[timing]\ncpu_affinity = [0, 1]\n",
+        "t",
+    )
+    .unwrap();
     let again = Config::from_toml(&c.to_canonical_toml(), "canonical").unwrap();
     assert_eq!(again, c);
     assert_eq!(again.hash(), c.hash());

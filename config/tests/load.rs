@@ -1,5 +1,7 @@
 //! Layering, bad input and the rules: every error names the origin, the key path and the line.
 
+#![allow(clippy::unwrap_used)] // a test that cannot unwrap has failed
+
 use std::io::Write;
 use std::path::Path;
 
@@ -16,7 +18,10 @@ fn load_err(text: &str) -> (ConfigError, String) {
     let err = Config::load(Some(f.path()), &[]).unwrap_err();
     let shown = err.to_string();
     let origin = f.path().display().to_string();
-    assert!(shown.starts_with(&origin), "{shown:?} does not name {origin}");
+    assert!(
+        shown.starts_with(&origin),
+        "{shown:?} does not name {origin}"
+    );
     assert!(!shown.contains('\n'), "{shown:?} is not one line");
     (err, shown)
 }
@@ -43,7 +48,10 @@ fn flags_override_the_file() {
     ];
     let c = Config::load(Some(f.path()), &overrides).unwrap();
     assert_eq!(c.run.mode, Mode::Lockstep);
-    assert_eq!(c.run.episodes, 3, "a key the flags leave alone keeps the file's value");
+    assert_eq!(
+        c.run.episodes, 3,
+        "a key the flags leave alone keeps the file's value"
+    );
     assert_eq!(c.ipc.domain, "bench/a");
     assert_eq!(c.timing.cpu_affinity, vec![0, 1]);
 }
@@ -62,7 +70,10 @@ fn later_flags_win() {
 fn unknown_key_names_its_path_and_line() {
     let (err, shown) = load_err("[timing]\nrate_hz = 30\nrate_hzz = 31\n");
     assert_eq!(err.key(), Some("timing.rate_hzz"));
-    assert!(shown.contains(":3: timing.rate_hzz: unknown key"), "{shown}");
+    assert!(
+        shown.contains(":3: timing.rate_hzz: unknown key"),
+        "{shown}"
+    );
 }
 
 #[test]
@@ -82,14 +93,20 @@ fn unknown_nested_key_is_refused() {
 fn wrong_type_names_its_path_and_line() {
     let (err, shown) = load_err("# rate\n\n[timing]\nrate_hz = \"fast\"\n");
     assert_eq!(err.key(), Some("timing.rate_hz"));
-    assert!(shown.contains(":4: timing.rate_hz: invalid type"), "{shown}");
+    assert!(
+        shown.contains(":4: timing.rate_hz: invalid type"),
+        "{shown}"
+    );
 }
 
 #[test]
 fn wrong_choice_is_refused() {
     let (err, shown) = load_err("[run]\nmode = \"sometimes\"\n");
     assert_eq!(err.key(), Some("run.mode"));
-    assert!(shown.contains("lockstep") && shown.contains(":2:"), "{shown}");
+    assert!(
+        shown.contains("lockstep") && shown.contains(":2:"),
+        "{shown}"
+    );
 }
 
 #[test]
@@ -97,7 +114,10 @@ fn out_of_range_names_its_path_value_and_line() {
     let (err, shown) = load_err("[run]\nname = \"x\"\n\n[timing]\nrate_hz = -5.0\n");
     assert!(matches!(err, ConfigError::Invalid { .. }));
     assert_eq!(err.key(), Some("timing.rate_hz"));
-    assert!(shown.contains(":5: timing.rate_hz = -5: must be greater than 0"), "{shown}");
+    assert!(
+        shown.contains(":5: timing.rate_hz = -5: must be greater than 0"),
+        "{shown}"
+    );
 }
 
 #[test]
@@ -106,7 +126,10 @@ fn missing_file_names_the_file() {
     let err = Config::load(Some(path), &[]).unwrap_err();
     assert!(matches!(err, ConfigError::Read { .. }));
     let shown = err.to_string();
-    assert!(shown.starts_with("/nonexistent/robovln/none.toml: cannot read"), "{shown}");
+    assert!(
+        shown.starts_with("/nonexistent/robovln/none.toml: cannot read"),
+        "{shown}"
+    );
 }
 
 #[test]
@@ -119,27 +142,34 @@ fn text_that_is_not_toml_names_the_line() {
 #[test]
 fn binary_file_is_not_toml() {
     let mut f = tempfile::NamedTempFile::new().unwrap();
-    f.write_all(&[0x89, b'P', b'N', b'G', 0xff, 0xfe, 0x00]).unwrap();
+    f.write_all(&[0x89, b'P', b'N', b'G', 0xff, 0xfe, 0x00])
+        .unwrap();
     let err = Config::load(Some(f.path()), &[]).unwrap_err();
     assert!(matches!(err, ConfigError::NotText { .. }), "{err:?}");
 }
 
 #[test]
 fn bad_flags_name_the_flag() {
-    let err = Config::load(None, &[Override::parse_assignment("timing.rate_hz=0").unwrap()])
-        .unwrap_err();
+    let err = Config::load(
+        None,
+        &[Override::parse_assignment("timing.rate_hz=0").unwrap()],
+    )
+    .unwrap_err();
     assert_eq!(
         err.to_string(),
         "--set timing.rate_hz=0: timing.rate_hz = 0: must be greater than 0 and at most 10000"
     );
-    let err = Config::load(None, &[Override::parse_assignment("timing.rat=1").unwrap()])
-        .unwrap_err();
+    let err =
+        Config::load(None, &[Override::parse_assignment("timing.rat=1").unwrap()]).unwrap_err();
     assert_eq!(err.key(), Some("timing.rat"));
-    let err = Config::load(None, &[Override::parse_assignment("nope.rate=1").unwrap()])
-        .unwrap_err();
+    let err =
+        Config::load(None, &[Override::parse_assignment("nope.rate=1").unwrap()]).unwrap_err();
     assert_eq!(err.key(), Some("nope"));
-    let err = Config::load(None, &[Override::parse_assignment("timing.rate_hz=x").unwrap()])
-        .unwrap_err();
+    let err = Config::load(
+        None,
+        &[Override::parse_assignment("timing.rate_hz=x").unwrap()],
+    )
+    .unwrap_err();
     assert!(err.to_string().contains("invalid type"), "{err}");
     assert!(Override::parse_assignment("timing.rate_hz").is_err());
     assert!(Override::parse_assignment("timing..rate_hz=1").is_err());
@@ -153,7 +183,10 @@ fn a_rule_broken_across_keys_points_at_the_key_it_names() {
     // 5 Hz makes it shorter than one period.
     let (err, shown) = load_err("[timing]\nrate_hz = 5\n");
     assert_eq!(err.key(), Some("timing.observation_stale_ms"));
-    assert!(shown.contains("at least one control period (200.000 ms)"), "{shown}");
+    assert!(
+        shown.contains("at least one control period (200.000 ms)"),
+        "{shown}"
+    );
 }
 
 #[test]
@@ -171,7 +204,10 @@ fn sensor_size_is_bounded_by_the_message_capacity() {
     assert!(Config::load(Some(f.path()), &[]).is_ok());
     let (err, shown) = load_err("[sensor]\nwidth = 512\n");
     assert_eq!(err.key(), Some("sensor.width"));
-    assert!(shown.contains(":2:") && shown.contains("[1, 256]"), "{shown}");
+    assert!(
+        shown.contains(":2:") && shown.contains("[1, 256]"),
+        "{shown}"
+    );
     let (err, _) = load_err("[sensor]\nheight = 0\n");
     assert_eq!(err.key(), Some("sensor.height"));
 }
@@ -183,7 +219,16 @@ fn domain_must_be_a_service_name_prefix() {
         assert!(Config::load(Some(f.path()), &[]).is_ok(), "{good}");
     }
     let long = "x".repeat(65);
-    for bad in ["", "/robovln", "robovln/", "a//b", "has space", "dot.ted", "ü", long.as_str()] {
+    for bad in [
+        "",
+        "/robovln",
+        "robovln/",
+        "a//b",
+        "has space",
+        "dot.ted",
+        "ü",
+        long.as_str(),
+    ] {
         let (err, _) = load_err(&format!("[ipc]\ndomain = \"{bad}\"\n"));
         assert_eq!(err.key(), Some("ipc.domain"), "{bad:?}");
     }
@@ -197,7 +242,10 @@ fn other_cross_field_rules() {
         ("[sensor]\ndepth_min_m = 11.0\n", "sensor.depth_max_m"),
         ("[scene]\nrooms_min = 6\nrooms_max = 4\n", "scene.rooms_max"),
         ("[scene]\nnav_cell_m = 0.2\n", "scene.nav_cell_m"),
-        ("[dataset]\nmax_geodesic_m = 1.0\n", "dataset.max_geodesic_m"),
+        (
+            "[dataset]\nmax_geodesic_m = 1.0\n",
+            "dataset.max_geodesic_m",
+        ),
         ("[timing]\nspin_us = 40000\n", "timing.spin_us"),
         ("[timing]\nsched_priority = 100\n", "timing.sched_priority"),
         (
@@ -208,7 +256,10 @@ fn other_cross_field_rules() {
         ("[record]\nfile = \"sub/run.mcap\"\n", "record.file"),
         ("[train]\nlearning_rate = 0.0\n", "train.learning_rate"),
         ("[eval]\nmax_steps = 0\n", "eval.max_steps"),
-        ("[controller]\ncarrot_step = 1.5\n", "controller.carrot_step"),
+        (
+            "[controller]\ncarrot_step = 1.5\n",
+            "controller.carrot_step",
+        ),
     ];
     for (text, key) in cases {
         let (err, _) = load_err(text);
@@ -229,7 +280,14 @@ fn shipped_configs_are_valid() {
     let root = Path::new(env!("CARGO_MANIFEST_DIR")).join("../configs");
     let paper = Config::load(Some(&root.join("paper.toml")), &[]).unwrap();
     assert_eq!(paper.agent.profile, robovln_config::Profile::Paper);
-    assert_eq!((paper.agent.d_model, paper.agent.ff_dim, paper.agent.low_hidden), (256, 1024, 512));
+    assert_eq!(
+        (
+            paper.agent.d_model,
+            paper.agent.ff_dim,
+            paper.agent.low_hidden
+        ),
+        (256, 1024, 512)
+    );
     assert_eq!((paper.sensor.width, paper.agent.rgb_input_px), (256, 224));
     let realtime = Config::load(Some(&root.join("realtime.toml")), &[]).unwrap();
     assert_eq!(realtime.run.mode, Mode::Realtime);

@@ -149,7 +149,7 @@ impl AgentConfig {
         within_int("agent.d_model", self.d_model, 1, 8192)?;
         within_int("agent.heads", self.heads, 1, self.d_model)?;
         ensure(
-            self.d_model % self.heads == 0,
+            self.d_model.is_multiple_of(self.heads),
             "agent.heads",
             self.heads,
             format_args!("must divide agent.d_model ({})", self.d_model),
@@ -166,6 +166,11 @@ impl AgentConfig {
         within_int("agent.low_layers", self.low_layers, 1, 8)?;
         within_int("agent.rgb_feature_dim", self.rgb_feature_dim, 1, 8192)?;
         within_int("agent.depth_feature_dim", self.depth_feature_dim, 1, 8192)?;
-        within_int("agent.subgoal_embedding_dim", self.subgoal_embedding_dim, 1, 1024)
+        within_int(
+            "agent.subgoal_embedding_dim",
+            self.subgoal_embedding_dim,
+            1,
+            1024,
+        )
     }
 }

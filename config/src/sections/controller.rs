@@ -63,7 +63,10 @@ impl ControllerConfig {
         positive("controller.slow_heading_rad", self.slow_heading_rad)?;
         within("controller.speed_smoothing", self.speed_smoothing, 0.0, 1.0)?;
         within("controller.brake_progress", self.brake_progress, 0.0, 1.0)?;
-        positive("controller.max_linear_accel_mps2", self.max_linear_accel_mps2)?;
+        positive(
+            "controller.max_linear_accel_mps2",
+            self.max_linear_accel_mps2,
+        )?;
         positive(
             "controller.max_angular_accel_radps2",
             self.max_angular_accel_radps2,

@@ -58,7 +58,12 @@ impl SceneConfig {
                 2.0 * robot_radius_m
             ),
         )?;
-        within_int("scene.furniture_max", self.furniture_max, self.furniture_min, 32)?;
+        within_int(
+            "scene.furniture_max",
+            self.furniture_max,
+            self.furniture_min,
+            32,
+        )?;
         positive("scene.nav_cell_m", self.nav_cell_m)?;
         ensure(
             self.nav_cell_m <= robot_radius_m,

@@ -157,7 +157,10 @@ impl TimingConfig {
             f64::from(self.spin_us) < period_ms * 1000.0,
             "timing.spin_us",
             self.spin_us,
-            format_args!("must be shorter than one period ({:.0} µs)", period_ms * 1000.0),
+            format_args!(
+                "must be shorter than one period ({:.0} µs)",
+                period_ms * 1000.0
+            ),
         )?;
         at_least_periods(
             "timing.observation_stale_ms",
@@ -177,7 +180,12 @@ impl TimingConfig {
             period_ms,
             1,
         )?;
-        within_int("timing.lockstep_timeout_ms", self.lockstep_timeout_ms, 1, u32::MAX)?;
+        within_int(
+            "timing.lockstep_timeout_ms",
+            self.lockstep_timeout_ms,
+            1,
+            u32::MAX,
+        )?;
         within_int(
             "timing.diagnostics_period_ms",
             self.diagnostics_period_ms,
@@ -215,7 +223,11 @@ impl BudgetConfig {
             ("policy", self.policy_warn_us, self.policy_fail_us),
             ("safety", self.safety_warn_us, self.safety_fail_us),
             ("publish", self.publish_warn_us, self.publish_fail_us),
-            ("obs_to_cmd", self.obs_to_cmd_warn_us, self.obs_to_cmd_fail_us),
+            (
+                "obs_to_cmd",
+                self.obs_to_cmd_warn_us,
+                self.obs_to_cmd_fail_us,
+            ),
         ];
         for (stage, warn, fail) in pairs {
             ensure(

@@ -1,0 +1,27 @@
+use std::process::ExitCode;
+
+use robovln_config::ConfigError;
+
+/// Why a command failed, and so which exit status it ends with.
+#[derive(Debug, thiserror::Error)]
+pub enum CliError {
+    /// A bad config file, key or value: exit status 2.
+    #[error(transparent)]
+    Config(#[from] ConfigError),
+    /// Any other bad input, already naming the file, key or value at fault: exit status 2.
+    #[error("{0}")]
+    BadInput(String),
+    /// The input was fine but the work failed: exit status 1.
+    #[error("{0}")]
+    Runtime(String),
+}
+
+impl CliError {
+    /// 2 for bad input, 1 for a runtime failure.
+    pub fn exit_code(&self) -> ExitCode {
+        match self {
+            Self::Config(_) | Self::BadInput(_) => ExitCode::from(2),
+            Self::Runtime(_) => ExitCode::from(1),
+        }
+    }
+}

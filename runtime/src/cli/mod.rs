@@ -1,0 +1,77 @@
+//! The `robovln` command line: parsing, dispatch, exit statuses and logging.
+
+mod config_cmd;
+mod error;
+mod output;
+mod source;
+
+use std::process::ExitCode;
+
+use clap::{CommandFactory, Parser, Subcommand};
+
+pub use error::CliError;
+pub use source::ConfigSource;
+
+/// robovln: a real-time controller runtime for Robotics Vision-and-Language Navigation.
+#[derive(Debug, Parser)]
+#[command(
+    name = "robovln",
+    version,
+    about = "Real-time controller runtime for Robotics Vision-and-Language Navigation",
+    long_about = "Real-time controller runtime for Robotics Vision-and-Language Navigation: a \
+                  differential-drive robot follows a natural-language instruction through an \
+                  indoor scene with continuous velocity commands.\n\n\
+                  Every setting lives in one config (see `robovln config default`); commands \
+                  that take --config layer the file over the defaults and --set KEY=VALUE over \
+                  both.",
+    after_help = "Exit status: 0 success, 1 runtime failure, 2 bad input (a usage error, a bad \
+                  config file, key or value).\nLogging goes to stderr (RUST_LOG=debug for more); \
+                  stdout carries only a command's result.",
+    disable_help_subcommand = true
+)]
+pub struct Cli {
+    #[command(subcommand)]
+    command: Option<Command>,
+}
+
+#[derive(Debug, Subcommand)]
+enum Command {
+    /// Print, check and inspect configuration files.
+    #[command(subcommand)]
+    Config(config_cmd::ConfigCommand),
+}
+
+/// Runs the command line and turns every outcome into an exit status: nothing panics at a user.
+pub fn main() -> ExitCode {
+    init_logging();
+    let cli = match Cli::try_parse() {
+        Ok(cli) => cli,
+        Err(e) => {
+            // clap prints help and version to stdout, usage errors to stderr, and says which
+            // status fits (0 for help, 2 for a usage error).
+            let _ = e.print();
+            return ExitCode::from(u8::try_from(e.exit_code()).unwrap_or(2));
+        }
+    };
+    let result = match cli.command {
+        None => output::stdout(&Cli::command().render_long_help().to_string()),
+        Some(Command::Config(cmd)) => config_cmd::run(cmd),
+    };
+    match result {
+        Ok(()) => ExitCode::SUCCESS,
+        Err(e) => {
+            output::error(&e);
+            e.exit_code()
+        }
+    }
+}
+
+fn init_logging() {
+    let filter = tracing_subscriber::EnvFilter::try_from_default_env()
+        .unwrap_or_else(|_| tracing_subscriber::EnvFilter::new("info"));
+    let _ = tracing_subscriber::fmt()
+        .with_env_filter(filter)
+        .with_writer(std::io::stderr)
+        .with_target(false)
+        .try_init();
+}

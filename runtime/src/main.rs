@@ -1,0 +1,3 @@
+fn main() -> std::process::ExitCode {
+    robovln_runtime::cli::main()
+}

@@ -1,0 +1,45 @@
+//! Helpers for robovln's end-to-end tests, which drive the real `robovln` binary as separate
+//! processes.
+
+use std::path::PathBuf;
+use std::process::{Command, Output};
+use std::sync::OnceLock;
+
+/// The `robovln` binary of this build profile, built (or brought up to date) once per test
+/// binary, so a test never runs a stale executable.
+pub fn robovln_bin() -> PathBuf {
+    static BIN: OnceLock<PathBuf> = OnceLock::new();
+    BIN.get_or_init(|| {
+        // Test executables live in target/<profile>/deps/; the binary sits in target/<profile>/.
+        let exe = std::env::current_exe().expect("the test knows its own path");
+        let profile_dir = exe
+            .parent()
+            .and_then(|deps| deps.parent())
+            .expect("test executables live in target/<profile>/deps");
+        let cargo = std::env::var_os("CARGO").unwrap_or_else(|| "cargo".into());
+        let mut build = Command::new(cargo);
+        build.args([
+            "build",
+            "--quiet",
+            "-p",
+            "robovln-runtime",
+            "--bin",
+            "robovln",
+        ]);
+        if profile_dir.file_name().is_some_and(|n| n == "release") {
+            build.arg("--release");
+        }
+        let status = build.status().expect("cargo runs");
+        assert!(status.success(), "building the robovln binary failed");
+        profile_dir.join("robovln")
+    })
+    .clone()
+}
+
+/// Runs `robovln` with `args` and returns what it printed and its exit status.
+pub fn robovln(args: &[&str]) -> Output {
+    Command::new(robovln_bin())
+        .args(args)
+        .output()
+        .expect("the robovln binary starts")
+}
