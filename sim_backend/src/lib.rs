@@ -1,6 +1,17 @@
 //! robovln-sim: the world the robot drives in.
 //!
-//! Scenes (procedural apartments, Sweet Home 3D homes, glTF meshes), navigability, the robot's
-//! kinematics and collisions, the RGB-D sensor, the oracle, episodes and metrics, as
-//! `DESIGN.md` §3 describes. It knows nothing of the policy or of IPC: the runtime drives it.
-//! The world arrives with the issues that build it; this crate holds its place in the layering.
+//! Scenes from three sources (procedural apartments, Sweet Home 3D homes, glTF meshes) become
+//! one [`Scene`]; from it come the navigability grid and geodesic fields ([`nav`]), the robot's
+//! kinematics and collisions ([`robot`]) and the high-level oracle ([`oracle`]), as `DESIGN.md`
+//! §3 describes. It knows nothing of the policy or of IPC: the runtime drives it.
+
+mod error;
+mod geom;
+pub mod map;
+pub mod nav;
+pub mod oracle;
+pub mod robot;
+pub mod scene;
+
+pub use error::SimError;
+pub use scene::Scene;

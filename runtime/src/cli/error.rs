@@ -1,6 +1,7 @@
 use std::process::ExitCode;
 
 use robovln_config::ConfigError;
+use robovln_sim::SimError;
 
 /// Why a command failed, and so which exit status it ends with.
 #[derive(Debug, thiserror::Error)]
@@ -23,5 +24,12 @@ impl CliError {
             Self::Config(_) | Self::BadInput(_) => ExitCode::from(2),
             Self::Runtime(_) => ExitCode::from(1),
         }
+    }
+}
+
+impl From<SimError> for CliError {
+    /// Scenes come from the user's files and flags, so what goes wrong with one is bad input.
+    fn from(e: SimError) -> Self {
+        Self::BadInput(e.to_string())
     }
 }

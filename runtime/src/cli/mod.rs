@@ -3,6 +3,7 @@
 mod config_cmd;
 mod error;
 mod output;
+mod scene_cmd;
 mod source;
 
 use std::process::ExitCode;
@@ -39,6 +40,9 @@ enum Command {
     /// Print, check and inspect configuration files.
     #[command(subcommand)]
     Config(config_cmd::ConfigCommand),
+    /// Make, import and inspect scenes: procedural apartments, Sweet Home 3D homes, glTF.
+    #[command(subcommand)]
+    Scene(scene_cmd::SceneCommand),
 }
 
 /// Runs the command line and turns every outcome into an exit status: nothing panics at a user.
@@ -56,6 +60,7 @@ pub fn main() -> ExitCode {
     let result = match cli.command {
         None => output::stdout(&Cli::command().render_long_help().to_string()),
         Some(Command::Config(cmd)) => config_cmd::run(cmd),
+        Some(Command::Scene(cmd)) => scene_cmd::run(cmd),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,

@@ -1,0 +1,196 @@
+use std::fmt::Write as _;
+use std::path::{Path, PathBuf};
+
+use clap::Subcommand;
+use robovln_config::Config;
+use robovln_sim::Scene;
+use robovln_sim::map::TopDownMap;
+use robovln_sim::nav::{self, NavGrid};
+use robovln_sim::robot::RobotSpec;
+use robovln_sim::scene::{glb, procedural};
+use serde_json::json;
+
+use super::{CliError, ConfigSource, output};
+
+#[derive(Debug, Subcommand)]
+pub enum SceneCommand {
+    /// Generate a procedural apartment (3 to 8 named rooms, doors, furniture) as GLB.
+    ///
+    /// The same seed always gives the same file, byte for byte.
+    Generate {
+        /// Seed of the apartment, 0 to 4294967295.
+        #[arg(long)]
+        seed: u64,
+        /// GLB file to write.
+        #[arg(long, value_name = "F.glb")]
+        out: PathBuf,
+        #[command(flatten)]
+        source: ConfigSource,
+    },
+    /// Import a scene (glTF/GLB, y up) and save it as GLB with its semantics.
+    Import {
+        /// The scene to import.
+        src: PathBuf,
+        /// GLB file to write.
+        #[arg(long, value_name = "F.glb")]
+        out: PathBuf,
+        #[command(flatten)]
+        source: ConfigSource,
+    },
+    /// Summarise a scene (rooms, objects, triangles, navigable area, a spawn pose) and draw its
+    /// top-down map.
+    Show {
+        /// The scene: a GLB saved by robovln, or any glTF/GLB.
+        scene: PathBuf,
+        /// Write a top-down map: navigable floor, walls, furniture by category, room names.
+        #[arg(long, value_name = "MAP.png")]
+        png: Option<PathBuf>,
+        /// Print one JSON object instead of a table.
+        #[arg(long)]
+        json: bool,
+        #[command(flatten)]
+        source: ConfigSource,
+    },
+}
+
+pub fn run(cmd: SceneCommand) -> Result<(), CliError> {
+    match cmd {
+        SceneCommand::Generate { seed, out, source } => {
+            let config = source.load(Vec::new())?;
+            let scene = procedural::generate(seed, &config.scene)?;
+            navigability(&scene, &config)?;
+            glb::save(&scene, &out)?;
+            tracing::info!(scene = %scene.name, rooms = scene.rooms.len(), out = %out.display(), "scene written");
+            Ok(())
+        }
+        SceneCommand::Import { src, out, source } => {
+            let config = source.load(Vec::new())?;
+            let scene = import(&src)?;
+            navigability(&scene, &config)?;
+            for note in &scene.notes {
+                tracing::warn!("{}: {note}", src.display());
+            }
+            glb::save(&scene, &out)?;
+            tracing::info!(scene = %scene.name, rooms = scene.rooms.len(), out = %out.display(), "scene written");
+            Ok(())
+        }
+        SceneCommand::Show {
+            scene,
+            png,
+            json,
+            source,
+        } => {
+            let config = source.load(Vec::new())?;
+            let loaded = import(&scene)?;
+            let grid = navigability(&loaded, &config)?;
+            if let Some(png) = &png {
+                TopDownMap::new(&loaded, &grid).save(png)?;
+            }
+            let summary = summarise(&loaded, &grid);
+            if json {
+                output::json(&summary)
+            } else {
+                output::stdout(&table(&summary))
+            }
+        }
+    }
+}
+
+/// Reads any scene source by its extension.
+fn import(path: &Path) -> Result<Scene, CliError> {
+    let ext = path
+        .extension()
+        .map(|e| e.to_string_lossy().to_ascii_lowercase());
+    match ext.as_deref() {
+        Some("glb" | "gltf") => Ok(glb::load(path)?),
+        _ => Err(CliError::BadInput(format!(
+            "{}: unknown scene format; expected .glb or .gltf",
+            path.display()
+        ))),
+    }
+}
+
+fn navigability(scene: &Scene, config: &Config) -> Result<NavGrid, CliError> {
+    let spec = RobotSpec::from_config(config);
+    Ok(NavGrid::build(
+        scene,
+        spec.radius,
+        spec.height,
+        spec.step_height,
+        config.scene.nav_cell_m,
+    )?)
+}
+
+fn round(v: f64, digits: i32) -> f64 {
+    let k = 10f64.powi(digits);
+    (v * k).round() / k
+}
+
+fn summarise(scene: &Scene, grid: &NavGrid) -> serde_json::Value {
+    let rooms: Vec<_> = scene
+        .rooms
+        .iter()
+        .map(|r| json!({"name": r.name, "category": r.category, "area_m2": round(r.area(), 2)}))
+        .collect();
+    let objects: Vec<_> = scene
+        .objects
+        .iter()
+        .map(|o| {
+            let room = o
+                .room
+                .and_then(|i| scene.rooms.get(i))
+                .map(|r| r.name.clone());
+            json!({"category": o.category, "colour": o.colour, "room": room})
+        })
+        .collect();
+    let spawn = nav::spawn(scene, grid).map(|(p, yaw)| json!([round(p.x, 3), round(p.y, 3), yaw]));
+    json!({
+        "name": scene.name,
+        "rooms": rooms,
+        "objects": objects,
+        "doors": scene.doors.len(),
+        "triangles": scene.mesh.triangles.len(),
+        "navigable_area_m2": round(grid.navigable_area_m2(), 2),
+        "spawn": spawn,
+        "notes": scene.notes,
+    })
+}
+
+fn table(s: &serde_json::Value) -> String {
+    let mut out = String::new();
+    let _ = writeln!(
+        out,
+        "scene              {}",
+        s["name"].as_str().unwrap_or("")
+    );
+    let _ = writeln!(out, "triangles          {}", s["triangles"]);
+    let _ = writeln!(out, "navigable area     {} m²", s["navigable_area_m2"]);
+    let _ = writeln!(out, "spawn [x, y, yaw]  {}", s["spawn"]);
+    let _ = writeln!(out, "doors              {}", s["doors"]);
+    let rooms = s["rooms"].as_array().map_or(&[][..], Vec::as_slice);
+    let _ = writeln!(out, "rooms              {}", rooms.len());
+    for r in rooms {
+        let _ = writeln!(
+            out,
+            "  {:<18} {:<14} {:>7} m²",
+            r["name"].as_str().unwrap_or(""),
+            r["category"].as_str().unwrap_or(""),
+            r["area_m2"]
+        );
+    }
+    let objects = s["objects"].as_array().map_or(&[][..], Vec::as_slice);
+    let _ = writeln!(out, "objects            {}", objects.len());
+    for o in objects {
+        let _ = writeln!(
+            out,
+            "  {:<18} {:<8} in {}",
+            o["category"].as_str().unwrap_or(""),
+            o["colour"].as_str().unwrap_or(""),
+            o["room"].as_str().unwrap_or("-")
+        );
+    }
+    for note in s["notes"].as_array().map_or(&[][..], Vec::as_slice) {
+        let _ = writeln!(out, "note               {}", note.as_str().unwrap_or(""));
+    }
+    out
+}

@@ -1,0 +1,134 @@
+//! The high-level oracle: a greedy geodesic follower that labels any continuous pose with the
+//! discrete move (forward 0.25 m, or a 15° turn) that best closes the geodesic distance.
+
+use nalgebra::{Point2, Vector2};
+
+use crate::nav::{GeodesicField, NavGrid};
+
+/// The four high-level sub-goals, numbered as the reference code numbers them.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
+#[repr(u8)]
+pub enum HighLevelAction {
+    /// Move forward.
+    Forward = 0,
+    /// Turn left (counter-clockwise).
+    Left = 1,
+    /// Turn right (clockwise).
+    Right = 2,
+    /// The stop phase: the goal is reached.
+    Stop = 3,
+}
+
+/// The oracle's fixed parameters.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct OracleSpec {
+    /// Length of a forward move [m].
+    pub forward_m: f64,
+    /// Angle of a turn [rad].
+    pub turn_rad: f64,
+    /// Within this geodesic distance of the goal the oracle says stop [m].
+    pub goal_radius_m: f64,
+    /// Clearance below which a move is penalised, beyond the robot's radius [m].
+    pub comfort_m: f64,
+    /// Penalty per metre of clearance missing [m/m].
+    pub closeness_weight: f64,
+}
+
+impl Default for OracleSpec {
+    fn default() -> Self {
+        Self {
+            forward_m: 0.25,
+            turn_rad: 15f64.to_radians(),
+            goal_radius_m: 0.5,
+            comfort_m: 0.15,
+            closeness_weight: 0.5,
+        }
+    }
+}
+
+/// Scores below this mean the move is blocked.
+const BLOCKED: f64 = -1e6;
+
+/// Labels poses toward one goal.
+#[derive(Debug)]
+pub struct Oracle<'a> {
+    grid: &'a NavGrid,
+    field: &'a GeodesicField,
+    spec: OracleSpec,
+}
+
+impl<'a> Oracle<'a> {
+    /// An oracle over a grid and the goal's field.
+    pub fn new(grid: &'a NavGrid, field: &'a GeodesicField, spec: OracleSpec) -> Self {
+        Self { grid, field, spec }
+    }
+
+    /// The label at a pose. Every option "turn k × 15°, then move forward" is scored by the
+    /// geodesic distance it gains, less a penalty for ending close to obstacles; a blocked move
+    /// scores lowest. The best option's first move is the label: forward when k = 0, else the
+    /// turn toward it. `previous` guards against thrashing: a turn is never reversed by the next
+    /// label, the robot keeps turning until forward is best.
+    pub fn label(
+        &self,
+        position: &Point2<f64>,
+        yaw: f64,
+        previous: Option<HighLevelAction>,
+    ) -> HighLevelAction {
+        let here = self.field.at(self.grid, position);
+        if here <= self.spec.goal_radius_m {
+            return HighLevelAction::Stop;
+        }
+        let turns = (std::f64::consts::PI / self.spec.turn_rad).round() as i32;
+        let mut best = (f64::NEG_INFINITY, 0i32);
+        for k in -turns..=turns {
+            let score = self.score(position, yaw + f64::from(k) * self.spec.turn_rad, here);
+            let better = score > best.0 + 1e-9
+                || ((score - best.0).abs() <= 1e-9 && prefer(k, best.1, previous));
+            if better {
+                best = (score, k);
+            }
+        }
+        let choice = match best.1 {
+            0 => HighLevelAction::Forward,
+            k if k > 0 => HighLevelAction::Left,
+            _ => HighLevelAction::Right,
+        };
+        match (previous, choice) {
+            (Some(HighLevelAction::Left), HighLevelAction::Right) => HighLevelAction::Left,
+            (Some(HighLevelAction::Right), HighLevelAction::Left) => HighLevelAction::Right,
+            _ => choice,
+        }
+    }
+
+    /// Geodesic gain of a forward move along `heading`, less the closeness penalty.
+    fn score(&self, from: &Point2<f64>, heading: f64, here: f64) -> f64 {
+        let dir = Vector2::new(heading.cos(), heading.sin());
+        let samples = (self.spec.forward_m / (0.5 * self.grid.cell)).ceil() as usize;
+        for i in 1..=samples {
+            let p = from + dir * (self.spec.forward_m * i as f64 / samples as f64);
+            if !self.grid.is_navigable_at(&p) {
+                return BLOCKED;
+            }
+        }
+        let to = from + dir * self.spec.forward_m;
+        let there = self.field.at(self.grid, &to);
+        if !there.is_finite() {
+            return BLOCKED;
+        }
+        let wanted = self.grid.radius + self.spec.comfort_m;
+        let missing = (wanted - self.grid.clearance_at(&to)).max(0.0);
+        (here - there) - self.spec.closeness_weight * missing
+    }
+}
+
+/// Between two equally good options, the smaller turn; between left and right of the same
+/// size, the direction already turning, else left.
+fn prefer(k: i32, incumbent: i32, previous: Option<HighLevelAction>) -> bool {
+    if k.abs() != incumbent.abs() {
+        return k.abs() < incumbent.abs();
+    }
+    match previous {
+        Some(HighLevelAction::Right) => k < incumbent,
+        _ => k > incumbent,
+    }
+}

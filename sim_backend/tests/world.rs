@@ -1,0 +1,173 @@
+#![allow(clippy::unwrap_used)] // a test that cannot unwrap has failed
+
+use nalgebra::{Point2, Vector2};
+use rand::{RngExt, SeedableRng};
+use rand_chacha::ChaCha8Rng;
+use robovln_config::Config;
+use robovln_sim::nav::{GeodesicField, NavGrid, astar};
+use robovln_sim::oracle::{HighLevelAction, Oracle, OracleSpec};
+use robovln_sim::robot::{Robot, RobotSpec, RobotState, wrap_angle};
+use robovln_sim::scene::procedural;
+
+fn world(seed: u64) -> (robovln_sim::Scene, NavGrid, Robot) {
+    let cfg = Config::default();
+    let scene = procedural::generate(seed, &cfg.scene).unwrap();
+    let spec = RobotSpec::from_config(&cfg);
+    let grid = NavGrid::build(
+        &scene,
+        spec.radius,
+        spec.height,
+        spec.step_height,
+        cfg.scene.nav_cell_m,
+    )
+    .unwrap();
+    let robot = Robot::new(spec, &scene);
+    (scene, grid, robot)
+}
+
+#[test]
+fn procedural_scene_has_rooms_and_floor() {
+    let (scene, grid, _) = world(7);
+    assert!(scene.rooms.len() >= 3, "{} rooms", scene.rooms.len());
+    assert!(
+        grid.navigable_area_m2() > 20.0,
+        "{} m²",
+        grid.navigable_area_m2()
+    );
+    let cats: std::collections::BTreeSet<_> =
+        scene.objects.iter().map(|o| o.category.as_str()).collect();
+    println!(
+        "rooms {:?} objects {} cats {cats:?} area {}",
+        scene.rooms.iter().map(|r| &r.name).collect::<Vec<_>>(),
+        scene.objects.len(),
+        grid.navigable_area_m2()
+    );
+    // Every room is reachable.
+    for room in &scene.rooms {
+        let reachable = grid
+            .navigable_cells()
+            .any(|c| room.contains(&grid.centre(c)));
+        assert!(reachable, "{} is cut off", room.name);
+    }
+}
+
+#[test]
+fn random_commands_never_end_inside_an_obstacle() {
+    let (_, grid, robot) = world(3);
+    let mut rng = ChaCha8Rng::seed_from_u64(11);
+    let cells: Vec<_> = grid.navigable_cells().collect();
+    let start = grid.centre(cells[rng.random_range(0..cells.len())]);
+    let mut state = RobotState::at(start, 0.0);
+    let mut collisions = 0;
+    for _ in 0..10_000 {
+        let v = rng.random_range(-1.5..1.5);
+        let w = rng.random_range(-1.5..1.5);
+        for _ in 0..3 {
+            robot.step(&mut state, v, w);
+            assert!(
+                !robot.collides(&state.position),
+                "inside an obstacle at {:?}",
+                state.position
+            );
+            collisions += usize::from(state.collided);
+        }
+    }
+    assert!(collisions > 0, "the walk should have touched something");
+}
+
+#[test]
+fn astar_is_consistent_with_the_field() {
+    let (_, grid, _) = world(5);
+    let mut rng = ChaCha8Rng::seed_from_u64(2);
+    let cells: Vec<_> = grid.navigable_cells().collect();
+    for _ in 0..30 {
+        let s = grid.centre(cells[rng.random_range(0..cells.len())]);
+        let g = grid.centre(cells[rng.random_range(0..cells.len())]);
+        let path = astar(&grid, &s, &g).unwrap();
+        let field = GeodesicField::toward(&grid, &g).unwrap();
+        assert!(path.length_m + 1e-9 >= (g - s).norm());
+        let from_field = field.at_cell(&grid, grid.cell_of(&s).unwrap());
+        assert!(
+            (path.length_m - from_field).abs() <= grid.cell,
+            "{} vs {from_field}",
+            path.length_m
+        );
+    }
+}
+
+#[test]
+fn oracle_brings_the_robot_to_the_goal() {
+    // 1,000 random reachable starts over four apartments, each toward a random goal, executed
+    // as discrete moves with collision checking.
+    let spec = OracleSpec::default();
+    let (mut ok, mut total) = (0, 0);
+    for seed in [9, 21, 33, 45] {
+        let (_, grid, robot) = world(seed);
+        let mut rng = ChaCha8Rng::seed_from_u64(seed);
+        let cells: Vec<_> = grid.navigable_cells().collect();
+        for _ in 0..250 {
+            let goal = grid.centre(cells[rng.random_range(0..cells.len())]);
+            let field = GeodesicField::toward(&grid, &goal).unwrap();
+            let oracle = Oracle::new(&grid, &field, spec);
+            let mut p: Point2<f64> = grid.centre(cells[rng.random_range(0..cells.len())]);
+            let mut yaw = rng.random_range(-std::f64::consts::PI..std::f64::consts::PI);
+            let mut prev = None;
+            for _ in 0..800 {
+                let a = oracle.label(&p, yaw, prev);
+                match a {
+                    HighLevelAction::Stop => break,
+                    HighLevelAction::Forward => {
+                        let to = p + Vector2::new(yaw.cos(), yaw.sin()) * spec.forward_m;
+                        p = robot.slide(p, to).0;
+                    }
+                    HighLevelAction::Left => yaw = wrap_angle(yaw + spec.turn_rad),
+                    HighLevelAction::Right => yaw = wrap_angle(yaw - spec.turn_rad),
+                }
+                prev = Some(a);
+            }
+            total += 1;
+            ok += usize::from((p - goal).norm() <= spec.goal_radius_m + 1e-9);
+        }
+    }
+    assert_eq!(total, 1000);
+    assert!(ok * 100 >= total * 99, "{ok}/{total} reached the goal");
+}
+
+#[test]
+fn oracle_labels_follow_the_geometry() {
+    let (_, grid, _) = world(9);
+    let cells: Vec<_> = grid.navigable_cells().collect();
+    // A goal with open floor 0.6 m to its -x side, so the straight approach is the shortest.
+    let (goal, behind, field) = cells
+        .iter()
+        .map(|&c| grid.centre(c))
+        .filter(|g| {
+            grid.clearance_at(g) > 0.5 && grid.clearance_at(&(g - Vector2::new(0.6, 0.0))) > 0.5
+        })
+        .find_map(|g| {
+            let field = GeodesicField::toward(&grid, &g)?;
+            let behind = g - Vector2::new(0.6, 0.0);
+            ((field.at(&grid, &behind) - 0.6).abs() < 0.05).then_some((g, behind, field))
+        })
+        .unwrap();
+    let oracle = Oracle::new(&grid, &field, OracleSpec::default());
+    assert_eq!(oracle.label(&goal, 0.0, None), HighLevelAction::Stop);
+    assert_eq!(oracle.label(&behind, 0.0, None), HighLevelAction::Forward);
+    assert_eq!(oracle.label(&behind, 0.5, None), HighLevelAction::Right);
+    assert_eq!(oracle.label(&behind, -0.5, None), HighLevelAction::Left);
+    // Facing away it turns, and the next label does not reverse the turn.
+    let first = oracle.label(&behind, std::f64::consts::PI, None);
+    assert!(matches!(
+        first,
+        HighLevelAction::Left | HighLevelAction::Right
+    ));
+    let step = if first == HighLevelAction::Left {
+        0.26
+    } else {
+        -0.26
+    };
+    assert_eq!(
+        oracle.label(&behind, std::f64::consts::PI + step, Some(first)),
+        first
+    );
+}

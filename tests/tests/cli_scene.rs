@@ -1,0 +1,122 @@
+//! `robovln scene ...` as a user runs it.
+
+#![allow(clippy::unwrap_used)] // a test that cannot unwrap has failed
+
+use std::process::Output;
+
+use robovln_tests::robovln;
+
+fn stderr(o: &Output) -> String {
+    String::from_utf8_lossy(&o.stderr).into_owned()
+}
+
+fn path(dir: &tempfile::TempDir, name: &str) -> String {
+    dir.path().join(name).display().to_string()
+}
+
+#[test]
+fn generate_is_byte_identical_and_show_reports_rooms_and_area() {
+    let dir = tempfile::tempdir().unwrap();
+    let (a, b, png) = (
+        path(&dir, "s7.glb"),
+        path(&dir, "s7b.glb"),
+        path(&dir, "s7.png"),
+    );
+    for out in [&a, &b] {
+        let o = robovln(&["scene", "generate", "--seed", "7", "--out", out]);
+        assert_eq!(o.status.code(), Some(0), "{}", stderr(&o));
+    }
+    assert!(
+        std::fs::read(&a).unwrap() == std::fs::read(&b).unwrap(),
+        "two runs, two files"
+    );
+
+    let o = robovln(&["scene", "show", &a, "--png", &png, "--json"]);
+    assert_eq!(o.status.code(), Some(0), "{}", stderr(&o));
+    let v: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
+    let rooms = v["rooms"].as_array().unwrap();
+    assert!(rooms.len() >= 3);
+    assert!(
+        rooms
+            .iter()
+            .all(|r| !r["name"].as_str().unwrap().is_empty())
+    );
+    assert!(v["navigable_area_m2"].as_f64().unwrap() > 20.0);
+    assert!(v["triangles"].as_u64().unwrap() > 100);
+    assert_eq!(v["spawn"].as_array().unwrap().len(), 3);
+    let png = std::fs::read(&png).unwrap();
+    assert_eq!(&png[..8], b"\x89PNG\r\n\x1a\n");
+
+    let o = robovln(&["scene", "show", &a]);
+    let table = String::from_utf8(o.stdout).unwrap();
+    assert!(table.contains("navigable area") && table.contains(rooms[0]["name"].as_str().unwrap()));
+}
+
+#[test]
+fn import_round_trips_a_saved_scene() {
+    let dir = tempfile::tempdir().unwrap();
+    let (a, b) = (path(&dir, "s3.glb"), path(&dir, "again.glb"));
+    assert!(
+        robovln(&["scene", "generate", "--seed", "3", "--out", &a])
+            .status
+            .success()
+    );
+    let o = robovln(&["scene", "import", &a, "--out", &b]);
+    assert_eq!(o.status.code(), Some(0), "{}", stderr(&o));
+    assert!(std::fs::read(&a).unwrap() == std::fs::read(&b).unwrap());
+}
+
+/// Expects exit status 2 and one error line containing `needle`.
+fn fails(args: &[&str], needle: &str) {
+    let o = robovln(args);
+    assert_eq!(o.status.code(), Some(2), "{args:?}: {}", stderr(&o));
+    let err = stderr(&o);
+    let lines: Vec<_> = err.lines().filter(|l| l.starts_with("error: ")).collect();
+    assert_eq!(lines.len(), 1, "{err}");
+    assert!(lines[0].contains(needle), "{err} lacks {needle}");
+    assert!(!err.contains("panicked"));
+}
+
+#[test]
+fn bad_scenes_exit_2_naming_the_file() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = path(&dir, "out.glb");
+    fails(
+        &["scene", "generate", "--seed", "4294967296", "--out", &out],
+        "seed 4294967296 is out of range",
+    );
+    fails(&["scene", "generate", "--seed", "-3", "--out", &out], "-3");
+
+    let garbage = path(&dir, "garbage.glb");
+    std::fs::write(&garbage, b"this is not a mesh").unwrap();
+    fails(
+        &["scene", "show", &garbage],
+        &format!("{garbage}: not a glTF/GLB file"),
+    );
+
+    let empty = path(&dir, "empty.glb");
+    let json = br#"{"asset":{"version":"2.0"},"scenes":[{"nodes":[]}],"scene":0}"#;
+    let glb = gltf::binary::Glb {
+        header: gltf::binary::Header {
+            magic: *b"glTF",
+            version: 2,
+            length: 0,
+        },
+        json: json.to_vec().into(),
+        bin: None,
+    };
+    std::fs::write(&empty, glb.to_vec().unwrap()).unwrap();
+    fails(
+        &["scene", "show", &empty],
+        &format!("{empty}: the scene has no triangles"),
+    );
+
+    fails(
+        &["scene", "show", &path(&dir, "missing.glb")],
+        "missing.glb: cannot read",
+    );
+    fails(
+        &["scene", "import", &path(&dir, "plan.dwg"), "--out", &out],
+        "unknown scene format",
+    );
+}
