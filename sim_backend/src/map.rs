@@ -10,8 +10,6 @@ use crate::nav::NavGrid;
 use crate::scene::STRUCTURE_ID;
 use crate::{Scene, SimError};
 
-/// Width of the legend column [px].
-const LEGEND_PX: u32 = 170;
 /// Border around the plan [px].
 const MARGIN_PX: f64 = 12.0;
 /// Scale of the 8×8 font.
@@ -39,7 +37,14 @@ impl TopDownMap {
         let plan_h = (extent.y * px_per_m + 2.0 * MARGIN_PX).ceil() as u32;
         let categories = categories(scene);
         let legend_h = (categories.len() as u32 + 2) * 20 + 20;
-        let mut pixmap = Pixmap::new(plan_w + LEGEND_PX, plan_h.max(legend_h))
+        let longest = categories
+            .iter()
+            .map(|c| c.chars().count())
+            .max()
+            .unwrap_or(9)
+            .max(9);
+        let legend_w = 40 + longest as u32 * (8.0 * TEXT_SCALE) as u32;
+        let mut pixmap = Pixmap::new(plan_w + legend_w, plan_h.max(legend_h))
             .unwrap_or_else(|| Pixmap::new(1, 1).expect("a 1×1 pixmap always exists"));
         pixmap.fill(Color::WHITE);
         let mut map = Self {

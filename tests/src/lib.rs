@@ -43,3 +43,24 @@ pub fn robovln(args: &[&str]) -> Output {
         .output()
         .expect("the robovln binary starts")
 }
+
+/// The Sweet Home 3D example homes as `robovln assets fetch` unpacks them into the repository's
+/// default `run.assets_dir`. `scripts/test` fetches them before the tests run.
+pub fn sweethome3d_homes() -> Vec<PathBuf> {
+    let dir = PathBuf::from(env!("CARGO_MANIFEST_DIR"))
+        .join("../.robovln/assets/sweethome3d")
+        .join(robovln_sim::scene::sh3d::EXAMPLES_DIR);
+    let mut homes: Vec<PathBuf> = std::fs::read_dir(&dir)
+        .unwrap_or_else(|e| {
+            panic!(
+                "{}: {e}; fetch the homes with `robovln assets fetch` (scripts/test does)",
+                dir.display()
+            )
+        })
+        .filter_map(Result::ok)
+        .map(|e| e.path())
+        .filter(|p| p.extension().is_some_and(|x| x == "xml"))
+        .collect();
+    homes.sort();
+    homes
+}

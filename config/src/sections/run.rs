@@ -26,6 +26,8 @@ pub struct RunConfig {
     pub in_process: bool,
     /// Worker threads for dataset building, rendering and evaluation; 0 uses every core [threads].
     pub threads: u32,
+    /// Where `robovln assets fetch` puts optional assets: Sweet Home 3D homes, encoders [path].
+    pub assets_dir: PathBuf,
 }
 
 /// How the roles share time.
@@ -49,6 +51,7 @@ impl Default for RunConfig {
             seed: 0,
             in_process: false,
             threads: 0,
+            assets_dir: ".robovln/assets".into(),
         }
     }
 }
@@ -64,6 +67,12 @@ impl RunConfig {
         ensure(
             !self.out_dir.as_os_str().is_empty(),
             "run.out_dir",
+            "\"\"",
+            "must not be empty",
+        )?;
+        ensure(
+            !self.assets_dir.as_os_str().is_empty(),
+            "run.assets_dir",
             "\"\"",
             "must not be empty",
         )?;

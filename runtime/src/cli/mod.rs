@@ -1,5 +1,6 @@
 //! The `robovln` command line: parsing, dispatch, exit statuses and logging.
 
+mod assets_cmd;
 mod config_cmd;
 mod error;
 mod output;
@@ -40,6 +41,9 @@ enum Command {
     /// Print, check and inspect configuration files.
     #[command(subcommand)]
     Config(config_cmd::ConfigCommand),
+    /// Fetch optional assets from package registries (Sweet Home 3D homes).
+    #[command(subcommand)]
+    Assets(assets_cmd::AssetsCommand),
     /// Make, import and inspect scenes: procedural apartments, Sweet Home 3D homes, glTF.
     #[command(subcommand)]
     Scene(scene_cmd::SceneCommand),
@@ -59,6 +63,7 @@ pub fn main() -> ExitCode {
     };
     let result = match cli.command {
         None => output::stdout(&Cli::command().render_long_help().to_string()),
+        Some(Command::Assets(cmd)) => assets_cmd::run(cmd),
         Some(Command::Config(cmd)) => config_cmd::run(cmd),
         Some(Command::Scene(cmd)) => scene_cmd::run(cmd),
     };

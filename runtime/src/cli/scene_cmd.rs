@@ -7,7 +7,7 @@ use robovln_sim::Scene;
 use robovln_sim::map::TopDownMap;
 use robovln_sim::nav::{self, NavGrid};
 use robovln_sim::robot::RobotSpec;
-use robovln_sim::scene::{glb, procedural};
+use robovln_sim::scene::{glb, procedural, sh3d};
 use serde_json::json;
 
 use super::{CliError, ConfigSource, output};
@@ -27,7 +27,8 @@ pub enum SceneCommand {
         #[command(flatten)]
         source: ConfigSource,
     },
-    /// Import a scene (glTF/GLB, y up) and save it as GLB with its semantics.
+    /// Import a scene (a Sweet Home 3D Home.xml or .sh3d, or glTF/GLB with y up) and save it
+    /// as GLB with its semantics.
     Import {
         /// The scene to import.
         src: PathBuf,
@@ -103,8 +104,9 @@ fn import(path: &Path) -> Result<Scene, CliError> {
         .map(|e| e.to_string_lossy().to_ascii_lowercase());
     match ext.as_deref() {
         Some("glb" | "gltf") => Ok(glb::load(path)?),
+        Some("xml" | "sh3d") => Ok(sh3d::load(path)?),
         _ => Err(CliError::BadInput(format!(
-            "{}: unknown scene format; expected .glb or .gltf",
+            "{}: unknown scene format; expected .glb, .gltf, a Sweet Home 3D .xml or .sh3d",
             path.display()
         ))),
     }

@@ -4,8 +4,10 @@
 mod build;
 pub mod glb;
 pub mod habitat;
+mod obj;
 mod palette;
 pub mod procedural;
+pub mod sh3d;
 
 use nalgebra::{Point2, Point3};
 use serde::{Deserialize, Serialize};

@@ -65,6 +65,19 @@ pub const WALL: [u8; 3] = [215, 208, 195];
 /// Ceilings.
 pub const CEILING: [u8; 3] = [235, 235, 230];
 
+/// The closest named colour to an sRGB value, for imported furniture.
+pub fn nearest_name(rgb: [u8; 3]) -> &'static str {
+    let d = |c: &NamedColour| {
+        (0..3)
+            .map(|i| (i32::from(c.rgb[i]) - i32::from(rgb[i])).pow(2))
+            .sum::<i32>()
+    };
+    COLOURS
+        .iter()
+        .min_by_key(|c| d(c))
+        .map_or("grey", |c| c.name)
+}
+
 /// Floor colour by room category: wood for living spaces, tiles for wet rooms.
 pub fn floor_for(category: &str) -> [u8; 3] {
     match category {
