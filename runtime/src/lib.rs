@@ -4,4 +4,5 @@
 //! fixed-rate loop arrive with the runtime issue (`DESIGN.md` §5); today it holds the command
 //! line and the configuration commands every later role loads its settings through.
 
+pub mod bench;
 pub mod cli;

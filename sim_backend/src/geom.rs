@@ -9,6 +9,7 @@ use parry3d::query;
 use parry3d::shape::{Cylinder, TriMesh};
 
 use crate::Scene;
+use crate::nav::FreeSpace;
 
 fn to_parry(p: &Point3<f64>) -> Vector {
     Vector::new(p.x as f32, p.z as f32, -p.y as f32)
@@ -20,9 +21,11 @@ fn floor_part(v: Vector) -> Vector2<f64> {
 }
 
 /// The robot's body against the scene: a vertical cylinder from step height to the robot's
-/// height, tested against every triangle that reaches into that slab.
+/// height, tested against every triangle that reaches into that slab wherever the broad phase
+/// cannot rule contact out.
 #[derive(Debug, Clone)]
 pub struct BodyCollider {
+    free: FreeSpace,
     obstacles: Option<TriMesh>,
     body: Cylinder,
     centre_z: f64,
@@ -52,6 +55,7 @@ impl BodyCollider {
             TriMesh::new(vertices, triangles).ok()
         };
         Self {
+            free: FreeSpace::new(scene, radius, lo, hi),
             obstacles,
             body: Cylinder::new(((hi - lo) / 2.0) as f32, radius as f32),
             centre_z: (lo + hi) / 2.0,
@@ -64,6 +68,11 @@ impl BodyCollider {
 
     /// Whether the body centred at `p` touches an obstacle.
     pub fn collides(&self, p: &Point2<f64>) -> bool {
+        !self.free.certainly_free(p) && self.touches_mesh(p)
+    }
+
+    /// The exact test, without the broad phase.
+    pub fn touches_mesh(&self, p: &Point2<f64>) -> bool {
         let Some(mesh) = &self.obstacles else {
             return false;
         };
@@ -71,13 +80,67 @@ impl BodyCollider {
             .is_ok_and(|r| r.intersecting)
     }
 
-    /// The floor-plane direction from the obstacle toward the body at `p`, if they touch.
+    /// The floor-plane direction from the obstacle toward the body at `p`, if they touch:
+    /// from the broad phase's distance field, which is much cheaper than parry's exact contact
+    /// query against a dense furniture mesh; the exact query where the field has no slope.
     pub fn push_out(&self, p: &Point2<f64>) -> Option<Vector2<f64>> {
+        if let Some(n) = self.free.away_from_obstacles(p) {
+            return Some(n);
+        }
         let mesh = self.obstacles.as_ref()?;
         let contact =
             query::contact(&self.pose(p), &self.body, &Pose::IDENTITY, mesh, 0.0).ok()??;
         // normal1 points from the body toward the obstacle.
         let n = -floor_part(contact.normal1);
         (n.norm() > 1e-6).then(|| n.normalize())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    #![allow(clippy::unwrap_used)]
+
+    use rand::{RngExt, SeedableRng};
+    use rand_chacha::ChaCha8Rng;
+    use robovln_config::Config;
+
+    use super::*;
+    use crate::scene::procedural;
+
+    #[test]
+    fn the_broad_phase_never_clears_a_touching_body_and_clears_most_open_floor() {
+        let cfg = Config::default();
+        let mut rng = ChaCha8Rng::seed_from_u64(3);
+        for seed in 1..=4 {
+            let scene = procedural::generate(seed, &cfg.scene).unwrap();
+            let r = cfg.robot.radius_m;
+            let collider =
+                BodyCollider::new(&scene, r, cfg.robot.height_m, cfg.scene.nav_step_height_m);
+            let xs = || scene.mesh.vertices.iter().map(|v| f64::from(v.x));
+            let ys = || scene.mesh.vertices.iter().map(|v| f64::from(v.y));
+            let lo = Point2::new(xs().fold(f64::MAX, f64::min), ys().fold(f64::MAX, f64::min));
+            let hi = Point2::new(xs().fold(f64::MIN, f64::max), ys().fold(f64::MIN, f64::max));
+            let (mut free, mut skipped, mut touching) = (0, 0, 0);
+            for _ in 0..20_000 {
+                let p = Point2::new(rng.random_range(lo.x..hi.x), rng.random_range(lo.y..hi.y));
+                let exact = collider.touches_mesh(&p);
+                let cleared = collider.free.certainly_free(&p);
+                assert!(
+                    !(exact && cleared),
+                    "seed {seed}: cleared a touching body at {p:?}"
+                );
+                touching += usize::from(exact);
+                free += usize::from(!exact);
+                skipped += usize::from(cleared);
+            }
+            assert!(
+                touching > 1000,
+                "seed {seed}: only {touching} touching samples"
+            );
+            assert!(
+                skipped * 2 > free,
+                "seed {seed}: cleared {skipped} of {free} free samples"
+            );
+        }
     }
 }

@@ -55,12 +55,27 @@ pub struct Oracle<'a> {
     grid: &'a NavGrid,
     field: &'a GeodesicField,
     spec: OracleSpec,
+    /// `(k, cos kθ, sin kθ)` for every turn option k of θ = one turn, from a half turn right to
+    /// a half turn left, so a query rotates its heading instead of calling the trigonometry.
+    turns: Vec<(i32, f64, f64)>,
 }
 
 impl<'a> Oracle<'a> {
     /// An oracle over a grid and the goal's field.
     pub fn new(grid: &'a NavGrid, field: &'a GeodesicField, spec: OracleSpec) -> Self {
-        Self { grid, field, spec }
+        let half_turn = (std::f64::consts::PI / spec.turn_rad).round() as i32;
+        let turns = (-half_turn..=half_turn)
+            .map(|k| {
+                let (sin, cos) = (f64::from(k) * spec.turn_rad).sin_cos();
+                (k, cos, sin)
+            })
+            .collect();
+        Self {
+            grid,
+            field,
+            spec,
+            turns,
+        }
     }
 
     /// The label at a pose. Every option "turn k × 15°, then move forward" is scored by the
@@ -78,15 +93,31 @@ impl<'a> Oracle<'a> {
         if here <= self.spec.goal_radius_m {
             return HighLevelAction::Stop;
         }
-        let turns = (std::f64::consts::PI / self.spec.turn_rad).round() as i32;
+        // Clearance is a distance bound between cell centres, so with this much of it every
+        // cell within a forward move of here is free, and connected to here: no option can be
+        // blocked and none needs its path walked.
+        let open = self.grid.is_navigable_at(position)
+            && self.grid.clearance_at(position)
+                > self.grid.radius
+                    + self.spec.forward_m
+                    + self.grid.cell * std::f64::consts::SQRT_2;
+        let (sin, cos) = yaw.sin_cos();
         let mut best = (f64::NEG_INFINITY, 0i32);
-        for k in -turns..=turns {
-            let score = self.score(position, yaw + f64::from(k) * self.spec.turn_rad, here);
+        for &(k, cos_k, sin_k) in &self.turns {
+            let heading = Vector2::new(cos * cos_k - sin * sin_k, sin * cos_k + cos * sin_k);
+            let score = self.score(position, heading, open);
             let better = score > best.0 + 1e-9
                 || ((score - best.0).abs() <= 1e-9 && prefer(k, best.1, previous));
             if better {
                 best = (score, k);
             }
+        }
+        if best.0 <= BLOCKED {
+            // Boxed in: turning in place is always possible, and opens other headings.
+            return match previous {
+                Some(HighLevelAction::Right) => HighLevelAction::Right,
+                _ => HighLevelAction::Left,
+            };
         }
         let choice = match best.1 {
             0 => HighLevelAction::Forward,
@@ -100,24 +131,40 @@ impl<'a> Oracle<'a> {
         }
     }
 
-    /// Geodesic gain of a forward move along `heading`, less the closeness penalty.
-    fn score(&self, from: &Point2<f64>, heading: f64, here: f64) -> f64 {
-        let dir = Vector2::new(heading.cos(), heading.sin());
-        let samples = (self.spec.forward_m / (0.5 * self.grid.cell)).ceil() as usize;
-        for i in 1..=samples {
-            let p = from + dir * (self.spec.forward_m * i as f64 / samples as f64);
-            if !self.grid.is_navigable_at(&p) {
-                return BLOCKED;
+    /// How good a forward move along the unit vector `dir` is: the geodesic distance it leaves
+    /// (less is better, so the ranking is the geodesic gain's), less the closeness penalty.
+    ///
+    /// The path is walked in half-cell samples unless the caller knows it is `open`. A path
+    /// that is on the navigable area may not leave it. A pose off it (a controller can drift a
+    /// little out) may move only away from obstacles until it is back on.
+    fn score(&self, from: &Point2<f64>, dir: Vector2<f64>, open: bool) -> f64 {
+        let to = from + dir * self.spec.forward_m;
+        if !open {
+            let samples = (self.spec.forward_m / (0.5 * self.grid.cell)).ceil() as usize;
+            let step = (to - from) / samples as f64;
+            let mut on_area = self.grid.is_navigable_at(from);
+            let mut clearance = self.grid.clearance_at(from);
+            let mut p = *from;
+            for _ in 0..samples {
+                p += step;
+                if self.grid.is_navigable_at(&p) {
+                    on_area = true;
+                    continue;
+                }
+                let c = self.grid.clearance_at(&p);
+                if on_area || c < clearance {
+                    return BLOCKED;
+                }
+                clearance = c;
             }
         }
-        let to = from + dir * self.spec.forward_m;
         let there = self.field.at(self.grid, &to);
         if !there.is_finite() {
             return BLOCKED;
         }
         let wanted = self.grid.radius + self.spec.comfort_m;
         let missing = (wanted - self.grid.clearance_at(&to)).max(0.0);
-        (here - there) - self.spec.closeness_weight * missing
+        -there - self.spec.closeness_weight * missing
     }
 }
 

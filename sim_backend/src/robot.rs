@@ -93,6 +93,13 @@ impl Robot {
         self.collider.collides(p)
     }
 
+    /// The exact mesh test alone, without the broad phase that lets [`Robot::collides`] skip it
+    /// far from obstacles; the two always agree. `robovln bench sim` measures one against the
+    /// other.
+    pub fn collides_exactly(&self, p: &Point2<f64>) -> bool {
+        self.collider.touches_mesh(p)
+    }
+
     /// One explicit-Euler step of the unicycle with the command clamped to the limits: the
     /// position advances along the old heading, then the heading turns. A blocked move slides
     /// along the obstacle and flags the step.

@@ -171,3 +171,64 @@ fn oracle_labels_follow_the_geometry() {
         first
     );
 }
+
+#[test]
+fn oracle_brings_a_robot_back_that_drifted_off_the_area_facing_an_obstacle() {
+    // A controller can leave the navigable area: the robot is free but closer to an obstacle
+    // than the grid allows. From such poses, facing the obstacle, the oracle's labels driven
+    // continuously must get it back and to the goal, not push it on into what it touches.
+    let spec = OracleSpec::default();
+    let (mut ok, mut total) = (0, 0);
+    for seed in [12, 40] {
+        let (_, grid, robot) = world(seed);
+        let mut rng = ChaCha8Rng::seed_from_u64(seed);
+        let navigable: Vec<_> = grid.navigable_cells().collect();
+        let off_area: Vec<Point2<f64>> = (0..grid.width * grid.height)
+            .map(|i| grid.centre((i % grid.width, i / grid.width)))
+            .filter(|p| {
+                !grid.is_navigable_at(p)
+                    && !robot.collides(p)
+                    && grid.nearest_navigable(p, 0.1).is_some()
+            })
+            .collect();
+        assert!(
+            off_area.len() > 100,
+            "seed {seed}: {} poses off the area",
+            off_area.len()
+        );
+        for _ in 0..40 {
+            let start = off_area[rng.random_range(0..off_area.len())];
+            // Face where the clearance drops fastest: toward the obstacle.
+            let yaw = (0..16)
+                .map(|k| f64::from(k) * std::f64::consts::TAU / 16.0)
+                .min_by(|a, b| {
+                    let ahead =
+                        |y: f64| grid.clearance_at(&(start + Vector2::new(y.cos(), y.sin()) * 0.1));
+                    ahead(*a).total_cmp(&ahead(*b))
+                })
+                .unwrap();
+            let goal = grid.centre(navigable[rng.random_range(0..navigable.len())]);
+            let field = GeodesicField::toward(&grid, &goal).unwrap();
+            let oracle = Oracle::new(&grid, &field, spec);
+            let mut state = RobotState::at(start, yaw);
+            let mut prev = None;
+            for _ in 0..3000 {
+                let a = oracle.label(&state.position, state.yaw, prev);
+                let (v, w) = match a {
+                    HighLevelAction::Stop => break,
+                    HighLevelAction::Forward => (0.5, 0.0),
+                    HighLevelAction::Left => (0.0, 1.0),
+                    HighLevelAction::Right => (0.0, -1.0),
+                };
+                robot.step(&mut state, v, w);
+                prev = Some(a);
+            }
+            total += 1;
+            ok += usize::from(field.at(&grid, &state.position) <= spec.goal_radius_m + 1e-9);
+        }
+    }
+    assert!(
+        ok * 100 >= total * 95,
+        "{ok}/{total} came back and reached the goal"
+    );
+}

@@ -120,3 +120,97 @@ fn bad_scenes_exit_2_naming_the_file() {
         "unknown scene format",
     );
 }
+
+/// Writes a Sweet Home 3D home whose body is `body`.
+fn home(dir: &tempfile::TempDir, name: &str, body: &str) -> String {
+    let p = path(dir, name);
+    std::fs::write(
+        &p,
+        format!("<?xml version='1.0'?>\n<home version='7000' name='t'>\n{body}\n</home>\n"),
+    )
+    .unwrap();
+    p
+}
+
+#[test]
+fn bad_homes_exit_2_naming_the_file() {
+    let dir = tempfile::tempdir().unwrap();
+    let malformed = path(&dir, "malformed.xml");
+    std::fs::write(&malformed, "<home><wall xStart='0'").unwrap();
+    fails(
+        &["scene", "show", &malformed],
+        &format!("{malformed}: malformed XML"),
+    );
+
+    let room = "<room name='Kitchen'><point x='0' y='0'/><point x='400' y='0'/>\
+                <point x='400' y='400'/><point x='0' y='400'/></room>";
+    let missing = home(
+        &dir,
+        "missing.xml",
+        &format!(
+            "{room}<pieceOfFurniture name='Chair' x='200' y='200' width='50' depth='50' height='90' model='furniture/chair.obj'/>"
+        ),
+    );
+    fails(
+        &["scene", "show", &missing],
+        &format!("{missing}: furniture model \"furniture/chair.obj\" not found"),
+    );
+
+    // Walls and no room: nothing to stand on.
+    let bare = home(
+        &dir,
+        "walls-only.xml",
+        "<wall id='w1' xStart='0' yStart='0' xEnd='400' yEnd='0' height='250' thickness='10'/>\
+         <wall id='w2' xStart='400' yStart='0' xEnd='400' yEnd='400' height='250' thickness='10'/>",
+    );
+    fails(
+        &["scene", "show", &bare],
+        &format!("{bare}: no navigable floor"),
+    );
+    let out = path(&dir, "out.glb");
+    fails(
+        &["scene", "import", &bare, "--out", &out],
+        &format!("{bare}: no navigable floor"),
+    );
+    assert!(
+        !std::path::Path::new(&out).exists(),
+        "a failed import wrote {out}"
+    );
+}
+
+#[test]
+fn bench_sim_times_the_step_against_the_exact_collision_baseline() {
+    let dir = tempfile::tempdir().unwrap();
+    let scene = path(&dir, "s5.glb");
+    assert!(
+        robovln(&["scene", "generate", "--seed", "5", "--out", &scene])
+            .status
+            .success()
+    );
+    let o = robovln(&["bench", "sim", &scene, "--steps", "500", "--json"]);
+    assert_eq!(o.status.code(), Some(0), "{}", stderr(&o));
+    let v: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
+    let row = &v["scenes"][0];
+    assert_eq!(row["scene"], scene.as_str());
+    assert_eq!(row["step"]["count"], 500);
+    for key in [
+        "step",
+        "oracle",
+        "physics",
+        "collision_query",
+        "collision_query_exact_only",
+    ] {
+        let p = &row[key];
+        let (p50, p99, max) = (
+            p["p50_us"].as_f64().unwrap(),
+            p["p99_us"].as_f64().unwrap(),
+            p["max_us"].as_f64().unwrap(),
+        );
+        assert!(0.0 <= p50 && p50 <= p99 && p99 <= max, "{key}: {p}");
+    }
+    assert!(row["triangles"].as_u64().unwrap() > 100);
+    assert!(row["navgrid_build_ms"].as_f64().unwrap() > 0.0);
+    assert!(row["goals_attempted"].as_u64().unwrap() >= 1);
+
+    fails(&["bench", "sim", &scene, "--steps", "5"], "--steps");
+}

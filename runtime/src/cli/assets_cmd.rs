@@ -11,6 +11,8 @@ use super::{CliError, ConfigSource, output};
 
 /// The jar's subtree the homes and their furniture models live in.
 const RESOURCES: &str = "com/eteks/sweethome3d/io/resources/";
+/// The directory under `run.assets_dir` that holds the jar's unpacked tree.
+const SWEETHOME3D: &str = "sweethome3d";
 
 #[derive(Debug, Subcommand)]
 pub enum AssetsCommand {
@@ -30,26 +32,38 @@ pub fn run(cmd: AssetsCommand) -> Result<(), CliError> {
     match cmd {
         AssetsCommand::Fetch { dir, source } => {
             let config = source.load(Vec::new())?;
-            let root = dir.unwrap_or(config.run.assets_dir).join("sweethome3d");
-            let homes = root.join(EXAMPLES_DIR);
-            if count_homes(&homes) >= 9 {
+            let assets = dir.unwrap_or(config.run.assets_dir);
+            let root = assets.join(SWEETHOME3D);
+            let homes = homes_dir(&assets);
+            if fetched_homes(&assets).len() >= 9 {
                 tracing::info!(dir = %homes.display(), "Sweet Home 3D homes already fetched");
             } else {
                 fetch_sweethome3d(&root)?;
-                tracing::info!(homes = count_homes(&homes), dir = %homes.display(), "Sweet Home 3D homes fetched");
+                tracing::info!(homes = fetched_homes(&assets).len(), dir = %homes.display(), "Sweet Home 3D homes fetched");
             }
             output::stdout(&format!("{}\n", homes.display()))
         }
     }
 }
 
-fn count_homes(dir: &Path) -> usize {
-    std::fs::read_dir(dir).map_or(0, |entries| {
-        entries
-            .filter_map(Result::ok)
-            .filter(|e| e.path().extension().is_some_and(|x| x == "xml"))
-            .count()
-    })
+/// Where `fetch` puts the Sweet Home 3D example homes under an assets directory.
+pub(super) fn homes_dir(assets_dir: &Path) -> PathBuf {
+    assets_dir.join(SWEETHOME3D).join(EXAMPLES_DIR)
+}
+
+/// The example homes fetched under an assets directory, sorted; empty when not fetched.
+pub(super) fn fetched_homes(assets_dir: &Path) -> Vec<PathBuf> {
+    let mut homes: Vec<PathBuf> = std::fs::read_dir(homes_dir(assets_dir))
+        .map(|entries| {
+            entries
+                .filter_map(Result::ok)
+                .map(|e| e.path())
+                .filter(|p| p.extension().is_some_and(|x| x == "xml"))
+                .collect()
+        })
+        .unwrap_or_default();
+    homes.sort();
+    homes
 }
 
 fn runtime(message: String) -> CliError {

@@ -1,6 +1,7 @@
 //! The `robovln` command line: parsing, dispatch, exit statuses and logging.
 
 mod assets_cmd;
+mod bench_cmd;
 mod config_cmd;
 mod error;
 mod output;
@@ -47,6 +48,9 @@ enum Command {
     /// Make, import and inspect scenes: procedural apartments, Sweet Home 3D homes, glTF.
     #[command(subcommand)]
     Scene(scene_cmd::SceneCommand),
+    /// Measure on this machine: the world's step and navigability build.
+    #[command(subcommand)]
+    Bench(bench_cmd::BenchCommand),
 }
 
 /// Runs the command line and turns every outcome into an exit status: nothing panics at a user.
@@ -64,6 +68,7 @@ pub fn main() -> ExitCode {
     let result = match cli.command {
         None => output::stdout(&Cli::command().render_long_help().to_string()),
         Some(Command::Assets(cmd)) => assets_cmd::run(cmd),
+        Some(Command::Bench(cmd)) => bench_cmd::run(cmd),
         Some(Command::Config(cmd)) => config_cmd::run(cmd),
         Some(Command::Scene(cmd)) => scene_cmd::run(cmd),
     };

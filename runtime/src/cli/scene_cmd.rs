@@ -3,11 +3,11 @@ use std::path::{Path, PathBuf};
 
 use clap::Subcommand;
 use robovln_config::Config;
-use robovln_sim::Scene;
 use robovln_sim::map::TopDownMap;
 use robovln_sim::nav::{self, NavGrid};
 use robovln_sim::robot::RobotSpec;
 use robovln_sim::scene::{glb, procedural, sh3d};
+use robovln_sim::{Scene, SimError};
 use serde_json::json;
 
 use super::{CliError, ConfigSource, output};
@@ -59,7 +59,7 @@ pub fn run(cmd: SceneCommand) -> Result<(), CliError> {
         SceneCommand::Generate { seed, out, source } => {
             let config = source.load(Vec::new())?;
             let scene = procedural::generate(seed, &config.scene)?;
-            navigability(&scene, &config)?;
+            navigability(&scene, &config, &format!("procedural seed {seed}"))?;
             glb::save(&scene, &out)?;
             tracing::info!(scene = %scene.name, rooms = scene.rooms.len(), out = %out.display(), "scene written");
             Ok(())
@@ -67,7 +67,7 @@ pub fn run(cmd: SceneCommand) -> Result<(), CliError> {
         SceneCommand::Import { src, out, source } => {
             let config = source.load(Vec::new())?;
             let scene = import(&src)?;
-            navigability(&scene, &config)?;
+            navigability(&scene, &config, &src.display())?;
             for note in &scene.notes {
                 tracing::warn!("{}: {note}", src.display());
             }
@@ -83,7 +83,7 @@ pub fn run(cmd: SceneCommand) -> Result<(), CliError> {
         } => {
             let config = source.load(Vec::new())?;
             let loaded = import(&scene)?;
-            let grid = navigability(&loaded, &config)?;
+            let grid = navigability(&loaded, &config, &scene.display())?;
             if let Some(png) = &png {
                 TopDownMap::new(&loaded, &grid).save(png)?;
             }
@@ -98,7 +98,7 @@ pub fn run(cmd: SceneCommand) -> Result<(), CliError> {
 }
 
 /// Reads any scene source by its extension.
-fn import(path: &Path) -> Result<Scene, CliError> {
+pub(super) fn import(path: &Path) -> Result<Scene, CliError> {
     let ext = path
         .extension()
         .map(|e| e.to_string_lossy().to_ascii_lowercase());
@@ -112,15 +112,28 @@ fn import(path: &Path) -> Result<Scene, CliError> {
     }
 }
 
-fn navigability(scene: &Scene, config: &Config) -> Result<NavGrid, CliError> {
+/// The scene's navigability grid for the configured robot; a scene without navigable floor is
+/// bad input, reported against `origin` (the file, or what made the scene).
+pub(super) fn navigability(
+    scene: &Scene,
+    config: &Config,
+    origin: &dyn std::fmt::Display,
+) -> Result<NavGrid, CliError> {
     let spec = RobotSpec::from_config(config);
-    Ok(NavGrid::build(
+    NavGrid::build(
         scene,
         spec.radius,
         spec.height,
         spec.step_height,
         config.scene.nav_cell_m,
-    )?)
+    )
+    .map_err(|e| match e {
+        SimError::NoNavigableFloor { radius_m, .. } => CliError::BadInput(format!(
+            "{origin}: no navigable floor: nowhere is the floor free for a robot of radius \
+             {radius_m} m (robot.radius_m)"
+        )),
+        other => other.into(),
+    })
 }
 
 fn round(v: f64, digits: i32) -> f64 {

@@ -75,7 +75,9 @@ impl GeodesicField {
         for y in cy.saturating_sub(1)..=(cy + 1).min(grid.height - 1) {
             for x in cx.saturating_sub(1)..=(cx + 1).min(grid.width - 1) {
                 let d = self.distance[grid.index((x, y))];
-                if d.is_finite() {
+                // The straight step only adds, so a cell already no better is skipped before its
+                // square root; infinite distances fail the test too.
+                if d < best {
                     best = best.min(d + (grid.centre((x, y)) - p).norm());
                 }
             }

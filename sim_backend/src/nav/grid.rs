@@ -49,29 +49,21 @@ impl NavGrid {
         step: f64,
         cell: f64,
     ) -> Result<Self, SimError> {
-        let mesh = &scene.mesh;
-        let (mut lo, mut hi) = (
-            Point2::new(f64::MAX, f64::MAX),
-            Point2::new(f64::MIN, f64::MIN),
-        );
-        for v in &mesh.vertices {
-            lo = Point2::new(lo.x.min(f64::from(v.x)), lo.y.min(f64::from(v.y)));
-            hi = Point2::new(hi.x.max(f64::from(v.x)), hi.y.max(f64::from(v.y)));
-        }
         let no_floor = || SimError::NoNavigableFloor {
             scene: scene.name.clone(),
             radius_m: radius,
         };
-        if mesh.triangles.is_empty() || !(hi.x > lo.x && hi.y > lo.y) {
-            return Err(no_floor());
-        }
-        let origin = Point2::new(lo.x - cell, lo.y - cell);
-        let width = ((hi.x - origin.x) / cell).ceil() as usize + 1;
-        let height_cells = ((hi.y - origin.y) / cell).ceil() as usize + 1;
+        let frame = Frame::over(scene, cell).ok_or_else(no_floor)?;
+        let Frame {
+            origin,
+            width,
+            height: height_cells,
+            ..
+        } = frame;
         let n = width * height_cells;
         let mut floor = vec![false; n];
-        let mut occupant = vec![Self::NO_OCCUPANT; n];
-        let (z_floor, z_lo, z_hi) = (scene.floor_z, scene.floor_z + step, scene.floor_z + height);
+        let mesh = &scene.mesh;
+        let z_floor = scene.floor_z;
         for i in 0..mesh.triangles.len() {
             let tri = mesh.corners(i);
             let normal = (tri[1] - tri[0]).cross(&(tri[2] - tri[0]));
@@ -89,19 +81,8 @@ impl NavGrid {
                     height_cells,
                 );
             }
-            let outline = clip_to_slab(tri, z_lo, z_hi);
-            if !outline.is_empty() {
-                mark_touched(
-                    &mut occupant,
-                    mesh.object_ids[i],
-                    &outline,
-                    origin,
-                    cell,
-                    width,
-                    height_cells,
-                );
-            }
         }
+        let occupant = frame.touched_cells(scene, z_floor + step, z_floor + height);
         // The floor's edge counts as an obstacle: the whole body stays on the floor.
         let seed: Vec<bool> = (0..n)
             .map(|i| occupant[i] != Self::NO_OCCUPANT || !floor[i])
@@ -136,10 +117,13 @@ impl NavGrid {
 
     /// The cell holding a world point, if on the grid.
     pub fn cell_of(&self, p: &Point2<f64>) -> Option<Cell> {
-        let fx = ((p.x - self.origin.x) / self.cell).floor();
-        let fy = ((p.y - self.origin.y) / self.cell).floor();
-        (fx >= 0.0 && fy >= 0.0 && (fx as usize) < self.width && (fy as usize) < self.height)
-            .then_some((fx as usize, fy as usize))
+        Frame {
+            origin: self.origin,
+            cell: self.cell,
+            width: self.width,
+            height: self.height,
+        }
+        .cell_of(p)
     }
 
     /// World position of a cell's centre.
@@ -280,6 +264,74 @@ impl NavGrid {
             .iter()
             .map(|&l| l == best && best != u32::MAX)
             .collect()
+    }
+}
+
+/// Where a grid lies over a scene: the floor-plan bounding box of the mesh with one cell of
+/// margin all round.
+#[derive(Debug, Clone, Copy)]
+pub(crate) struct Frame {
+    pub origin: Point2<f64>,
+    pub cell: f64,
+    pub width: usize,
+    pub height: usize,
+}
+
+impl Frame {
+    /// `None` for a mesh with no triangles or no extent on the floor plane.
+    pub fn over(scene: &Scene, cell: f64) -> Option<Self> {
+        let mesh = &scene.mesh;
+        let (mut lo, mut hi) = (
+            Point2::new(f64::MAX, f64::MAX),
+            Point2::new(f64::MIN, f64::MIN),
+        );
+        for v in &mesh.vertices {
+            lo = Point2::new(lo.x.min(f64::from(v.x)), lo.y.min(f64::from(v.y)));
+            hi = Point2::new(hi.x.max(f64::from(v.x)), hi.y.max(f64::from(v.y)));
+        }
+        if mesh.triangles.is_empty() || !(hi.x > lo.x && hi.y > lo.y) {
+            return None;
+        }
+        let origin = Point2::new(lo.x - cell, lo.y - cell);
+        Some(Self {
+            origin,
+            cell,
+            width: ((hi.x - origin.x) / cell).ceil() as usize + 1,
+            height: ((hi.y - origin.y) / cell).ceil() as usize + 1,
+        })
+    }
+
+    /// The cell holding a world point, if on the grid.
+    pub fn cell_of(&self, p: &Point2<f64>) -> Option<Cell> {
+        let fx = (p.x - self.origin.x) / self.cell;
+        let fy = (p.y - self.origin.y) / self.cell;
+        // Truncation is the floor for the non-negative values kept, and much cheaper than a
+        // call to `floor` where SSE4.1 is not assumed: the oracle asks this hundreds of times
+        // a step. NaN fails both comparisons.
+        (fx >= 0.0 && fy >= 0.0 && (fx as usize) < self.width && (fy as usize) < self.height)
+            .then_some((fx as usize, fy as usize))
+    }
+
+    /// Every cell that geometry between heights `z_lo` and `z_hi` touches, holding the object
+    /// id of the last triangle there, [`NavGrid::NO_OCCUPANT`] elsewhere.
+    pub fn touched_cells(&self, scene: &Scene, z_lo: f64, z_hi: f64) -> Vec<u32> {
+        let mesh = &scene.mesh;
+        let mut occupant = vec![NavGrid::NO_OCCUPANT; self.width * self.height];
+        for i in 0..mesh.triangles.len() {
+            let outline = clip_to_slab(mesh.corners(i), z_lo, z_hi);
+            if !outline.is_empty() {
+                mark_touched(
+                    &mut occupant,
+                    mesh.object_ids[i],
+                    &outline,
+                    self.origin,
+                    self.cell,
+                    self.width,
+                    self.height,
+                );
+            }
+        }
+        occupant
     }
 }
 
