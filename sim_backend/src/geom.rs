@@ -3,16 +3,73 @@
 //! parry's cylinder stands on its local y axis, so the collision world is kept y-up: a world
 //! point (x, y, z) is (x, z, -y) there. Nothing outside this module sees a glam or parry type.
 
-use nalgebra::{Point2, Point3, Vector2};
+use nalgebra::{Point2, Point3, Vector2, Vector3};
 use parry3d::math::{Pose, Vector};
-use parry3d::query;
-use parry3d::shape::{Cylinder, TriMesh};
+use parry3d::query::{self, Ray, RayCast};
+use parry3d::shape::{CompositeShapeRef, Cylinder, TriMesh};
 
 use crate::Scene;
 use crate::nav::FreeSpace;
 
 fn to_parry(p: &Point3<f64>) -> Vector {
     Vector::new(p.x as f32, p.z as f32, -p.y as f32)
+}
+
+fn direction_to_parry(v: &Vector3<f64>) -> Vector {
+    Vector::new(v.x as f32, v.z as f32, -v.y as f32)
+}
+
+/// The whole scene mesh under parry's BVH, for the sensor's rays.
+#[derive(Debug, Clone)]
+pub struct SceneRays {
+    mesh: Option<TriMesh>,
+}
+
+impl SceneRays {
+    /// Builds the BVH over every triangle of the scene.
+    pub fn new(scene: &Scene) -> Self {
+        let vertices = scene
+            .mesh
+            .vertices
+            .iter()
+            .map(|v| Vector::new(v.x, v.z, -v.y))
+            .collect();
+        let mesh = (!scene.mesh.triangles.is_empty())
+            .then(|| TriMesh::new(vertices, scene.mesh.triangles.clone()).ok())
+            .flatten();
+        Self { mesh }
+    }
+
+    /// The first triangle along `origin + t·dir` for `t` up to `max_t`, either side of it, as
+    /// `(t, triangle index)`; `t` is in units of `dir`'s length.
+    ///
+    /// `hint` is a triangle the ray probably hits, such as the neighbouring pixel's: it is tested
+    /// first, and a hit bounds the BVH search to what lies nearer, which prunes most of it. The
+    /// answer is the same with or without a hint.
+    pub fn first_hit(
+        &self,
+        origin: &Point3<f64>,
+        dir: &Vector3<f64>,
+        max_t: f64,
+        hint: Option<usize>,
+    ) -> Option<(f64, usize)> {
+        let mesh = self.mesh.as_ref()?;
+        let ray = Ray::new(to_parry(origin), direction_to_parry(dir));
+        let mut bound = max_t as f32;
+        let mut best = None;
+        let hinted = hint
+            .and_then(|h| u32::try_from(h).ok())
+            .filter(|&h| (h as usize) < mesh.indices().len())
+            .and_then(|h| Some((mesh.triangle(h).cast_local_ray(&ray, bound, true)?, h)));
+        if let Some((t, h)) = hinted {
+            bound = t;
+            best = Some((f64::from(t), h as usize));
+        }
+        CompositeShapeRef(mesh)
+            .cast_local_ray(&ray, bound, true)
+            .map(|(triangle, t)| (f64::from(t), triangle as usize))
+            .or(best)
+    }
 }
 
 /// The horizontal part of a parry direction, in the world frame.

@@ -12,6 +12,7 @@ pub mod nav;
 pub mod oracle;
 pub mod robot;
 pub mod scene;
+pub mod sensor;
 
 pub use error::SimError;
 pub use scene::Scene;

@@ -44,11 +44,18 @@ pub fn robovln(args: &[&str]) -> Output {
         .expect("the robovln binary starts")
 }
 
-/// The Sweet Home 3D example homes as `robovln assets fetch` unpacks them into the repository's
-/// default `run.assets_dir`. `scripts/test` fetches them before the tests run.
+/// The repository's default `run.assets_dir`, where `scripts/test` fetches the optional assets
+/// before the tests run. Tests run in their crate's directory, so commands that read assets
+/// are given it with `--set run.assets_dir=…`.
+pub fn assets_dir() -> PathBuf {
+    PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../.robovln/assets")
+}
+
+/// The Sweet Home 3D example homes as `robovln assets fetch` unpacks them into
+/// [`assets_dir`].
 pub fn sweethome3d_homes() -> Vec<PathBuf> {
-    let dir = PathBuf::from(env!("CARGO_MANIFEST_DIR"))
-        .join("../.robovln/assets/sweethome3d")
+    let dir = assets_dir()
+        .join("sweethome3d")
         .join(robovln_sim::scene::sh3d::EXAMPLES_DIR);
     let mut homes: Vec<PathBuf> = std::fs::read_dir(&dir)
         .unwrap_or_else(|e| {

@@ -5,9 +5,11 @@ use std::path::PathBuf;
 
 use clap::Subcommand;
 use robovln_sim::scene::procedural;
+use robovln_sim::sensor;
 use serde_json::json;
 
 use super::{CliError, ConfigSource, assets_cmd, output, scene_cmd};
+use crate::bench::render::{self, HABITAT_SIM_FPS_128, SceneRender};
 use crate::bench::sim::{self, SimReport};
 
 #[derive(Debug, Subcommand)]
@@ -34,10 +36,71 @@ pub enum BenchCommand {
         #[command(flatten)]
         source: ConfigSource,
     },
+    /// Frames per second of each renderer available here (the CPU ray caster on one thread and
+    /// on `sensor.threads`, and wgpu when an adapter exists) at 64², 128² and 256².
+    ///
+    /// Scenes: a procedural apartment, the fetched Sweet Home 3D home nearest 30k triangles and
+    /// the largest one. Reports how closely wgpu matches the CPU at 128², and the ratio to
+    /// Habitat-Sim's published 2,050 RGB-D frames per second at 128² on a GPU. Targets: CPU
+    /// 64² under 1 ms on one core for a 30k-triangle home; wgpu on lavapipe at least 1,000
+    /// frames per second at 128² for the procedural scene.
+    Render {
+        /// Seed of the procedural apartment.
+        #[arg(long, default_value_t = 7)]
+        seed: u64,
+        /// Print one JSON object instead of a table.
+        #[arg(long)]
+        json: bool,
+        #[command(flatten)]
+        source: ConfigSource,
+    },
 }
 
 pub fn run(cmd: BenchCommand) -> Result<(), CliError> {
     match cmd {
+        BenchCommand::Render { seed, json, source } => {
+            let config = source.load(Vec::new())?;
+            let mut scenes = vec![(
+                format!("procedural-{seed}"),
+                procedural::generate(seed, &config.scene)?,
+            )];
+            let mut notes = Vec::new();
+            let mut homes = Vec::new();
+            for path in assets_cmd::fetched_homes(&config.run.assets_dir) {
+                homes.push(scene_cmd::import(&path)?);
+            }
+            homes.sort_by_key(|h| h.mesh.triangles.len());
+            if homes.is_empty() {
+                notes.push(format!(
+                    "no Sweet Home 3D homes under {}: run `robovln assets fetch` to measure them",
+                    config.run.assets_dir.display()
+                ));
+            }
+            let nearest_30k = homes
+                .iter()
+                .min_by_key(|h| h.mesh.triangles.len().abs_diff(30_000))
+                .cloned();
+            let largest = homes.pop();
+            for home in nearest_30k.into_iter().chain(largest) {
+                if scenes.iter().all(|(n, _)| *n != home.name) {
+                    scenes.push((home.name.clone(), home));
+                }
+            }
+            let threads = sensor::cpu_threads(&config);
+            let mut measured = Vec::new();
+            for (name, scene) in &scenes {
+                tracing::info!(scene = %name, triangles = scene.mesh.triangles.len(), "rendering");
+                measured.push((name.clone(), render::measure(scene, &config, threads)?));
+            }
+            if let Some(why) = measured.iter().find_map(|(_, m)| m.wgpu_missing.clone()) {
+                notes.push(format!("wgpu not measured: {why}"));
+            }
+            if json {
+                output::json(&render_json(&measured, &notes))
+            } else {
+                output::stdout(&render_table(&measured, &notes))
+            }
+        }
         BenchCommand::Sim {
             scenes,
             seed,
@@ -177,6 +240,102 @@ fn table(rows: &[(String, SimReport)], notes: &[String]) -> String {
          between {GOALS} goals; 'in-cont' is physics on steps that touched an obstacle; 'vs exact' is \
          the collision query's p50 with the broad phase against the exact mesh test alone.",
         GOALS = sim::GOALS
+    );
+    for n in notes {
+        let _ = writeln!(s, "note: {n}");
+    }
+    s
+}
+
+fn r2(v: f64) -> f64 {
+    (v * 100.0).round() / 100.0
+}
+
+fn render_json(measured: &[(String, SceneRender)], notes: &[String]) -> serde_json::Value {
+    let scenes: Vec<_> = measured
+        .iter()
+        .map(|(name, m)| {
+            json!({
+                "scene": name,
+                "triangles": m.triangles,
+                "renderers": m.rows.iter().map(|r| json!({
+                    "backend": r.backend,
+                    "device": r.device,
+                    "threads": r.threads,
+                    "size": r.size,
+                    "fps": r2(r.fps),
+                    "frame": r.frame.to_json(),
+                    "vs_habitat_sim_128": (r.size == 128).then(|| r2(r.fps / HABITAT_SIM_FPS_128)),
+                })).collect::<Vec<_>>(),
+                "parity": m.parity.map(|p| json!({
+                    "size": p.size,
+                    "depth_within_1cm": (p.depth_within_1cm * 1e5).round() / 1e5,
+                    "colour_identical": (p.colour_identical * 1e5).round() / 1e5,
+                })),
+            })
+        })
+        .collect();
+    json!({
+        "scenes": scenes,
+        "habitat_sim_fps_128": HABITAT_SIM_FPS_128,
+        "habitat_sim_device": "GPU (published figure)",
+        "notes": notes,
+    })
+}
+
+fn render_table(measured: &[(String, SceneRender)], notes: &[String]) -> String {
+    let mut s = String::new();
+    let mut devices: Vec<String> = Vec::new();
+    let _ = writeln!(
+        s,
+        "{:<32} {:>7} {:<8} {:>4} {:>10} {:>10} {:>10} {:>9}",
+        "scene", "tris", "renderer", "size", "frames/s", "p50 ms", "p99 ms", "vs Habitat"
+    );
+    for (name, m) in measured {
+        for r in &m.rows {
+            let label = match r.threads {
+                Some(t) => format!("cpu×{t}"),
+                None => r.backend.to_string(),
+            };
+            if !devices.contains(&r.device) {
+                devices.push(r.device.clone());
+            }
+            let habitat = if r.size == 128 {
+                format!("{:.2}×", r.fps / HABITAT_SIM_FPS_128)
+            } else {
+                String::new()
+            };
+            let _ = writeln!(
+                s,
+                "{:<32} {:>7} {:<8} {:>4} {:>10.1} {:>10.3} {:>10.3} {:>9}",
+                name,
+                m.triangles,
+                label,
+                r.size,
+                r.fps,
+                r.frame.p50 / 1e3,
+                r.frame.p99 / 1e3,
+                habitat
+            );
+        }
+        if let Some(p) = m.parity {
+            let _ = writeln!(
+                s,
+                "{:<32} parity at {}²: depth within 1 cm on {:.2}% of pixels, colour identical on {:.2}%",
+                name,
+                p.size,
+                p.depth_within_1cm * 100.0,
+                p.colour_identical * 100.0
+            );
+        }
+    }
+    let _ = writeln!(s, "\ndevices:");
+    for d in devices {
+        let _ = writeln!(s, "  {d}");
+    }
+    let _ = writeln!(
+        s,
+        "'vs Habitat' is frames/s over Habitat-Sim's published {HABITAT_SIM_FPS_128} RGB-D frames/s at 128² on a GPU."
     );
     for n in notes {
         let _ = writeln!(s, "note: {n}");

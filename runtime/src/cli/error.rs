@@ -2,6 +2,7 @@ use std::process::ExitCode;
 
 use robovln_config::ConfigError;
 use robovln_sim::SimError;
+use robovln_sim::sensor::RenderError;
 
 /// Why a command failed, and so which exit status it ends with.
 #[derive(Debug, thiserror::Error)]
@@ -31,5 +32,18 @@ impl From<SimError> for CliError {
     /// Scenes come from the user's files and flags, so what goes wrong with one is bad input.
     fn from(e: SimError) -> Self {
         Self::BadInput(e.to_string())
+    }
+}
+
+impl From<RenderError> for CliError {
+    /// Asking for a renderer that does not exist, or buffers that do not fit, is bad input; a
+    /// GPU failing mid-frame is not.
+    fn from(e: RenderError) -> Self {
+        match e {
+            RenderError::Device(_) => Self::Runtime(e.to_string()),
+            RenderError::NoAdapter(_) | RenderError::FrameSize { .. } => {
+                Self::BadInput(e.to_string())
+            }
+        }
     }
 }

@@ -2,11 +2,12 @@ use std::fmt::Write as _;
 use std::path::{Path, PathBuf};
 
 use clap::Subcommand;
-use robovln_config::Config;
+use robovln_config::{Config, Override};
 use robovln_sim::map::TopDownMap;
 use robovln_sim::nav::{self, NavGrid};
 use robovln_sim::robot::RobotSpec;
 use robovln_sim::scene::{glb, procedural, sh3d};
+use robovln_sim::sensor::{self, Frame, image};
 use robovln_sim::{Scene, SimError};
 use serde_json::json;
 
@@ -49,9 +50,65 @@ pub enum SceneCommand {
         /// Print one JSON object instead of a table.
         #[arg(long)]
         json: bool,
+        /// Render the robot's first-person view from this pose: `X,Y,YAW` in metres and
+        /// radians, as `show --json` gives `spawn`.
+        #[arg(long, value_name = "X,Y,YAW", value_parser = parse_view, allow_hyphen_values = true)]
+        view: Option<[f64; 3]>,
+        /// Write the view's colour image (with --view).
+        #[arg(long, value_name = "OUT.png", requires = "view")]
+        rgb: Option<PathBuf>,
+        /// Write the view's depth as a 16-bit grayscale PNG in millimetres (with --view).
+        #[arg(long, value_name = "OUT.png", requires = "view")]
+        depth: Option<PathBuf>,
+        /// Renderer for the view, over `sensor.renderer`.
+        #[arg(long, value_enum, requires = "view")]
+        renderer: Option<RendererFlag>,
+        /// Image size for the view, over `sensor.width` and `sensor.height`.
+        #[arg(long, value_name = "WxH", value_parser = parse_size, requires = "view")]
+        size: Option<(u32, u32)>,
         #[command(flatten)]
         source: ConfigSource,
     },
+}
+
+/// `--renderer`.
+#[derive(Debug, Clone, Copy, clap::ValueEnum)]
+pub enum RendererFlag {
+    /// wgpu when an adapter exists, else the CPU ray caster.
+    Auto,
+    /// The CPU ray caster.
+    Cpu,
+    /// wgpu; an error when no adapter exists.
+    Wgpu,
+}
+
+fn parse_view(s: &str) -> Result<[f64; 3], String> {
+    let parts: Vec<f64> = s
+        .split(',')
+        .map(|p| {
+            p.trim()
+                .parse::<f64>()
+                .map_err(|_| format!("{p:?} is not a number"))
+        })
+        .collect::<Result<_, _>>()?;
+    match parts[..] {
+        [x, y, yaw] if parts.iter().all(|v| v.is_finite()) => Ok([x, y, yaw]),
+        _ => Err(format!(
+            "expected X,Y,YAW (three finite numbers), got {s:?}"
+        )),
+    }
+}
+
+fn parse_size(s: &str) -> Result<(u32, u32), String> {
+    let (w, h) = s
+        .split_once(['x', 'X'])
+        .ok_or_else(|| format!("expected WxH such as 128x128, got {s:?}"))?;
+    let px = |v: &str| {
+        v.trim()
+            .parse::<u32>()
+            .map_err(|_| format!("{v:?} is not a pixel count"))
+    };
+    Ok((px(w)?, px(h)?))
 }
 
 pub fn run(cmd: SceneCommand) -> Result<(), CliError> {
@@ -79,13 +136,39 @@ pub fn run(cmd: SceneCommand) -> Result<(), CliError> {
             scene,
             png,
             json,
+            view,
+            rgb,
+            depth,
+            renderer,
+            size,
             source,
         } => {
-            let config = source.load(Vec::new())?;
+            let mut flags = Vec::new();
+            if let Some(r) = renderer {
+                let name = match r {
+                    RendererFlag::Auto => "auto",
+                    RendererFlag::Cpu => "cpu",
+                    RendererFlag::Wgpu => "wgpu",
+                };
+                flags.push(Override::new("sensor.renderer", name, "--renderer"));
+            }
+            if let Some((w, h)) = size {
+                flags.push(Override::new("sensor.width", i64::from(w), "--size"));
+                flags.push(Override::new("sensor.height", i64::from(h), "--size"));
+            }
+            let config = source.load(flags)?;
             let loaded = import(&scene)?;
             let grid = navigability(&loaded, &config, &scene.display())?;
             if let Some(png) = &png {
                 TopDownMap::new(&loaded, &grid).save(png)?;
+            }
+            if let Some(pose) = view {
+                if rgb.is_none() && depth.is_none() {
+                    return Err(CliError::BadInput(
+                        "--view needs --rgb OUT.png, --depth OUT.png or both".into(),
+                    ));
+                }
+                first_person(&loaded, &config, pose, rgb.as_deref(), depth.as_deref())?;
             }
             let summary = summarise(&loaded, &grid);
             if json {
@@ -95,6 +178,28 @@ pub fn run(cmd: SceneCommand) -> Result<(), CliError> {
             }
         }
     }
+}
+
+/// Renders the view from `pose` and writes the images asked for.
+fn first_person(
+    scene: &Scene,
+    config: &Config,
+    [x, y, yaw]: [f64; 3],
+    rgb: Option<&Path>,
+    depth: Option<&Path>,
+) -> Result<(), CliError> {
+    let mut renderer = sensor::open(scene, config)?;
+    let camera = renderer.camera().clone();
+    let (mut colour, mut metres) = (vec![0u8; camera.pixels() * 3], vec![0f32; camera.pixels()]);
+    let view = camera.view(scene.floor_z, x, y, yaw);
+    renderer.render(&view, &mut Frame::new(&camera, &mut colour, &mut metres)?)?;
+    if let Some(path) = rgb {
+        image::save_rgb(path, camera.width, camera.height, &colour)?;
+    }
+    if let Some(path) = depth {
+        image::save_depth_mm(path, camera.width, camera.height, &metres)?;
+    }
+    Ok(())
 }
 
 /// Reads any scene source by its extension.

@@ -1,0 +1,199 @@
+//! Frames per second of each renderer that exists here, at the sensor sizes that matter, and
+//! how closely the renderers agree.
+
+use std::time::Instant;
+
+use rand::{RngExt, SeedableRng};
+use rand_chacha::ChaCha8Rng;
+use robovln_config::Config;
+use robovln_sim::Scene;
+use robovln_sim::nav::NavGrid;
+use robovln_sim::robot::RobotSpec;
+use robovln_sim::sensor::{Camera, CpuRenderer, Frame, GpuRenderer, RenderError, Renderer, View};
+
+use super::Percentiles;
+
+/// Square frame sides measured [px].
+pub const SIZES: [u32; 3] = [64, 128, 256];
+/// Habitat-Sim's published RGB-D rate at 128×128 on a GPU [frames/s].
+pub const HABITAT_SIM_FPS_128: f64 = 2050.0;
+/// Poses cycled through while timing; parity is taken over all of them.
+const POSES: usize = 16;
+/// Timing runs at least this long and this many frames per row.
+const MIN_SECONDS: f64 = 0.4;
+const MIN_FRAMES: usize = 10;
+
+/// One renderer at one size on one scene.
+#[derive(Debug, Clone)]
+pub struct RenderRow {
+    /// `cpu` or `wgpu`.
+    pub backend: &'static str,
+    /// The adapter, or the CPU and its threads.
+    pub device: String,
+    /// Threads of the CPU ray caster; `None` for wgpu.
+    pub threads: Option<usize>,
+    /// Frame side [px].
+    pub size: u32,
+    /// Frames per second.
+    pub fps: f64,
+    /// Per-frame time [µs].
+    pub frame: Percentiles,
+}
+
+/// How closely wgpu matches the CPU ray caster on the same poses.
+#[derive(Debug, Clone, Copy)]
+pub struct Parity {
+    /// Frame side [px].
+    pub size: u32,
+    /// Share of pixels whose depths differ by at most 1 cm.
+    pub depth_within_1cm: f64,
+    /// Share of pixels of identical colour.
+    pub colour_identical: f64,
+}
+
+/// Everything measured on one scene.
+#[derive(Debug, Clone)]
+pub struct SceneRender {
+    /// Triangles in the mesh.
+    pub triangles: usize,
+    /// Every renderer and size measured.
+    pub rows: Vec<RenderRow>,
+    /// wgpu against the CPU at 128², when wgpu exists.
+    pub parity: Option<Parity>,
+    /// Why wgpu was not measured, when it was not.
+    pub wgpu_missing: Option<String>,
+}
+
+/// Times the CPU ray caster on one thread and on `threads`, and wgpu when an adapter exists.
+pub fn measure(scene: &Scene, cfg: &Config, threads: usize) -> Result<SceneRender, RenderError> {
+    let views = poses(scene, cfg);
+    let base = Camera::from_config(cfg);
+    let mut rows = Vec::new();
+    let mut parity = None;
+    let mut wgpu_missing = None;
+    for size in SIZES {
+        let camera = base.with_size(size, size);
+        let mut cpu_counts = vec![1];
+        if threads > 1 {
+            cpu_counts.push(threads);
+        }
+        for &t in &cpu_counts {
+            let mut cpu = CpuRenderer::new(scene, camera.clone(), t, "bench");
+            rows.push(RenderRow {
+                threads: Some(t),
+                ..time(&mut cpu, &views)?
+            });
+        }
+        match GpuRenderer::new(scene, camera.clone(), cfg.sensor.wgpu_backend, "bench") {
+            Ok(mut gpu) => {
+                rows.push(time(&mut gpu, &views)?);
+                if size == 128 {
+                    let mut cpu = CpuRenderer::new(scene, camera.clone(), threads, "bench");
+                    parity = Some(agreement(&mut cpu, &mut gpu, &views)?);
+                }
+            }
+            Err(e) => wgpu_missing = Some(e.to_string()),
+        }
+    }
+    Ok(SceneRender {
+        triangles: scene.mesh.triangles.len(),
+        rows,
+        parity,
+        wgpu_missing,
+    })
+}
+
+/// Random navigable poses with a fixed seed, so every run and renderer sees the same views.
+fn poses(scene: &Scene, cfg: &Config) -> Vec<View> {
+    let spec = RobotSpec::from_config(cfg);
+    let camera = Camera::from_config(cfg);
+    let Ok(grid) = NavGrid::build(
+        scene,
+        spec.radius,
+        spec.height,
+        spec.step_height,
+        cfg.scene.nav_cell_m,
+    ) else {
+        return vec![camera.view(scene.floor_z, 0.0, 0.0, 0.0)];
+    };
+    let cells: Vec<_> = grid.navigable_cells().collect();
+    let mut rng = ChaCha8Rng::seed_from_u64(0);
+    (0..POSES)
+        .map(|_| {
+            let p = grid.centre(cells[rng.random_range(0..cells.len())]);
+            camera.view(
+                scene.floor_z,
+                p.x,
+                p.y,
+                rng.random_range(-std::f64::consts::PI..std::f64::consts::PI),
+            )
+        })
+        .collect()
+}
+
+fn buffers(camera: &Camera) -> (Vec<u8>, Vec<f32>) {
+    (vec![0; camera.pixels() * 3], vec![0.0; camera.pixels()])
+}
+
+fn time(renderer: &mut dyn Renderer, views: &[View]) -> Result<RenderRow, RenderError> {
+    let camera = renderer.camera().clone();
+    let (mut rgb, mut depth) = buffers(&camera);
+    let mut frame = Frame::new(&camera, &mut rgb, &mut depth)?;
+    for view in views.iter().take(3) {
+        renderer.render(view, &mut frame)?;
+    }
+    let mut samples = Vec::new();
+    let start = Instant::now();
+    while samples.len() < MIN_FRAMES || start.elapsed().as_secs_f64() < MIN_SECONDS {
+        let t = Instant::now();
+        renderer.render(&views[samples.len() % views.len()], &mut frame)?;
+        samples.push(t.elapsed().as_secs_f64() * 1e6);
+    }
+    let elapsed = start.elapsed().as_secs_f64();
+    let frames = samples.len();
+    let info = renderer.info();
+    Ok(RenderRow {
+        backend: info.backend,
+        device: info.device.clone(),
+        threads: None,
+        size: camera.width,
+        fps: frames as f64 / elapsed,
+        frame: Percentiles::of(&mut samples).unwrap_or(Percentiles {
+            p50: 0.0,
+            p99: 0.0,
+            max: 0.0,
+            count: 0,
+        }),
+    })
+}
+
+fn agreement(
+    cpu: &mut dyn Renderer,
+    gpu: &mut dyn Renderer,
+    views: &[View],
+) -> Result<Parity, RenderError> {
+    let camera = cpu.camera().clone();
+    let (mut rgb_a, mut depth_a) = buffers(&camera);
+    let (mut rgb_b, mut depth_b) = buffers(&camera);
+    let (mut depth_ok, mut colour_ok) = (0usize, 0usize);
+    for view in views {
+        cpu.render(view, &mut Frame::new(&camera, &mut rgb_a, &mut depth_a)?)?;
+        gpu.render(view, &mut Frame::new(&camera, &mut rgb_b, &mut depth_b)?)?;
+        depth_ok += depth_a
+            .iter()
+            .zip(&depth_b)
+            .filter(|(a, b)| (*a - *b).abs() <= 0.01)
+            .count();
+        colour_ok += rgb_a
+            .chunks_exact(3)
+            .zip(rgb_b.chunks_exact(3))
+            .filter(|(a, b)| a == b)
+            .count();
+    }
+    let total = (views.len() * camera.pixels()) as f64;
+    Ok(Parity {
+        size: camera.width,
+        depth_within_1cm: depth_ok as f64 / total,
+        colour_identical: colour_ok as f64 / total,
+    })
+}

@@ -1,0 +1,456 @@
+//! The wgpu back end: headless, offscreen rasterisation of the flat-coloured mesh, with the
+//! shader writing linear depth. Device, pipeline, mesh, targets and readback buffers are made
+//! once per scene; a frame writes one uniform, draws, copies back and reads.
+
+use std::sync::Arc;
+use std::sync::atomic::{AtomicU8, Ordering};
+
+use robovln_config::WgpuBackend;
+use wgpu::util::DeviceExt;
+
+use super::shading::shaded_colours;
+use super::{Camera, Frame, RenderError, Renderer, RendererInfo, View};
+use crate::Scene;
+
+/// Geometry nearer the camera than this is not drawn [m]. The CPU ray caster sees it; nothing
+/// comes this close to a camera inside a robot of the configured radius.
+const NEAR_M: f32 = 0.01;
+/// Row pitch wgpu requires of texture-to-buffer copies [bytes].
+const ROW_ALIGN: u32 = wgpu::COPY_BYTES_PER_ROW_ALIGNMENT;
+const COLOUR_FORMAT: wgpu::TextureFormat = wgpu::TextureFormat::Rgba8Unorm;
+const DEPTH_OUT_FORMAT: wgpu::TextureFormat = wgpu::TextureFormat::R32Float;
+const DEPTH_FORMAT: wgpu::TextureFormat = wgpu::TextureFormat::Depth32Float;
+
+/// A de-indexed vertex: flat shading needs the triangle's colour at each of its corners.
+#[repr(C)]
+#[derive(Clone, Copy, bytemuck::Pod, bytemuck::Zeroable)]
+struct Vertex {
+    position: [f32; 3],
+    colour: [u8; 4],
+}
+
+/// The shader's `View`, six vec4s.
+#[repr(C)]
+#[derive(Clone, Copy, bytemuck::Pod, bytemuck::Zeroable)]
+struct ViewUniform([[f32; 4]; 6]);
+
+/// The wgpu renderer.
+pub struct GpuRenderer {
+    camera: Camera,
+    device: wgpu::Device,
+    queue: wgpu::Queue,
+    pipeline: wgpu::RenderPipeline,
+    bind_group: wgpu::BindGroup,
+    uniform: wgpu::Buffer,
+    vertices: wgpu::Buffer,
+    vertex_count: u32,
+    colour: wgpu::Texture,
+    depth_out: wgpu::Texture,
+    depth: wgpu::TextureView,
+    colour_view: wgpu::TextureView,
+    depth_out_view: wgpu::TextureView,
+    colour_readback: wgpu::Buffer,
+    depth_readback: wgpu::Buffer,
+    row_bytes: u32,
+    /// Set by the map callbacks: bit 0 colour mapped, bit 1 depth mapped, bit 7 a map failed.
+    mapped: Arc<AtomicU8>,
+    info: RendererInfo,
+}
+
+impl std::fmt::Debug for GpuRenderer {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("GpuRenderer")
+            .field("camera", &self.camera)
+            .field("info", &self.info)
+            .finish_non_exhaustive()
+    }
+}
+
+/// The wgpu backends to try in turn for a choice: `auto` tries Vulkan before GL, so a machine
+/// with Vulkan never probes GL (whose probing complains without a display). `WGPU_BACKEND`
+/// overrides the choice.
+fn backend_order(choice: WgpuBackend) -> Vec<wgpu::Backends> {
+    if let Some(from_env) = wgpu::Backends::from_env() {
+        return vec![from_env];
+    }
+    match choice {
+        WgpuBackend::Auto => vec![wgpu::Backends::VULKAN, wgpu::Backends::GL],
+        WgpuBackend::Vulkan => vec![wgpu::Backends::VULKAN],
+        WgpuBackend::Gl => vec![wgpu::Backends::GL],
+    }
+}
+
+/// The first adapter the backends offer, in order.
+fn find_adapter(order: &[wgpu::Backends]) -> Result<wgpu::Adapter, RenderError> {
+    let mut failures = Vec::new();
+    for &backends in order {
+        let mut desc = wgpu::InstanceDescriptor::new_without_display_handle();
+        desc.backends = backends;
+        let instance = wgpu::Instance::new(desc);
+        match pollster::block_on(instance.request_adapter(&wgpu::RequestAdapterOptions {
+            power_preference: wgpu::PowerPreference::HighPerformance,
+            force_fallback_adapter: false,
+            compatible_surface: None,
+            ..Default::default()
+        })) {
+            Ok(adapter) => return Ok(adapter),
+            Err(e) => failures.push(format!("{backends:?}: {e}")),
+        }
+    }
+    Err(RenderError::NoAdapter(format!(
+        "no adapter ({}); on a machine without a GPU install Mesa's lavapipe \
+         (apt-get install mesa-vulkan-drivers) or choose sensor.renderer = cpu",
+        failures.join("; ")
+    )))
+}
+
+impl GpuRenderer {
+    /// Opens an adapter the choice allows and uploads `scene` to it.
+    pub fn new(
+        scene: &Scene,
+        camera: Camera,
+        choice: WgpuBackend,
+        reason: &str,
+    ) -> Result<Self, RenderError> {
+        let adapter = find_adapter(&backend_order(choice))?;
+        let adapter_info = adapter.get_info();
+        let (device, queue) = pollster::block_on(adapter.request_device(&wgpu::DeviceDescriptor {
+            label: Some("robovln sensor"),
+            required_limits: adapter.limits(),
+            ..Default::default()
+        }))
+        .map_err(|e| RenderError::NoAdapter(format!("{}: no device: {e}", adapter_info.name)))?;
+
+        let colours = shaded_colours(scene);
+        let mut mesh: Vec<Vertex> = Vec::with_capacity(scene.mesh.triangles.len() * 3);
+        for (i, c) in colours.iter().enumerate() {
+            for p in scene.mesh.corners(i) {
+                mesh.push(Vertex {
+                    position: [p.x, p.y, p.z],
+                    colour: [c[0], c[1], c[2], 255],
+                });
+            }
+        }
+        let vertex_count = u32::try_from(mesh.len())
+            .map_err(|_| RenderError::Device(format!("{} vertices are too many", mesh.len())))?;
+        if mesh.is_empty() {
+            // A zero-sized vertex buffer is not allowed; nothing is drawn from this one.
+            mesh.push(Vertex {
+                position: [0.0; 3],
+                colour: [0; 4],
+            });
+        }
+        let vertices = device.create_buffer_init(&wgpu::util::BufferInitDescriptor {
+            label: Some("scene mesh"),
+            contents: bytemuck::cast_slice(&mesh),
+            usage: wgpu::BufferUsages::VERTEX,
+        });
+        let uniform = device.create_buffer(&wgpu::BufferDescriptor {
+            label: Some("view"),
+            size: std::mem::size_of::<ViewUniform>() as u64,
+            usage: wgpu::BufferUsages::UNIFORM | wgpu::BufferUsages::COPY_DST,
+            mapped_at_creation: false,
+        });
+        let layout = device.create_bind_group_layout(&wgpu::BindGroupLayoutDescriptor {
+            label: Some("view"),
+            entries: &[wgpu::BindGroupLayoutEntry {
+                binding: 0,
+                visibility: wgpu::ShaderStages::VERTEX_FRAGMENT,
+                ty: wgpu::BindingType::Buffer {
+                    ty: wgpu::BufferBindingType::Uniform,
+                    has_dynamic_offset: false,
+                    min_binding_size: None,
+                },
+                count: None,
+            }],
+        });
+        let bind_group = device.create_bind_group(&wgpu::BindGroupDescriptor {
+            label: Some("view"),
+            layout: &layout,
+            entries: &[wgpu::BindGroupEntry {
+                binding: 0,
+                resource: uniform.as_entire_binding(),
+            }],
+        });
+        let shader = device.create_shader_module(wgpu::ShaderModuleDescriptor {
+            label: Some("render.wgsl"),
+            source: wgpu::ShaderSource::Wgsl(include_str!("render.wgsl").into()),
+        });
+        let pipeline_layout = device.create_pipeline_layout(&wgpu::PipelineLayoutDescriptor {
+            label: Some("sensor"),
+            bind_group_layouts: &[Some(&layout)],
+            immediate_size: 0,
+        });
+        let target = |format| {
+            Some(wgpu::ColorTargetState {
+                format,
+                blend: None,
+                write_mask: wgpu::ColorWrites::ALL,
+            })
+        };
+        let pipeline = device.create_render_pipeline(&wgpu::RenderPipelineDescriptor {
+            label: Some("sensor"),
+            layout: Some(&pipeline_layout),
+            vertex: wgpu::VertexState {
+                module: &shader,
+                entry_point: Some("vs_main"),
+                compilation_options: Default::default(),
+                buffers: &[Some(wgpu::VertexBufferLayout {
+                    array_stride: std::mem::size_of::<Vertex>() as u64,
+                    step_mode: wgpu::VertexStepMode::Vertex,
+                    attributes: &wgpu::vertex_attr_array![0 => Float32x3, 1 => Unorm8x4],
+                })],
+            },
+            primitive: wgpu::PrimitiveState {
+                cull_mode: None,
+                ..Default::default()
+            },
+            depth_stencil: Some(wgpu::DepthStencilState {
+                format: DEPTH_FORMAT,
+                depth_write_enabled: Some(true),
+                depth_compare: Some(wgpu::CompareFunction::Greater),
+                stencil: Default::default(),
+                bias: Default::default(),
+            }),
+            multisample: Default::default(),
+            fragment: Some(wgpu::FragmentState {
+                module: &shader,
+                entry_point: Some("fs_main"),
+                compilation_options: Default::default(),
+                targets: &[target(COLOUR_FORMAT), target(DEPTH_OUT_FORMAT)],
+            }),
+            multiview_mask: None,
+            cache: None,
+        });
+
+        let size = wgpu::Extent3d {
+            width: camera.width,
+            height: camera.height,
+            depth_or_array_layers: 1,
+        };
+        let texture = |label, format, usage| {
+            device.create_texture(&wgpu::TextureDescriptor {
+                label: Some(label),
+                size,
+                mip_level_count: 1,
+                sample_count: 1,
+                dimension: wgpu::TextureDimension::D2,
+                format,
+                usage,
+                view_formats: &[],
+            })
+        };
+        let readable = wgpu::TextureUsages::RENDER_ATTACHMENT | wgpu::TextureUsages::COPY_SRC;
+        let colour = texture("colour", COLOUR_FORMAT, readable);
+        let depth_out = texture("linear depth", DEPTH_OUT_FORMAT, readable);
+        let depth = texture(
+            "depth test",
+            DEPTH_FORMAT,
+            wgpu::TextureUsages::RENDER_ATTACHMENT,
+        )
+        .create_view(&Default::default());
+        // Both targets hold 4 bytes a pixel, so one row pitch serves both.
+        let row_bytes = (camera.width * 4).div_ceil(ROW_ALIGN) * ROW_ALIGN;
+        let readback = |label| {
+            device.create_buffer(&wgpu::BufferDescriptor {
+                label: Some(label),
+                size: u64::from(row_bytes) * u64::from(camera.height),
+                usage: wgpu::BufferUsages::MAP_READ | wgpu::BufferUsages::COPY_DST,
+                mapped_at_creation: false,
+            })
+        };
+        let info = RendererInfo {
+            backend: "wgpu",
+            device: format!(
+                "{} ({:?}, {:?}, {} {})",
+                adapter_info.name,
+                adapter_info.backend,
+                adapter_info.device_type,
+                adapter_info.driver,
+                adapter_info.driver_info
+            ),
+            reason: reason.to_string(),
+        };
+        Ok(Self {
+            colour_view: colour.create_view(&Default::default()),
+            depth_out_view: depth_out.create_view(&Default::default()),
+            colour_readback: readback("colour readback"),
+            depth_readback: readback("depth readback"),
+            camera,
+            device,
+            queue,
+            pipeline,
+            bind_group,
+            uniform,
+            vertices,
+            vertex_count,
+            colour,
+            depth_out,
+            depth,
+            row_bytes,
+            mapped: Arc::new(AtomicU8::new(0)),
+            info,
+        })
+    }
+
+    fn view_uniform(&self, view: &View) -> ViewUniform {
+        let v4 = |v: [f64; 3]| [v[0] as f32, v[1] as f32, v[2] as f32, 0.0];
+        let cam = &self.camera;
+        let f = cam.focal_px();
+        ViewUniform([
+            v4([view.eye.x, view.eye.y, view.eye.z]),
+            v4(view.forward.into()),
+            v4((-view.left).into()),
+            v4(view.up.into()),
+            [
+                (f / (f64::from(cam.width) / 2.0)) as f32,
+                (f / (f64::from(cam.height) / 2.0)) as f32,
+                NEAR_M,
+                0.0,
+            ],
+            [cam.depth_min_m as f32, cam.depth_max_m as f32, 0.0, 0.0],
+        ])
+    }
+
+    fn copy_back(
+        &self,
+        encoder: &mut wgpu::CommandEncoder,
+        texture: &wgpu::Texture,
+        buffer: &wgpu::Buffer,
+    ) {
+        encoder.copy_texture_to_buffer(
+            wgpu::TexelCopyTextureInfo {
+                texture,
+                mip_level: 0,
+                origin: wgpu::Origin3d::ZERO,
+                aspect: wgpu::TextureAspect::All,
+            },
+            wgpu::TexelCopyBufferInfo {
+                buffer,
+                layout: wgpu::TexelCopyBufferLayout {
+                    offset: 0,
+                    bytes_per_row: Some(self.row_bytes),
+                    rows_per_image: Some(self.camera.height),
+                },
+            },
+            wgpu::Extent3d {
+                width: self.camera.width,
+                height: self.camera.height,
+                depth_or_array_layers: 1,
+            },
+        );
+    }
+}
+
+impl Renderer for GpuRenderer {
+    fn camera(&self) -> &Camera {
+        &self.camera
+    }
+
+    fn render(&mut self, view: &View, frame: &mut Frame<'_>) -> Result<(), RenderError> {
+        frame.fits(&self.camera)?;
+        self.queue.write_buffer(
+            &self.uniform,
+            0,
+            bytemuck::bytes_of(&self.view_uniform(view)),
+        );
+        let mut encoder = self
+            .device
+            .create_command_encoder(&wgpu::CommandEncoderDescriptor {
+                label: Some("frame"),
+            });
+        {
+            let clear = |view, c: wgpu::Color| {
+                Some(wgpu::RenderPassColorAttachment {
+                    view,
+                    depth_slice: None,
+                    resolve_target: None,
+                    ops: wgpu::Operations {
+                        load: wgpu::LoadOp::Clear(c),
+                        store: wgpu::StoreOp::Store,
+                    },
+                })
+            };
+            let far = wgpu::Color {
+                r: self.camera.depth_max_m,
+                g: 0.0,
+                b: 0.0,
+                a: 0.0,
+            };
+            let mut pass = encoder.begin_render_pass(&wgpu::RenderPassDescriptor {
+                label: Some("frame"),
+                color_attachments: &[
+                    clear(&self.colour_view, wgpu::Color::BLACK),
+                    clear(&self.depth_out_view, far),
+                ],
+                depth_stencil_attachment: Some(wgpu::RenderPassDepthStencilAttachment {
+                    view: &self.depth,
+                    depth_ops: Some(wgpu::Operations {
+                        load: wgpu::LoadOp::Clear(0.0),
+                        store: wgpu::StoreOp::Discard,
+                    }),
+                    stencil_ops: None,
+                }),
+                timestamp_writes: None,
+                occlusion_query_set: None,
+                multiview_mask: None,
+            });
+            pass.set_pipeline(&self.pipeline);
+            pass.set_bind_group(0, &self.bind_group, &[]);
+            pass.set_vertex_buffer(0, self.vertices.slice(..));
+            pass.draw(0..self.vertex_count, 0..1);
+        }
+        self.copy_back(&mut encoder, &self.colour, &self.colour_readback);
+        self.copy_back(&mut encoder, &self.depth_out, &self.depth_readback);
+        let submission = self.queue.submit([encoder.finish()]);
+
+        self.mapped.store(0, Ordering::Release);
+        for (buffer, bit) in [(&self.colour_readback, 1u8), (&self.depth_readback, 2u8)] {
+            let mapped = Arc::clone(&self.mapped);
+            buffer.map_async(wgpu::MapMode::Read, .., move |r| {
+                mapped.fetch_or(if r.is_ok() { bit } else { 0x80 }, Ordering::AcqRel);
+            });
+        }
+        self.device
+            .poll(wgpu::PollType::Wait {
+                submission_index: Some(submission),
+                timeout: None,
+            })
+            .map_err(|e| RenderError::Device(e.to_string()))?;
+        if self.mapped.load(Ordering::Acquire) != 3 {
+            return Err(RenderError::Device("reading the frame back failed".into()));
+        }
+
+        let (w, h) = (self.camera.width as usize, self.camera.height as usize);
+        let pitch = self.row_bytes as usize;
+        {
+            let colour = self
+                .colour_readback
+                .get_mapped_range(..)
+                .map_err(|e| RenderError::Device(e.to_string()))?;
+            for y in 0..h {
+                let row = &colour[y * pitch..y * pitch + w * 4];
+                for (x, px) in row.chunks_exact(4).enumerate() {
+                    frame.rgb[(y * w + x) * 3..(y * w + x) * 3 + 3].copy_from_slice(&px[..3]);
+                }
+            }
+            let depth = self
+                .depth_readback
+                .get_mapped_range(..)
+                .map_err(|e| RenderError::Device(e.to_string()))?;
+            for y in 0..h {
+                let row = &depth[y * pitch..y * pitch + w * 4];
+                for (x, px) in row.chunks_exact(4).enumerate() {
+                    frame.depth[y * w + x] = f32::from_le_bytes([px[0], px[1], px[2], px[3]]);
+                }
+            }
+        }
+        self.colour_readback.unmap();
+        self.depth_readback.unmap();
+        Ok(())
+    }
+
+    fn info(&self) -> &RendererInfo {
+        &self.info
+    }
+}
