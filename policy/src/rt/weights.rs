@@ -1,0 +1,270 @@
+//! Weights as safetensors files with PyTorch state-dict names: read with every tensor's dtype,
+//! shape and values checked, and written in the same format.
+
+use std::collections::BTreeMap;
+use std::path::{Path, PathBuf};
+
+use safetensors::{Dtype, SafeTensors, tensor::TensorView};
+
+/// Why a weights file cannot be used. Each names the file and the tensor or key at fault.
+#[derive(Debug, thiserror::Error)]
+pub enum WeightsError {
+    /// The file could not be read or written.
+    #[error("{}: {action}: {source}", path.display())]
+    Io {
+        /// The file.
+        path: PathBuf,
+        /// What was being done.
+        action: &'static str,
+        /// What the OS said.
+        source: std::io::Error,
+    },
+    /// Not a safetensors file, or cut short.
+    #[error("{}: not a complete safetensors file: {message}", path.display())]
+    Format {
+        /// The file.
+        path: PathBuf,
+        /// What the parser said.
+        message: String,
+    },
+    /// A tensor the model needs is not there.
+    #[error("{}: tensor {name} is missing", path.display())]
+    Missing {
+        /// The file.
+        path: PathBuf,
+        /// The tensor.
+        name: String,
+    },
+    /// A tensor is not f32.
+    #[error("{}: tensor {name} is {dtype}, expected F32", path.display())]
+    Dtype {
+        /// The file.
+        path: PathBuf,
+        /// The tensor.
+        name: String,
+        /// Its dtype.
+        dtype: String,
+    },
+    /// A tensor's shape disagrees with the others.
+    #[error("{}: tensor {name} has shape {found:?}, expected {expected}", path.display())]
+    Shape {
+        /// The file.
+        path: PathBuf,
+        /// The tensor.
+        name: String,
+        /// Its shape.
+        found: Vec<usize>,
+        /// What the other tensors imply, such as `[1024, 544]`.
+        expected: String,
+    },
+    /// A tensor holds NaN or infinity.
+    #[error("{}: tensor {name} holds a non-finite value at flat index {index}", path.display())]
+    NonFinite {
+        /// The file.
+        path: PathBuf,
+        /// The tensor.
+        name: String,
+        /// Where.
+        index: usize,
+    },
+    /// A `__metadata__` entry is missing or unreadable.
+    #[error("{}: metadata {key}: {message}", path.display())]
+    Metadata {
+        /// The file.
+        path: PathBuf,
+        /// The key.
+        key: String,
+        /// What is wrong.
+        message: String,
+    },
+}
+
+/// A tensor: its shape and its values, row-major.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Tensor {
+    /// Dimensions.
+    pub shape: Vec<usize>,
+    /// Values.
+    pub values: Vec<f32>,
+}
+
+/// Named f32 tensors and string metadata, as read from or written to one file.
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct TensorFile {
+    /// Where it came from, for messages.
+    pub path: PathBuf,
+    /// Tensors by name.
+    pub tensors: BTreeMap<String, Tensor>,
+    /// The `__metadata__` map.
+    pub metadata: BTreeMap<String, String>,
+}
+
+impl TensorFile {
+    /// Reads every tensor; all must be f32 and finite.
+    pub fn read(path: &Path) -> Result<Self, WeightsError> {
+        let bytes = std::fs::read(path).map_err(|source| WeightsError::Io {
+            path: path.into(),
+            action: "cannot read",
+            source,
+        })?;
+        Self::parse(path, &bytes, |_| true)
+    }
+
+    /// Parses bytes, keeping the tensors `keep` accepts (all are checked for dtype).
+    pub fn parse(
+        path: &Path,
+        bytes: &[u8],
+        keep: impl Fn(&str) -> bool,
+    ) -> Result<Self, WeightsError> {
+        let format = |e: safetensors::SafeTensorError| WeightsError::Format {
+            path: path.into(),
+            message: e.to_string(),
+        };
+        let (_, meta) = SafeTensors::read_metadata(bytes).map_err(format)?;
+        let st = SafeTensors::deserialize(bytes).map_err(format)?;
+        let mut tensors = BTreeMap::new();
+        for (name, view) in st.tensors() {
+            if view.dtype() != Dtype::F32 {
+                return Err(WeightsError::Dtype {
+                    path: path.into(),
+                    name,
+                    dtype: format!("{:?}", view.dtype()),
+                });
+            }
+            if !keep(&name) {
+                continue;
+            }
+            let values: Vec<f32> = view
+                .data()
+                .chunks_exact(4)
+                .map(|b| f32::from_le_bytes([b[0], b[1], b[2], b[3]]))
+                .collect();
+            if let Some(index) = values.iter().position(|v| !v.is_finite()) {
+                return Err(WeightsError::NonFinite {
+                    path: path.into(),
+                    name,
+                    index,
+                });
+            }
+            tensors.insert(
+                name,
+                Tensor {
+                    shape: view.shape().to_vec(),
+                    values,
+                },
+            );
+        }
+        let metadata = meta
+            .metadata()
+            .clone()
+            .unwrap_or_default()
+            .into_iter()
+            .collect();
+        Ok(Self {
+            path: path.into(),
+            tensors,
+            metadata,
+        })
+    }
+
+    /// Writes the tensors and metadata as one safetensors file.
+    pub fn write(&self, path: &Path) -> Result<(), WeightsError> {
+        let bytes: Vec<(String, Vec<u8>, Vec<usize>)> = self
+            .tensors
+            .iter()
+            .map(|(n, t)| {
+                (
+                    n.clone(),
+                    t.values.iter().flat_map(|v| v.to_le_bytes()).collect(),
+                    t.shape.clone(),
+                )
+            })
+            .collect();
+        let views: Vec<(String, TensorView<'_>)> = bytes
+            .iter()
+            .map(|(n, b, s)| {
+                TensorView::new(Dtype::F32, s.clone(), b)
+                    .map(|v| (n.clone(), v))
+                    .map_err(|e| WeightsError::Format {
+                        path: path.into(),
+                        message: e.to_string(),
+                    })
+            })
+            .collect::<Result<_, _>>()?;
+        let metadata =
+            (!self.metadata.is_empty()).then(|| self.metadata.clone().into_iter().collect());
+        let out = safetensors::serialize(views, metadata).map_err(|e| WeightsError::Format {
+            path: path.into(),
+            message: e.to_string(),
+        })?;
+        std::fs::write(path, out).map_err(|source| WeightsError::Io {
+            path: path.into(),
+            action: "cannot write",
+            source,
+        })
+    }
+
+    /// The tensor `name`, which must exist.
+    pub fn get(&self, name: &str) -> Result<&Tensor, WeightsError> {
+        self.tensors.get(name).ok_or_else(|| WeightsError::Missing {
+            path: self.path.clone(),
+            name: name.into(),
+        })
+    }
+
+    /// The tensor `name` with exactly `shape`.
+    pub fn get_shaped(&self, name: &str, shape: &[usize]) -> Result<&Tensor, WeightsError> {
+        let t = self.get(name)?;
+        if t.shape != shape {
+            return Err(WeightsError::Shape {
+                path: self.path.clone(),
+                name: name.into(),
+                found: t.shape.clone(),
+                expected: format!("{shape:?}"),
+            });
+        }
+        Ok(t)
+    }
+
+    /// A 2-D tensor's `[rows, cols]`.
+    pub fn matrix_shape(&self, name: &str) -> Result<[usize; 2], WeightsError> {
+        let t = self.get(name)?;
+        match t.shape[..] {
+            [r, c] if r > 0 && c > 0 => Ok([r, c]),
+            _ => Err(WeightsError::Shape {
+                path: self.path.clone(),
+                name: name.into(),
+                found: t.shape.clone(),
+                expected: "[rows, cols]".into(),
+            }),
+        }
+    }
+
+    /// A metadata value parsed as `T`.
+    pub fn meta<T: std::str::FromStr>(&self, key: &str) -> Result<T, WeightsError> {
+        let raw = self
+            .metadata
+            .get(key)
+            .ok_or_else(|| WeightsError::Metadata {
+                path: self.path.clone(),
+                key: key.into(),
+                message: "missing".into(),
+            })?;
+        raw.parse().map_err(|_| WeightsError::Metadata {
+            path: self.path.clone(),
+            key: key.into(),
+            message: format!("cannot read {raw:?}"),
+        })
+    }
+
+    /// Adds a tensor.
+    pub fn insert(&mut self, name: &str, shape: &[usize], values: Vec<f32>) {
+        self.tensors.insert(
+            name.into(),
+            Tensor {
+                shape: shape.to_vec(),
+                values,
+            },
+        );
+    }
+}
