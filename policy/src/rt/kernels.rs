@@ -31,6 +31,61 @@ pub fn matvec_bias(w: &[f32], x: &[f32], bias: &[f32], out: &mut [f32]) {
     (KERNEL.get_or_init(select))(w, x, bias, out);
 }
 
+type MatVecHalf = fn(&[u16], &[f32], &[f32], &mut [f32]);
+
+/// [`matvec_bias`] with `W` stored as IEEE half precision bits, accumulating in f32: half the
+/// bytes per step for a product that is bound by memory bandwidth.
+///
+/// # Panics
+/// When the slices disagree in size.
+#[inline]
+pub fn matvec_bias_half(w: &[u16], x: &[f32], bias: &[f32], out: &mut [f32]) {
+    assert!(
+        w.len() == out.len() * x.len() && bias.len() == out.len(),
+        "matvec_bias_half: sizes disagree"
+    );
+    static KERNEL: OnceLock<MatVecHalf> = OnceLock::new();
+    (KERNEL.get_or_init(select_half))(w, x, bias, out);
+}
+
+/// f32 values as half precision bits, rounded to nearest.
+pub fn to_half(values: &[f32]) -> Vec<u16> {
+    values
+        .iter()
+        .map(|&v| half::f16::from_f32(v).to_bits())
+        .collect()
+}
+
+fn select_half() -> MatVecHalf {
+    #[cfg(target_arch = "x86_64")]
+    if std::arch::is_x86_feature_detected!("avx2")
+        && std::arch::is_x86_feature_detected!("fma")
+        && std::arch::is_x86_feature_detected!("f16c")
+    {
+        return matvec_half_avx2;
+    }
+    matvec_half_portable
+}
+
+fn matvec_half_portable(w: &[u16], x: &[f32], bias: &[f32], out: &mut [f32]) {
+    let cols = x.len();
+    for ((o, row), b) in out.iter_mut().zip(w.chunks_exact(cols)).zip(bias) {
+        *o = row
+            .iter()
+            .zip(x)
+            .map(|(&h, v)| half::f16::from_bits(h).to_f32() * v)
+            .sum::<f32>()
+            + b;
+    }
+}
+
+#[cfg(target_arch = "x86_64")]
+fn matvec_half_avx2(w: &[u16], x: &[f32], bias: &[f32], out: &mut [f32]) {
+    // SAFETY: `select_half` only returns this kernel after detecting AVX2, FMA and F16C, and
+    // `matvec_bias_half` checked the sizes.
+    unsafe { avx2::matvec_half(w, x, bias, out) }
+}
+
 fn select() -> MatVec {
     #[cfg(target_arch = "x86_64")]
     if std::arch::is_x86_feature_detected!("avx2") && std::arch::is_x86_feature_detected!("fma") {
@@ -67,12 +122,137 @@ fn matvec_portable(w: &[f32], x: &[f32], bias: &[f32], out: &mut [f32]) {
 
 #[cfg(target_arch = "x86_64")]
 fn matvec_avx2(w: &[f32], x: &[f32], bias: &[f32], out: &mut [f32]) {
+    // SAFETY: `select` only returns this kernel after detecting AVX2 and FMA on this CPU, and
+    // `matvec_bias` checked that `w` holds `out.len()` rows of `x.len()` values.
+    unsafe { avx2::matvec(w, x, bias, out) }
+}
+
+#[cfg(target_arch = "x86_64")]
+mod avx2 {
+    use std::arch::x86_64::{
+        __m128i, __m256, _mm_add_ps, _mm_add_ss, _mm_cvtss_f32, _mm_loadu_si128, _mm_movehl_ps,
+        _mm_shuffle_ps, _mm256_castps256_ps128, _mm256_cvtph_ps, _mm256_extractf128_ps,
+        _mm256_fmadd_ps, _mm256_loadu_ps, _mm256_setzero_ps,
+    };
+
+    /// Horizontal sum of eight lanes.
     #[target_feature(enable = "avx2,fma")]
-    fn wide(w: &[f32], x: &[f32], bias: &[f32], out: &mut [f32]) {
-        matvec_body(w, x, bias, out);
+    fn sum(v: __m256) -> f32 {
+        let quad = _mm_add_ps(_mm256_castps256_ps128(v), _mm256_extractf128_ps::<1>(v));
+        let pair = _mm_add_ps(quad, _mm_movehl_ps(quad, quad));
+        _mm_cvtss_f32(_mm_add_ss(pair, _mm_shuffle_ps::<1>(pair, pair)))
     }
-    // SAFETY: `select` only returns this kernel after detecting AVX2 and FMA on this CPU.
-    unsafe { wide(w, x, bias, out) }
+
+    /// Four rows at a time share each load of `x`; eight lanes per FMA.
+    ///
+    /// # Safety
+    /// The CPU has AVX2 and FMA, and `w.len() == out.len() * x.len()`, `bias.len() == out.len()`.
+    #[target_feature(enable = "avx2,fma")]
+    pub unsafe fn matvec(w: &[f32], x: &[f32], bias: &[f32], out: &mut [f32]) {
+        let cols = x.len();
+        let body = cols - cols % 8;
+        let rows = out.len();
+        let xp = x.as_ptr();
+        let mut r = 0;
+        while r + 4 <= rows {
+            let base = w.as_ptr().wrapping_add(r * cols);
+            let mut acc = [_mm256_setzero_ps(); 4];
+            let mut c = 0;
+            while c < body {
+                // SAFETY: c + 8 <= body <= cols, so x[c..c + 8] and row k's [c..c + 8] are in
+                // bounds for k < 4 because r + 4 <= rows.
+                unsafe {
+                    let xv = _mm256_loadu_ps(xp.add(c));
+                    for (k, a) in acc.iter_mut().enumerate() {
+                        *a = _mm256_fmadd_ps(_mm256_loadu_ps(base.add(k * cols + c)), xv, *a);
+                    }
+                }
+                c += 8;
+            }
+            for (k, a) in acc.iter().enumerate() {
+                let row = &w[(r + k) * cols..(r + k + 1) * cols];
+                let tail: f32 = row[body..].iter().zip(&x[body..]).map(|(a, b)| a * b).sum();
+                out[r + k] = sum(*a) + tail + bias[r + k];
+            }
+            r += 4;
+        }
+        while r < rows {
+            let row = &w[r * cols..(r + 1) * cols];
+            let mut acc = _mm256_setzero_ps();
+            let mut c = 0;
+            while c < body {
+                // SAFETY: c + 8 <= body <= cols = row.len() = x.len().
+                unsafe {
+                    acc = _mm256_fmadd_ps(
+                        _mm256_loadu_ps(row.as_ptr().add(c)),
+                        _mm256_loadu_ps(xp.add(c)),
+                        acc,
+                    )
+                };
+                c += 8;
+            }
+            let tail: f32 = row[body..].iter().zip(&x[body..]).map(|(a, b)| a * b).sum();
+            out[r] = sum(acc) + tail + bias[r];
+            r += 1;
+        }
+    }
+
+    /// As [`matvec`], with the weights as half precision bits widened by F16C.
+    ///
+    /// # Safety
+    /// The CPU has AVX2, FMA and F16C, and the sizes agree as for [`matvec`].
+    #[target_feature(enable = "avx2,fma,f16c")]
+    pub unsafe fn matvec_half(w: &[u16], x: &[f32], bias: &[f32], out: &mut [f32]) {
+        let cols = x.len();
+        let body = cols - cols % 8;
+        let rows = out.len();
+        let xp = x.as_ptr();
+        let widen = |row: &[u16], c: usize| {
+            // SAFETY: callers pass c + 8 <= row.len(); the load is unaligned.
+            unsafe { _mm256_cvtph_ps(_mm_loadu_si128(row.as_ptr().add(c).cast::<__m128i>())) }
+        };
+        let mut r = 0;
+        while r + 4 <= rows {
+            let rows4: [&[u16]; 4] =
+                std::array::from_fn(|k| &w[(r + k) * cols..(r + k + 1) * cols]);
+            let mut acc = [_mm256_setzero_ps(); 4];
+            let mut c = 0;
+            while c < body {
+                // SAFETY: c + 8 <= body <= cols = x.len().
+                let xv = unsafe { _mm256_loadu_ps(xp.add(c)) };
+                for (a, row) in acc.iter_mut().zip(rows4) {
+                    *a = _mm256_fmadd_ps(widen(row, c), xv, *a);
+                }
+                c += 8;
+            }
+            for (k, (a, row)) in acc.iter().zip(rows4).enumerate() {
+                let tail: f32 = row[body..]
+                    .iter()
+                    .zip(&x[body..])
+                    .map(|(&h, v)| half::f16::from_bits(h).to_f32() * v)
+                    .sum();
+                out[r + k] = sum(*a) + tail + bias[r + k];
+            }
+            r += 4;
+        }
+        while r < rows {
+            let row = &w[r * cols..(r + 1) * cols];
+            let mut acc = _mm256_setzero_ps();
+            let mut c = 0;
+            while c < body {
+                // SAFETY: c + 8 <= body <= cols = x.len().
+                acc = _mm256_fmadd_ps(widen(row, c), unsafe { _mm256_loadu_ps(xp.add(c)) }, acc);
+                c += 8;
+            }
+            let tail: f32 = row[body..]
+                .iter()
+                .zip(&x[body..])
+                .map(|(&h, v)| half::f16::from_bits(h).to_f32() * v)
+                .sum();
+            out[r] = sum(acc) + tail + bias[r];
+            r += 1;
+        }
+    }
 }
 
 #[cfg(test)]
@@ -98,6 +278,32 @@ mod tests {
                     (out[r] - plain).abs() < 1e-5,
                     "cols {cols} row {r}: {} vs {plain}",
                     out[r]
+                );
+            }
+        }
+    }
+
+    #[test]
+    fn half_precision_matvec_matches_f32_within_rounding() {
+        for cols in [1, 8, 13, 64, 100] {
+            let rows = 7;
+            let w: Vec<f32> = (0..rows * cols)
+                .map(|i| ((i * 37 % 101) as f32 - 50.0) / 50.0)
+                .collect();
+            let x: Vec<f32> = (0..cols)
+                .map(|i| ((i * 13 % 17) as f32 - 8.0) / 8.0)
+                .collect();
+            let b = vec![0.25; rows];
+            let (mut full, mut half) = (vec![0.0; rows], vec![0.0; rows]);
+            matvec_bias(&w, &x, &b, &mut full);
+            matvec_bias_half(&to_half(&w), &x, &b, &mut half);
+            for r in 0..rows {
+                // Half precision keeps 11 significant bits: about 5e-4 relative per weight.
+                assert!(
+                    (full[r] - half[r]).abs() < 1e-3 * cols as f32,
+                    "cols {cols}: {} vs {}",
+                    full[r],
+                    half[r]
                 );
             }
         }

@@ -241,6 +241,16 @@ impl LowLevelPolicy {
         f
     }
 
+    /// The same policy with the LSTM's matrices in half precision (f32 accumulation): for
+    /// robot computers where the step is bound by memory bandwidth. Outputs move by about
+    /// 1e-3; `robovln bench policy` reports by how much.
+    pub fn to_half_precision(&self) -> Self {
+        Self {
+            lstm: self.lstm.to_half_precision(),
+            ..self.clone()
+        }
+    }
+
     /// Sizes and limits.
     pub fn spec(&self) -> &LowLevelSpec {
         &self.spec

@@ -9,7 +9,7 @@
 //! concatenated `[x, h]`, and the two biases into one, so a layer is one contiguous
 //! matrix-vector product.
 
-use super::kernels::{matvec_bias, sigmoid, tanh};
+use super::kernels::{matvec_bias, matvec_bias_half, sigmoid, tanh, to_half};
 
 /// One layer's PyTorch tensors, row-major: `weight_ih [4H, IN]`, `weight_hh [4H, H]`,
 /// `bias_ih [4H]`, `bias_hh [4H]`.
@@ -25,11 +25,35 @@ pub struct PytorchLayer<'a> {
     pub bias_hh: &'a [f32],
 }
 
+/// A fused matrix in the precision it is stored in.
+#[derive(Debug, Clone, PartialEq)]
+enum Fused {
+    F32(Vec<f32>),
+    /// IEEE half precision bits; products accumulate in f32.
+    F16(Vec<u16>),
+}
+
+impl Fused {
+    fn value(&self, i: usize) -> f32 {
+        match self {
+            Self::F32(v) => v[i],
+            Self::F16(v) => half::f16::from_bits(v[i]).to_f32(),
+        }
+    }
+
+    fn len(&self) -> usize {
+        match self {
+            Self::F32(v) => v.len(),
+            Self::F16(v) => v.len(),
+        }
+    }
+}
+
 #[derive(Debug, Clone, PartialEq)]
 struct Layer {
     inputs: usize,
     /// `4H × (inputs + H)`, each row `[w_ih row | w_hh row]`.
-    fused: Vec<f32>,
+    fused: Fused,
     /// `b_ih + b_hh`.
     bias: Vec<f32>,
 }
@@ -94,7 +118,7 @@ impl Lstm {
                 .collect();
             fused_layers.push(Layer {
                 inputs,
-                fused,
+                fused: Fused::F32(fused),
                 bias,
             });
         }
@@ -102,6 +126,32 @@ impl Lstm {
             hidden,
             layers: fused_layers,
         })
+    }
+
+    /// The same LSTM with its matrices stored in half precision (biases, state and
+    /// accumulation stay f32): half the bytes a step reads.
+    pub fn to_half_precision(&self) -> Self {
+        let layers = self
+            .layers
+            .iter()
+            .map(|l| Layer {
+                inputs: l.inputs,
+                fused: match &l.fused {
+                    Fused::F32(v) => Fused::F16(to_half(v)),
+                    half @ Fused::F16(_) => half.clone(),
+                },
+                bias: l.bias.clone(),
+            })
+            .collect();
+        Self {
+            hidden: self.hidden,
+            layers,
+        }
+    }
+
+    /// Whether the matrices are stored in half precision.
+    pub fn is_half_precision(&self) -> bool {
+        self.layers.iter().any(|l| matches!(l.fused, Fused::F16(_)))
     }
 
     /// Hidden width H.
@@ -125,9 +175,13 @@ impl Lstm {
         let l = &self.layers[k];
         let cols = l.inputs + self.hidden;
         let (mut ih, mut hh) = (Vec::new(), Vec::new());
-        for row in l.fused.chunks_exact(cols) {
-            ih.extend_from_slice(&row[..l.inputs]);
-            hh.extend_from_slice(&row[l.inputs..]);
+        for i in 0..l.fused.len() {
+            let v = l.fused.value(i);
+            if i % cols < l.inputs {
+                ih.push(v)
+            } else {
+                hh.push(v)
+            }
         }
         (ih, hh, &l.bias)
     }
@@ -163,12 +217,11 @@ impl Lstm {
                 state.xh[..n].copy_from_slice(&below[(k - 1) * hd..]);
             }
             state.xh[n..n + hd].copy_from_slice(h);
-            matvec_bias(
-                &layer.fused,
-                &state.xh[..n + hd],
-                &layer.bias,
-                &mut state.gates,
-            );
+            let xh = &state.xh[..n + hd];
+            match &layer.fused {
+                Fused::F32(w) => matvec_bias(w, xh, &layer.bias, &mut state.gates),
+                Fused::F16(w) => matvec_bias_half(w, xh, &layer.bias, &mut state.gates),
+            }
             let c = &mut state.c[k * hd..(k + 1) * hd];
             let (gi, rest) = state.gates.split_at(hd);
             let (gf, rest) = rest.split_at(hd);

@@ -10,5 +10,6 @@ pub mod kernels;
 pub mod linear;
 pub mod low_level;
 pub mod lstm;
+pub mod reference;
 pub mod safety;
 pub mod weights;

@@ -67,6 +67,16 @@ pub enum WeightsError {
         /// Where.
         index: usize,
     },
+    /// A tensor's values are out of their domain, such as a sub-goal index past 4.
+    #[error("{}: tensor {name}: {message}", path.display())]
+    Value {
+        /// The file.
+        path: PathBuf,
+        /// The tensor.
+        name: String,
+        /// What is wrong.
+        message: String,
+    },
     /// A `__metadata__` entry is missing or unreadable.
     #[error("{}: metadata {key}: {message}", path.display())]
     Metadata {
@@ -97,6 +107,9 @@ pub struct TensorFile {
     pub tensors: BTreeMap<String, Tensor>,
     /// The `__metadata__` map.
     pub metadata: BTreeMap<String, String>,
+    /// Integer (I64) tensors, kept only by [`TensorFile::read_allowing_integers`]: the
+    /// sub-goal indices of a reference sequence, say.
+    pub integers: BTreeMap<String, (Vec<usize>, Vec<i64>)>,
 }
 
 impl TensorFile {
@@ -107,15 +120,21 @@ impl TensorFile {
             action: "cannot read",
             source,
         })?;
-        Self::parse(path, &bytes, |_| true)
+        Self::parse(path, &bytes, false)
     }
 
-    /// Parses bytes, keeping the tensors `keep` accepts (all are checked for dtype).
-    pub fn parse(
-        path: &Path,
-        bytes: &[u8],
-        keep: impl Fn(&str) -> bool,
-    ) -> Result<Self, WeightsError> {
+    /// Reads f32 tensors and, into [`TensorFile::integers`], I64 ones.
+    pub fn read_allowing_integers(path: &Path) -> Result<Self, WeightsError> {
+        let bytes = std::fs::read(path).map_err(|source| WeightsError::Io {
+            path: path.into(),
+            action: "cannot read",
+            source,
+        })?;
+        Self::parse(path, &bytes, true)
+    }
+
+    /// Parses bytes; every tensor must be f32 (or I64 with `integers`) and finite.
+    pub fn parse(path: &Path, bytes: &[u8], integers: bool) -> Result<Self, WeightsError> {
         let format = |e: safetensors::SafeTensorError| WeightsError::Format {
             path: path.into(),
             message: e.to_string(),
@@ -123,16 +142,23 @@ impl TensorFile {
         let (_, meta) = SafeTensors::read_metadata(bytes).map_err(format)?;
         let st = SafeTensors::deserialize(bytes).map_err(format)?;
         let mut tensors = BTreeMap::new();
+        let mut ints = BTreeMap::new();
         for (name, view) in st.tensors() {
+            if integers && view.dtype() == Dtype::I64 {
+                let values = view
+                    .data()
+                    .chunks_exact(8)
+                    .map(|b| i64::from_le_bytes([b[0], b[1], b[2], b[3], b[4], b[5], b[6], b[7]]))
+                    .collect();
+                ints.insert(name, (view.shape().to_vec(), values));
+                continue;
+            }
             if view.dtype() != Dtype::F32 {
                 return Err(WeightsError::Dtype {
                     path: path.into(),
                     name,
                     dtype: format!("{:?}", view.dtype()),
                 });
-            }
-            if !keep(&name) {
-                continue;
             }
             let values: Vec<f32> = view
                 .data()
@@ -164,6 +190,7 @@ impl TensorFile {
             path: path.into(),
             tensors,
             metadata,
+            integers: ints,
         })
     }
 
@@ -180,10 +207,24 @@ impl TensorFile {
                 )
             })
             .collect();
-        let views: Vec<(String, TensorView<'_>)> = bytes
+        let int_bytes: Vec<(String, Vec<u8>, Vec<usize>)> = self
+            .integers
             .iter()
-            .map(|(n, b, s)| {
-                TensorView::new(Dtype::F32, s.clone(), b)
+            .map(|(n, (s, v))| {
+                (
+                    n.clone(),
+                    v.iter().flat_map(|x| x.to_le_bytes()).collect(),
+                    s.clone(),
+                )
+            })
+            .collect();
+        let typed = bytes
+            .iter()
+            .map(|t| (Dtype::F32, t))
+            .chain(int_bytes.iter().map(|t| (Dtype::I64, t)));
+        let views: Vec<(String, TensorView<'_>)> = typed
+            .map(|(dtype, (n, b, s))| {
+                TensorView::new(dtype, s.clone(), b)
                     .map(|v| (n.clone(), v))
                     .map_err(|e| WeightsError::Format {
                         path: path.into(),

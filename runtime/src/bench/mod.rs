@@ -4,6 +4,7 @@
 //! Benchmarks are the one place outside the runtime's `Clock` that reads the OS clock: what
 //! they measure is wall time itself.
 
+pub mod policy;
 pub mod render;
 pub mod sim;
 

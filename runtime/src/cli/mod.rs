@@ -5,6 +5,7 @@ mod bench_cmd;
 mod config_cmd;
 mod error;
 mod output;
+mod policy_cmd;
 mod scene_cmd;
 mod source;
 
@@ -48,7 +49,10 @@ enum Command {
     /// Make, import and inspect scenes: procedural apartments, Sweet Home 3D homes, glTF.
     #[command(subcommand)]
     Scene(scene_cmd::SceneCommand),
-    /// Measure on this machine: the world's step and navigability build.
+    /// Check policy weights against a reference sequence.
+    #[command(subcommand)]
+    Policy(policy_cmd::PolicyCommand),
+    /// Measure on this machine: the world's step, the renderers, the policy.
     #[command(subcommand)]
     Bench(bench_cmd::BenchCommand),
 }
@@ -69,6 +73,7 @@ pub fn main() -> ExitCode {
         None => output::stdout(&Cli::command().render_long_help().to_string()),
         Some(Command::Assets(cmd)) => assets_cmd::run(cmd),
         Some(Command::Bench(cmd)) => bench_cmd::run(cmd),
+        Some(Command::Policy(cmd)) => policy_cmd::run(cmd),
         Some(Command::Config(cmd)) => config_cmd::run(cmd),
         Some(Command::Scene(cmd)) => scene_cmd::run(cmd),
     };

@@ -1,0 +1,135 @@
+//! The low-level policy in candle, with the same tensors and equations as
+//! [`crate::rt::low_level`]: the reference `rt` is checked and timed against.
+
+use candle_core::{DType, Device, Tensor};
+use candle_nn::rnn::{LSTM, LSTMConfig, LSTMState, RNN};
+use candle_nn::{Linear, Module, VarBuilder};
+
+use crate::rt::low_level::SUBGOALS;
+use crate::rt::weights::TensorFile;
+
+/// The low-level policy as candle modules.
+#[derive(Debug)]
+pub struct CandleLowLevel {
+    embedding: Tensor,
+    layers: Vec<LSTM>,
+    action_head: Linear,
+    stop_head: Linear,
+    rgb: usize,
+    depth: usize,
+    v_max: f32,
+    w_max: f32,
+    device: Device,
+}
+
+/// Its state: `(h, c)` of every layer.
+pub type CandleState = Vec<LSTMState>;
+
+impl CandleLowLevel {
+    /// Builds the modules from the tensors an `rt` policy reads (shapes already checked there).
+    pub fn from_tensors(file: &TensorFile, device: &Device) -> candle_core::Result<Self> {
+        let mut map = std::collections::HashMap::new();
+        for (name, t) in &file.tensors {
+            map.insert(
+                name.clone(),
+                Tensor::from_slice(&t.values, t.shape.as_slice(), device)?,
+            );
+        }
+        let vb = VarBuilder::from_tensors(map, DType::F32, device);
+        let meta = |k: &str| -> candle_core::Result<String> {
+            file.metadata
+                .get(k)
+                .cloned()
+                .ok_or_else(|| candle_core::Error::Msg(format!("metadata {k} missing")))
+        };
+        let parse = |k: &str| -> candle_core::Result<f64> {
+            meta(k)?
+                .parse::<f64>()
+                .map_err(|_| candle_core::Error::Msg(format!("metadata {k} unreadable")))
+        };
+        let (rgb, depth) = (
+            parse("rgb_features")? as usize,
+            parse("depth_features")? as usize,
+        );
+        let embedding = vb.get_unchecked("subgoal_embedding.weight")?;
+        let e = embedding.dim(1)?;
+        let hidden = vb.get_unchecked("lstm.weight_hh_l0")?.dim(1)?;
+        let mut layers = Vec::new();
+        for k in 0.. {
+            if !file.tensors.contains_key(&format!("lstm.weight_ih_l{k}")) {
+                break;
+            }
+            let inputs = if k == 0 { rgb + depth + e } else { hidden };
+            let config = LSTMConfig {
+                layer_idx: k,
+                ..Default::default()
+            };
+            layers.push(candle_nn::lstm(inputs, hidden, config, vb.pp("lstm"))?);
+        }
+        let head = |name: &str, outputs: usize| -> candle_core::Result<Linear> {
+            Ok(Linear::new(
+                vb.get((outputs, hidden + 2), &format!("{name}.weight"))?,
+                Some(vb.get(outputs, &format!("{name}.bias"))?),
+            ))
+        };
+        Ok(Self {
+            embedding,
+            action_head: head("action_head", 2)?,
+            stop_head: head("stop_head", 1)?,
+            layers,
+            rgb,
+            depth,
+            v_max: parse("v_max")? as f32,
+            w_max: parse("w_max")? as f32,
+            device: device.clone(),
+        })
+    }
+
+    /// A zero state at batch 1.
+    pub fn zero_state(&self) -> candle_core::Result<CandleState> {
+        self.layers.iter().map(|l| l.zero_state(1)).collect()
+    }
+
+    /// One step at batch 1: `[v, ω, stop probability]`.
+    pub fn step(
+        &self,
+        state: &mut CandleState,
+        rgb: &[f32],
+        depth: &[f32],
+        subgoal: usize,
+        previous: [f32; 2],
+    ) -> candle_core::Result<[f32; 3]> {
+        if rgb.len() != self.rgb || depth.len() != self.depth || subgoal >= SUBGOALS {
+            return Err(candle_core::Error::Msg("input of the wrong size".into()));
+        }
+        let feats = Tensor::cat(
+            &[
+                Tensor::from_slice(rgb, (1, self.rgb), &self.device)?,
+                Tensor::from_slice(depth, (1, self.depth), &self.device)?,
+                self.embedding.narrow(0, subgoal, 1)?,
+            ],
+            1,
+        )?;
+        let mut x = feats;
+        for (layer, s) in self.layers.iter().zip(state.iter_mut()) {
+            *s = layer.step(&x, s)?;
+            x = s.h().clone();
+        }
+        let prev = Tensor::from_slice(
+            &[previous[0] / self.v_max, previous[1] / self.w_max],
+            (1, 2),
+            &self.device,
+        )?;
+        let head_in = Tensor::cat(&[x, prev], 1)?;
+        let action = self
+            .action_head
+            .forward(&head_in)?
+            .tanh()?
+            .flatten_all()?
+            .to_vec1::<f32>()?;
+        let stop = candle_nn::ops::sigmoid(&self.stop_head.forward(&head_in)?)?
+            .flatten_all()?
+            .to_vec1::<f32>()?;
+        Ok([action[0] * self.v_max, action[1] * self.w_max, stop[0]])
+    }
+}
