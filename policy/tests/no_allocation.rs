@@ -1,5 +1,6 @@
 //! After construction, the control path allocates nothing: 10,000 steps of the low-level
-//! policy, the feedback controller and the safety stage under a counting global allocator.
+//! policy (f32 and half precision), the feedback controller and the safety stage, under a
+//! counting global allocator.
 
 #![allow(clippy::unwrap_used)] // a test that cannot unwrap has failed
 
@@ -51,6 +52,8 @@ fn ten_thousand_control_steps_allocate_nothing() {
     let cfg = Config::default();
     let policy = LowLevelPolicy::from_tensors(&common::policy_file(24, 12, 8, 32, 2)).unwrap();
     let mut state = policy.zero_state();
+    let half = policy.to_half_precision();
+    let mut half_state = half.zero_state();
     let waypoints: Vec<Point2<f64>> = (0..40)
         .map(|i| Point2::new(f64::from(i) * 0.3, (f64::from(i) * 0.4).sin()))
         .collect();
@@ -70,11 +73,16 @@ fn ten_thousand_control_steps_allocate_nothing() {
     assert_eq!(ALLOCATIONS.swap(0, Ordering::SeqCst), 1);
     // Touch every lazily initialised path once before counting.
     let _ = policy.step(&mut state, &rgb, &depth, 0, prev).unwrap();
+    let _ = half.step(&mut half_state, &rgb, &depth, 0, prev).unwrap();
 
     ARMED.store(true, Ordering::SeqCst);
     let mut checksum = 0.0f64;
     for t in 0..10_000usize {
         let out = policy.step(&mut state, &rgb, &depth, t % 5, prev).unwrap();
+        let out_half = half
+            .step(&mut half_state, &rgb, &depth, t % 5, prev)
+            .unwrap();
+        checksum += f64::from(out_half.linear);
         let expert = controller.step(&pos, yaw);
         if expert.done {
             controller.restart(&waypoints).unwrap();

@@ -33,8 +33,9 @@ pub fn matvec_bias(w: &[f32], x: &[f32], bias: &[f32], out: &mut [f32]) {
 
 type MatVecHalf = fn(&[u16], &[f32], &[f32], &mut [f32]);
 
-/// [`matvec_bias`] with `W` stored as IEEE half precision bits, accumulating in f32: half the
-/// bytes per step for a product that is bound by memory bandwidth.
+/// [`matvec_bias`] with `W` stored in bfloat16 (see [`to_half`]), accumulating in f32: half the
+/// bytes per step for a product that is bound by memory bandwidth. bfloat16 widens to f32 by a
+/// shift, so the widening costs next to nothing.
 ///
 /// # Panics
 /// When the slices disagree in size.
@@ -48,20 +49,43 @@ pub fn matvec_bias_half(w: &[u16], x: &[f32], bias: &[f32], out: &mut [f32]) {
     (KERNEL.get_or_init(select_half))(w, x, bias, out);
 }
 
-/// f32 values as half precision bits, rounded to nearest.
-pub fn to_half(values: &[f32]) -> Vec<u16> {
-    values
-        .iter()
-        .map(|&v| half::f16::from_f32(v).to_bits())
-        .collect()
+/// Where column `col` of a row of `cols` is stored in the half-precision layout. Within every
+/// whole block of 16 the middle two quarters swap, because AVX2's word unpack widens a block
+/// as elements 0-3 with 8-11 and 4-7 with 12-15; stored this way the two halves come out in
+/// column order. The tail past the last whole block stays in place.
+pub fn half_slot(col: usize, cols: usize) -> usize {
+    if col >= cols - cols % 16 {
+        return col;
+    }
+    let (block, j) = (col - col % 16, col % 16);
+    block
+        + match j {
+            4..=7 => j + 4,
+            8..=11 => j - 4,
+            _ => j,
+        }
+}
+
+/// A row-major `rows × cols` f32 matrix in the half-precision layout: bfloat16 bits, rounded
+/// to nearest, each row arranged by [`half_slot`].
+pub fn to_half(values: &[f32], cols: usize) -> Vec<u16> {
+    let mut out = vec![0u16; values.len()];
+    for (row_in, row_out) in values.chunks_exact(cols).zip(out.chunks_exact_mut(cols)) {
+        for (c, &v) in row_in.iter().enumerate() {
+            row_out[half_slot(c, cols)] = half::bf16::from_f32(v).to_bits();
+        }
+    }
+    out
+}
+
+/// The f32 value at `(row, col)` of a matrix stored by [`to_half`].
+pub fn half_value(w: &[u16], cols: usize, row: usize, col: usize) -> f32 {
+    half::bf16::from_bits(w[row * cols + half_slot(col, cols)]).to_f32()
 }
 
 fn select_half() -> MatVecHalf {
     #[cfg(target_arch = "x86_64")]
-    if std::arch::is_x86_feature_detected!("avx2")
-        && std::arch::is_x86_feature_detected!("fma")
-        && std::arch::is_x86_feature_detected!("f16c")
-    {
+    if std::arch::is_x86_feature_detected!("avx2") && std::arch::is_x86_feature_detected!("fma") {
         return matvec_half_avx2;
     }
     matvec_half_portable
@@ -69,11 +93,9 @@ fn select_half() -> MatVecHalf {
 
 fn matvec_half_portable(w: &[u16], x: &[f32], bias: &[f32], out: &mut [f32]) {
     let cols = x.len();
-    for ((o, row), b) in out.iter_mut().zip(w.chunks_exact(cols)).zip(bias) {
-        *o = row
-            .iter()
-            .zip(x)
-            .map(|(&h, v)| half::f16::from_bits(h).to_f32() * v)
+    for (r, (o, b)) in out.iter_mut().zip(bias).enumerate() {
+        *o = (0..cols)
+            .map(|c| half_value(w, cols, r, c) * x[c])
             .sum::<f32>()
             + b;
     }
@@ -81,7 +103,7 @@ fn matvec_half_portable(w: &[u16], x: &[f32], bias: &[f32], out: &mut [f32]) {
 
 #[cfg(target_arch = "x86_64")]
 fn matvec_half_avx2(w: &[u16], x: &[f32], bias: &[f32], out: &mut [f32]) {
-    // SAFETY: `select_half` only returns this kernel after detecting AVX2, FMA and F16C, and
+    // SAFETY: `select_half` only returns this kernel after detecting AVX2 and FMA, and
     // `matvec_bias_half` checked the sizes.
     unsafe { avx2::matvec_half(w, x, bias, out) }
 }
@@ -130,9 +152,10 @@ fn matvec_avx2(w: &[f32], x: &[f32], bias: &[f32], out: &mut [f32]) {
 #[cfg(target_arch = "x86_64")]
 mod avx2 {
     use std::arch::x86_64::{
-        __m128i, __m256, _mm_add_ps, _mm_add_ss, _mm_cvtss_f32, _mm_loadu_si128, _mm_movehl_ps,
-        _mm_shuffle_ps, _mm256_castps256_ps128, _mm256_cvtph_ps, _mm256_extractf128_ps,
-        _mm256_fmadd_ps, _mm256_loadu_ps, _mm256_setzero_ps,
+        __m256, __m256i, _mm_add_ps, _mm_add_ss, _mm_cvtss_f32, _mm_movehl_ps, _mm_shuffle_ps,
+        _mm256_castps256_ps128, _mm256_castsi256_ps, _mm256_extractf128_ps, _mm256_fmadd_ps,
+        _mm256_loadu_ps, _mm256_loadu_si256, _mm256_setzero_ps, _mm256_setzero_si256,
+        _mm256_unpackhi_epi16, _mm256_unpacklo_epi16,
     };
 
     /// Horizontal sum of eight lanes.
@@ -197,19 +220,30 @@ mod avx2 {
         }
     }
 
-    /// As [`matvec`], with the weights as half precision bits widened by F16C.
+    /// As [`matvec`], with the weights in the bfloat16 layout of [`super::to_half`].
     ///
     /// # Safety
-    /// The CPU has AVX2, FMA and F16C, and the sizes agree as for [`matvec`].
-    #[target_feature(enable = "avx2,fma,f16c")]
+    /// The CPU has AVX2 and FMA, and the sizes agree as for [`matvec`].
+    #[target_feature(enable = "avx2,fma")]
     pub unsafe fn matvec_half(w: &[u16], x: &[f32], bias: &[f32], out: &mut [f32]) {
         let cols = x.len();
-        let body = cols - cols % 8;
+        let body = cols - cols % 16;
         let rows = out.len();
         let xp = x.as_ptr();
+        let zero = _mm256_setzero_si256();
+        // Sixteen columns of one row, widened: columns c..c+8 and c+8..c+16.
         let widen = |row: &[u16], c: usize| {
-            // SAFETY: callers pass c + 8 <= row.len(); the load is unaligned.
-            unsafe { _mm256_cvtph_ps(_mm_loadu_si128(row.as_ptr().add(c).cast::<__m128i>())) }
+            // SAFETY: callers pass c + 16 <= body <= row.len(); the load is unaligned.
+            let v = unsafe { _mm256_loadu_si256(row.as_ptr().add(c).cast::<__m256i>()) };
+            (
+                _mm256_castsi256_ps(_mm256_unpacklo_epi16(zero, v)),
+                _mm256_castsi256_ps(_mm256_unpackhi_epi16(zero, v)),
+            )
+        };
+        let tail = |row: &[u16]| -> f32 {
+            (body..cols)
+                .map(|c| half::bf16::from_bits(row[c]).to_f32() * x[c])
+                .sum()
         };
         let mut r = 0;
         while r + 4 <= rows {
@@ -218,20 +252,17 @@ mod avx2 {
             let mut acc = [_mm256_setzero_ps(); 4];
             let mut c = 0;
             while c < body {
-                // SAFETY: c + 8 <= body <= cols = x.len().
-                let xv = unsafe { _mm256_loadu_ps(xp.add(c)) };
+                // SAFETY: c + 16 <= body <= cols = x.len().
+                let (xlo, xhi) =
+                    unsafe { (_mm256_loadu_ps(xp.add(c)), _mm256_loadu_ps(xp.add(c + 8))) };
                 for (a, row) in acc.iter_mut().zip(rows4) {
-                    *a = _mm256_fmadd_ps(widen(row, c), xv, *a);
+                    let (lo, hi) = widen(row, c);
+                    *a = _mm256_fmadd_ps(hi, xhi, _mm256_fmadd_ps(lo, xlo, *a));
                 }
-                c += 8;
+                c += 16;
             }
             for (k, (a, row)) in acc.iter().zip(rows4).enumerate() {
-                let tail: f32 = row[body..]
-                    .iter()
-                    .zip(&x[body..])
-                    .map(|(&h, v)| half::f16::from_bits(h).to_f32() * v)
-                    .sum();
-                out[r + k] = sum(*a) + tail + bias[r + k];
+                out[r + k] = sum(*a) + tail(row) + bias[r + k];
             }
             r += 4;
         }
@@ -240,16 +271,14 @@ mod avx2 {
             let mut acc = _mm256_setzero_ps();
             let mut c = 0;
             while c < body {
-                // SAFETY: c + 8 <= body <= cols = x.len().
-                acc = _mm256_fmadd_ps(widen(row, c), unsafe { _mm256_loadu_ps(xp.add(c)) }, acc);
-                c += 8;
+                // SAFETY: c + 16 <= body <= cols = x.len().
+                let (xlo, xhi) =
+                    unsafe { (_mm256_loadu_ps(xp.add(c)), _mm256_loadu_ps(xp.add(c + 8))) };
+                let (lo, hi) = widen(row, c);
+                acc = _mm256_fmadd_ps(hi, xhi, _mm256_fmadd_ps(lo, xlo, acc));
+                c += 16;
             }
-            let tail: f32 = row[body..]
-                .iter()
-                .zip(&x[body..])
-                .map(|(&h, v)| half::f16::from_bits(h).to_f32() * v)
-                .sum();
-            out[r] = sum(acc) + tail + bias[r];
+            out[r] = sum(acc) + tail(row) + bias[r];
             r += 1;
         }
     }
@@ -285,7 +314,7 @@ mod tests {
 
     #[test]
     fn half_precision_matvec_matches_f32_within_rounding() {
-        for cols in [1, 8, 13, 64, 100] {
+        for cols in [1, 8, 13, 16, 17, 64, 100] {
             let rows = 7;
             let w: Vec<f32> = (0..rows * cols)
                 .map(|i| ((i * 37 % 101) as f32 - 50.0) / 50.0)
@@ -296,15 +325,31 @@ mod tests {
             let b = vec![0.25; rows];
             let (mut full, mut half) = (vec![0.0; rows], vec![0.0; rows]);
             matvec_bias(&w, &x, &b, &mut full);
-            matvec_bias_half(&to_half(&w), &x, &b, &mut half);
+            let stored = to_half(&w, cols);
+            matvec_bias_half(&stored, &x, &b, &mut half);
+            let mut portable = vec![0.0; rows];
+            matvec_half_portable(&stored, &x, &b, &mut portable);
             for r in 0..rows {
-                // Half precision keeps 11 significant bits: about 5e-4 relative per weight.
+                // bfloat16 keeps 8 significant bits: about 4e-3 relative per weight.
+                let tolerance = 8e-3 * cols as f32;
                 assert!(
-                    (full[r] - half[r]).abs() < 1e-3 * cols as f32,
+                    (full[r] - half[r]).abs() < tolerance,
                     "cols {cols}: {} vs {}",
                     full[r],
                     half[r]
                 );
+                assert!(
+                    (portable[r] - half[r]).abs() < 1e-4 * cols as f32,
+                    "cols {cols}: {} vs {}",
+                    portable[r],
+                    half[r]
+                );
+                for c in 0..cols {
+                    assert_eq!(
+                        half_value(&stored, cols, r, c),
+                        half::bf16::from_f32(w[r * cols + c]).to_f32()
+                    );
+                }
             }
         }
     }

@@ -9,7 +9,7 @@
 //! concatenated `[x, h]`, and the two biases into one, so a layer is one contiguous
 //! matrix-vector product.
 
-use super::kernels::{matvec_bias, matvec_bias_half, sigmoid, tanh, to_half};
+use super::kernels::{half_value, matvec_bias, matvec_bias_half, sigmoid, tanh, to_half};
 
 /// One layer's PyTorch tensors, row-major: `weight_ih [4H, IN]`, `weight_hh [4H, H]`,
 /// `bias_ih [4H]`, `bias_hh [4H]`.
@@ -29,22 +29,16 @@ pub struct PytorchLayer<'a> {
 #[derive(Debug, Clone, PartialEq)]
 enum Fused {
     F32(Vec<f32>),
-    /// IEEE half precision bits; products accumulate in f32.
-    F16(Vec<u16>),
+    /// bfloat16 in the layout of [`to_half`]; products accumulate in f32.
+    Half(Vec<u16>),
 }
 
 impl Fused {
-    fn value(&self, i: usize) -> f32 {
+    /// The value at `(row, col)` of a matrix of `cols` columns.
+    fn value(&self, cols: usize, row: usize, col: usize) -> f32 {
         match self {
-            Self::F32(v) => v[i],
-            Self::F16(v) => half::f16::from_bits(v[i]).to_f32(),
-        }
-    }
-
-    fn len(&self) -> usize {
-        match self {
-            Self::F32(v) => v.len(),
-            Self::F16(v) => v.len(),
+            Self::F32(v) => v[row * cols + col],
+            Self::Half(v) => half_value(v, cols, row, col),
         }
     }
 }
@@ -137,8 +131,8 @@ impl Lstm {
             .map(|l| Layer {
                 inputs: l.inputs,
                 fused: match &l.fused {
-                    Fused::F32(v) => Fused::F16(to_half(v)),
-                    half @ Fused::F16(_) => half.clone(),
+                    Fused::F32(v) => Fused::Half(to_half(v, l.inputs + self.hidden)),
+                    half @ Fused::Half(_) => half.clone(),
                 },
                 bias: l.bias.clone(),
             })
@@ -151,7 +145,9 @@ impl Lstm {
 
     /// Whether the matrices are stored in half precision.
     pub fn is_half_precision(&self) -> bool {
-        self.layers.iter().any(|l| matches!(l.fused, Fused::F16(_)))
+        self.layers
+            .iter()
+            .any(|l| matches!(l.fused, Fused::Half(_)))
     }
 
     /// Hidden width H.
@@ -175,12 +171,14 @@ impl Lstm {
         let l = &self.layers[k];
         let cols = l.inputs + self.hidden;
         let (mut ih, mut hh) = (Vec::new(), Vec::new());
-        for i in 0..l.fused.len() {
-            let v = l.fused.value(i);
-            if i % cols < l.inputs {
-                ih.push(v)
-            } else {
-                hh.push(v)
+        for row in 0..4 * self.hidden {
+            for col in 0..cols {
+                let v = l.fused.value(cols, row, col);
+                if col < l.inputs {
+                    ih.push(v)
+                } else {
+                    hh.push(v)
+                }
             }
         }
         (ih, hh, &l.bias)
@@ -220,7 +218,7 @@ impl Lstm {
             let xh = &state.xh[..n + hd];
             match &layer.fused {
                 Fused::F32(w) => matvec_bias(w, xh, &layer.bias, &mut state.gates),
-                Fused::F16(w) => matvec_bias_half(w, xh, &layer.bias, &mut state.gates),
+                Fused::Half(w) => matvec_bias_half(w, xh, &layer.bias, &mut state.gates),
             }
             let c = &mut state.c[k * hd..(k + 1) * hd];
             let (gi, rest) = state.gates.split_at(hd);
