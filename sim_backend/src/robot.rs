@@ -3,8 +3,9 @@
 use nalgebra::{Point2, Vector2};
 use robovln_config::Config;
 
-use crate::Scene;
 use crate::geom::BodyCollider;
+use crate::nav::NavGrid;
+use crate::{Scene, SimError};
 
 /// The robot's fixed description.
 #[derive(Debug, Clone, PartialEq)]
@@ -37,6 +38,13 @@ impl RobotSpec {
             dt: 1.0 / cfg.timing.rate_hz,
             step_height: cfg.scene.nav_step_height_m,
         }
+    }
+}
+
+impl RobotSpec {
+    /// The navigability grid of `scene` for this robot, with cells of `cell_m`.
+    pub fn nav_grid(&self, scene: &Scene, cell_m: f64) -> Result<NavGrid, SimError> {
+        NavGrid::build(scene, self.radius, self.height, self.step_height, cell_m)
     }
 }
 

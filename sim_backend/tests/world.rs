@@ -13,14 +13,7 @@ fn world(seed: u64) -> (robovln_sim::Scene, NavGrid, Robot) {
     let cfg = Config::default();
     let scene = procedural::generate(seed, &cfg.scene).unwrap();
     let spec = RobotSpec::from_config(&cfg);
-    let grid = NavGrid::build(
-        &scene,
-        spec.radius,
-        spec.height,
-        spec.step_height,
-        cfg.scene.nav_cell_m,
-    )
-    .unwrap();
+    let grid = spec.nav_grid(&scene, cfg.scene.nav_cell_m).unwrap();
     let robot = Robot::new(spec, &scene);
     (scene, grid, robot)
 }

@@ -6,7 +6,7 @@
 use rand::{RngExt, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use robovln_config::Config;
-use robovln_sim::nav::{GeodesicField, NavGrid, astar};
+use robovln_sim::nav::{GeodesicField, astar};
 use robovln_sim::robot::{Robot, RobotSpec, RobotState};
 use robovln_sim::scene::sh3d;
 use robovln_tests::{robovln, sweethome3d_homes};
@@ -73,14 +73,7 @@ fn random_commands_among_real_furniture_never_end_inside_it() {
         .find(|h| h.ends_with("2BedroomApartment.xml"))
         .unwrap();
     let scene = sh3d::load(&home).unwrap();
-    let grid = NavGrid::build(
-        &scene,
-        spec.radius,
-        spec.height,
-        spec.step_height,
-        cfg.scene.nav_cell_m,
-    )
-    .unwrap();
+    let grid = spec.nav_grid(&scene, cfg.scene.nav_cell_m).unwrap();
     let robot = Robot::new(spec, &scene);
     let cells: Vec<_> = grid.navigable_cells().collect();
     let mut rng = ChaCha8Rng::seed_from_u64(5);

@@ -7,7 +7,6 @@ use rand::{RngExt, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use robovln_config::{Config, WgpuBackend};
 use robovln_sim::Scene;
-use robovln_sim::nav::NavGrid;
 use robovln_sim::robot::RobotSpec;
 use robovln_sim::scene::{procedural, sh3d};
 use robovln_sim::sensor::{Camera, CpuRenderer, Frame, GpuRenderer, Renderer};
@@ -19,14 +18,7 @@ fn agreement(scene: &Scene, seed: u64) -> (f64, f64) {
     let cfg = Config::default();
     let camera = Camera::from_config(&cfg).with_size(96, 72);
     let spec = RobotSpec::from_config(&cfg);
-    let grid = NavGrid::build(
-        scene,
-        spec.radius,
-        spec.height,
-        spec.step_height,
-        cfg.scene.nav_cell_m,
-    )
-    .unwrap();
+    let grid = spec.nav_grid(scene, cfg.scene.nav_cell_m).unwrap();
     let cells: Vec<_> = grid.navigable_cells().collect();
     let mut cpu = CpuRenderer::new(scene, camera.clone(), 2, "test");
     let mut gpu = GpuRenderer::new(scene, camera.clone(), WgpuBackend::Auto, "test")
@@ -98,14 +90,7 @@ fn a_door_in_the_map_is_an_opening_in_the_view() {
     let cfg = Config::default();
     let scene = procedural::generate(7, &cfg.scene).unwrap();
     let spec = RobotSpec::from_config(&cfg);
-    let grid = NavGrid::build(
-        &scene,
-        spec.radius,
-        spec.height,
-        spec.step_height,
-        cfg.scene.nav_cell_m,
-    )
-    .unwrap();
+    let grid = spec.nav_grid(&scene, cfg.scene.nav_cell_m).unwrap();
     let camera = Camera::from_config(&cfg).with_size(128, 96);
     let mut cpu = CpuRenderer::new(&scene, camera.clone(), 1, "test");
     let (mut rgb, mut depth) = (vec![0; camera.pixels() * 3], vec![0.0; camera.pixels()]);

@@ -7,7 +7,6 @@ use rand::{RngExt, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use robovln_config::Config;
 use robovln_sim::Scene;
-use robovln_sim::nav::NavGrid;
 use robovln_sim::robot::RobotSpec;
 use robovln_sim::sensor::{Camera, CpuRenderer, Frame, GpuRenderer, RenderError, Renderer, View};
 
@@ -107,13 +106,7 @@ pub fn measure(scene: &Scene, cfg: &Config, threads: usize) -> Result<SceneRende
 fn poses(scene: &Scene, cfg: &Config) -> Vec<View> {
     let spec = RobotSpec::from_config(cfg);
     let camera = Camera::from_config(cfg);
-    let Ok(grid) = NavGrid::build(
-        scene,
-        spec.radius,
-        spec.height,
-        spec.step_height,
-        cfg.scene.nav_cell_m,
-    ) else {
+    let Ok(grid) = spec.nav_grid(scene, cfg.scene.nav_cell_m) else {
         return vec![camera.view(scene.floor_z, 0.0, 0.0, 0.0)];
     };
     let cells: Vec<_> = grid.navigable_cells().collect();

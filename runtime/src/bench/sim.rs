@@ -66,13 +66,7 @@ pub fn measure(scene: &Scene, cfg: &Config, steps: usize) -> Result<SimReport, S
     let mut grid = None;
     for _ in 0..BUILDS {
         let t = Instant::now();
-        grid = Some(NavGrid::build(
-            scene,
-            spec.radius,
-            spec.height,
-            spec.step_height,
-            cfg.scene.nav_cell_m,
-        )?);
+        grid = Some(spec.nav_grid(scene, cfg.scene.nav_cell_m)?);
         builds.push(t.elapsed().as_secs_f64() * 1e3);
     }
     builds.sort_by(f64::total_cmp);

@@ -225,20 +225,14 @@ pub(super) fn navigability(
     origin: &dyn std::fmt::Display,
 ) -> Result<NavGrid, CliError> {
     let spec = RobotSpec::from_config(config);
-    NavGrid::build(
-        scene,
-        spec.radius,
-        spec.height,
-        spec.step_height,
-        config.scene.nav_cell_m,
-    )
-    .map_err(|e| match e {
-        SimError::NoNavigableFloor { radius_m, .. } => CliError::BadInput(format!(
-            "{origin}: no navigable floor: nowhere is the floor free for a robot of radius \
+    spec.nav_grid(scene, config.scene.nav_cell_m)
+        .map_err(|e| match e {
+            SimError::NoNavigableFloor { radius_m, .. } => CliError::BadInput(format!(
+                "{origin}: no navigable floor: nowhere is the floor free for a robot of radius \
              {radius_m} m (robot.radius_m)"
-        )),
-        other => other.into(),
-    })
+            )),
+            other => other.into(),
+        })
 }
 
 fn round(v: f64, digits: i32) -> f64 {
