@@ -155,15 +155,10 @@ fn max_difference(a: &[[f32; 3]], b: &[[f32; 3]]) -> f32 {
         .fold(0.0, f32::max)
 }
 
-/// Measures `steps` steps of one profile, each implementation from a zero state on the same
-/// inputs (so their outputs are comparable step by step).
-pub fn measure(p: &Profile, steps: usize) -> Result<PolicyReport, String> {
-    let file = weights(p);
-    let policy = LowLevelPolicy::from_tensors(&file).map_err(|e| e.to_string())?;
-    let x = inputs(p, steps);
-
+/// Times an rt policy from a zero state over the inputs.
+fn time_rt(policy: &LowLevelPolicy, steps: usize, x: &Inputs) -> (Percentiles, Vec<[f32; 3]>) {
     let mut state = policy.zero_state();
-    let (rt, rt_out) = timed(steps, |i| {
+    timed(steps, |i| {
         if i == 0 {
             state.reset();
         }
@@ -177,24 +172,18 @@ pub fn measure(p: &Profile, steps: usize) -> Result<PolicyReport, String> {
             )
             .map(|o| [o.linear, o.angular, o.stop_prob])
             .unwrap_or([f32::NAN; 3])
-    });
+    })
+}
 
-    let half = policy.to_half_precision();
-    let mut half_state = half.zero_state();
-    let (rt_half, half_out) = timed(steps, |i| {
-        if i == 0 {
-            half_state.reset();
-        }
-        half.step(
-            &mut half_state,
-            &x.rgb[i],
-            &x.depth[i],
-            x.subgoal[i],
-            x.previous[i],
-        )
-        .map(|o| [o.linear, o.angular, o.stop_prob])
-        .unwrap_or([f32::NAN; 3])
-    });
+/// Measures `steps` steps of one profile, each implementation from a zero state on the same
+/// inputs (so their outputs are comparable step by step).
+pub fn measure(p: &Profile, steps: usize) -> Result<PolicyReport, String> {
+    let file = weights(p);
+    let policy = LowLevelPolicy::from_tensors(&file).map_err(|e| e.to_string())?;
+    let x = inputs(p, steps);
+
+    let (rt, rt_out) = time_rt(&policy, steps, &x);
+    let (rt_half, half_out) = time_rt(&policy.to_half_precision(), steps, &x);
 
     let naive_policy = Naive::new(&file, p);
     let (mut h, mut c) = (vec![0.0; p.hidden], vec![0.0; p.hidden]);
