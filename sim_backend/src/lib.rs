@@ -2,12 +2,15 @@
 //!
 //! Scenes from three sources (procedural apartments, Sweet Home 3D homes, glTF meshes) become
 //! one [`Scene`]; from it come the navigability grid and geodesic fields ([`nav`]), the robot's
-//! kinematics and collisions ([`robot`]) and the high-level oracle ([`oracle`]), as `DESIGN.md`
-//! §3 describes. It knows nothing of the policy or of IPC: the runtime drives it.
+//! kinematics and collisions ([`robot`]), the high-level oracle ([`oracle`]), episodes and their
+//! files ([`episode`]) and the task metrics ([`metrics`]), as `DESIGN.md` §3 describes. It
+//! knows nothing of the policy or of IPC: the runtime drives it.
 
+pub mod episode;
 mod error;
 mod geom;
 pub mod map;
+pub mod metrics;
 pub mod nav;
 pub mod oracle;
 pub mod robot;

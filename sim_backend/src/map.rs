@@ -162,24 +162,7 @@ impl TopDownMap {
 
     /// Writes `text` with its top-left corner at pixel (x, y).
     pub fn text(&mut self, x: f32, y: f32, text: &str, rgb: [u8; 3]) {
-        let p = paint(rgb);
-        for (i, ch) in text.chars().enumerate() {
-            let glyph = font8x8::legacy::BASIC_LEGACY
-                .get(ch as usize)
-                .copied()
-                .unwrap_or([0; 8]);
-            for (row, bits) in glyph.iter().enumerate() {
-                for col in 0..8 {
-                    if bits & (1 << col) != 0 {
-                        let gx = x + (i as f32 * 8.0 + col as f32) * TEXT_SCALE;
-                        let gy = y + row as f32 * TEXT_SCALE;
-                        if let Some(r) = Rect::from_xywh(gx, gy, TEXT_SCALE, TEXT_SCALE) {
-                            self.pixmap.fill_rect(r, &p, Transform::identity(), None);
-                        }
-                    }
-                }
-            }
-        }
+        draw_text(&mut self.pixmap, x, y, text, rgb, TEXT_SCALE);
     }
 
     /// Writes `text` centred on pixel (x, y), on a white box so it reads over anything.
@@ -247,6 +230,29 @@ fn fill_enclosed(grid: &NavGrid) -> Vec<u32> {
         }
     }
     occupant
+}
+
+/// Writes `text` in the 8×8 bitmap font, each font pixel `scale` pixels square, with its
+/// top-left corner at pixel (x, y). Plots and maps share it, so no font file is needed.
+pub fn draw_text(pixmap: &mut Pixmap, x: f32, y: f32, text: &str, rgb: [u8; 3], scale: f32) {
+    let p = paint(rgb);
+    for (i, ch) in text.chars().enumerate() {
+        let glyph = font8x8::legacy::BASIC_LEGACY
+            .get(ch as usize)
+            .copied()
+            .unwrap_or([0; 8]);
+        for (row, bits) in glyph.iter().enumerate() {
+            for col in 0..8 {
+                if bits & (1 << col) != 0 {
+                    let gx = x + (i as f32 * 8.0 + col as f32) * scale;
+                    let gy = y + row as f32 * scale;
+                    if let Some(r) = Rect::from_xywh(gx, gy, scale, scale) {
+                        pixmap.fill_rect(r, &p, Transform::identity(), None);
+                    }
+                }
+            }
+        }
+    }
 }
 
 fn paint(rgb: [u8; 3]) -> Paint<'static> {

@@ -80,8 +80,8 @@ impl<'a> Oracle<'a> {
 
     /// The label at a pose. Every option "turn k × 15°, then move forward" is scored by the
     /// geodesic distance it gains, less a penalty for ending close to obstacles; a blocked move
-    /// scores lowest. The best option's first move is the label: forward when k = 0, else the
-    /// turn toward it. `previous` guards against thrashing: a turn is never reversed by the next
+    /// scores lowest. The best option's first move is the label: forward when k = 0 (or when
+    /// going straight on scores within one turn's worth of it), else the turn toward it. `previous` guards against thrashing: a turn is never reversed by the next
     /// label, the robot keeps turning until forward is best.
     pub fn label(
         &self,
@@ -103,9 +103,13 @@ impl<'a> Oracle<'a> {
                     + self.grid.cell * std::f64::consts::SQRT_2;
         let (sin, cos) = yaw.sin_cos();
         let mut best = (f64::NEG_INFINITY, 0i32);
+        let mut forward = f64::NEG_INFINITY;
         for &(k, cos_k, sin_k) in &self.turns {
             let heading = Vector2::new(cos * cos_k - sin * sin_k, sin * cos_k + cos * sin_k);
             let score = self.score(position, heading, open);
+            if k == 0 {
+                forward = score;
+            }
             let better = score > best.0 + 1e-9
                 || ((score - best.0).abs() <= 1e-9 && prefer(k, best.1, previous));
             if better {
@@ -119,7 +123,14 @@ impl<'a> Oracle<'a> {
                 _ => HighLevelAction::Left,
             };
         }
+        // Forward stays the label while it is within one turn of the best heading: a turn
+        // costs an action of its own, so a discrete follower (Habitat's greedy one) goes on
+        // forward rather than turning for a gain smaller than a turn's worth.
+        let forward_tolerance = self.spec.forward_m * (1.0 - self.spec.turn_rad.cos()) + 1e-9;
         let choice = match best.1 {
+            _ if forward > BLOCKED && forward >= best.0 - forward_tolerance => {
+                HighLevelAction::Forward
+            }
             0 => HighLevelAction::Forward,
             k if k > 0 => HighLevelAction::Left,
             _ => HighLevelAction::Right,

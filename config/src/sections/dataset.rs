@@ -12,8 +12,9 @@ pub struct DatasetConfig {
     /// Dataset directory in the VLN-CE layout; the main job builds the default benchmark here on
     /// first use [path].
     pub dir: PathBuf,
-    /// Sweet Home 3D example homes for the `test_homes` split, as `robovln assets fetch` unpacks
-    /// them; empty leaves the split out [path].
+    /// Sweet Home 3D homes (`.xml` or `.sh3d`) for the `test_homes` split; empty uses the
+    /// example homes `robovln assets fetch` unpacks under `run.assets_dir`, and leaves the split
+    /// out when they are not there [path].
     pub homes_dir: PathBuf,
     /// Seed of the benchmark: scenes, episodes and instructions [integer].
     pub seed: u64,
@@ -21,13 +22,14 @@ pub struct DatasetConfig {
     pub seen_scenes: u32,
     /// Held-out procedural scenes for `val_unseen` [scenes].
     pub unseen_scenes: u32,
-    /// Candidate `train` episodes per seen scene, before the expert filter [episodes].
+    /// `train` episodes kept per seen scene; candidates are drawn and replayed by the expert
+    /// until this many pass the filter, at most four times as many [episodes].
     pub train_per_scene: u32,
-    /// Candidate `val_seen` episodes per seen scene, before the expert filter [episodes].
+    /// `val_seen` episodes kept per seen scene, drawn as `train` ones are [episodes].
     pub val_seen_per_scene: u32,
-    /// Candidate `val_unseen` episodes per unseen scene, before the expert filter [episodes].
+    /// `val_unseen` episodes kept per unseen scene, drawn as `train` ones are [episodes].
     pub val_unseen_per_scene: u32,
-    /// Candidate `test_homes` episodes per Sweet Home 3D home [episodes].
+    /// `test_homes` episodes kept per Sweet Home 3D home, drawn as `train` ones are [episodes].
     pub homes_per_scene: u32,
     /// Shortest geodesic start-to-goal distance of an episode [m].
     pub min_geodesic_m: f64,
@@ -51,9 +53,9 @@ impl Default for DatasetConfig {
             seed: 1,
             seen_scenes: 40,
             unseen_scenes: 10,
-            train_per_scene: 64,
+            train_per_scene: 52,
             val_seen_per_scene: 6,
-            val_unseen_per_scene: 36,
+            val_unseen_per_scene: 32,
             homes_per_scene: 20,
             min_geodesic_m: 5.0,
             max_geodesic_m: 30.0,

@@ -3,6 +3,7 @@
 mod assets_cmd;
 mod bench_cmd;
 mod config_cmd;
+mod dataset_cmd;
 mod error;
 mod output;
 mod policy_cmd;
@@ -49,6 +50,10 @@ enum Command {
     /// Make, import and inspect scenes: procedural apartments, Sweet Home 3D homes, glTF.
     #[command(subcommand)]
     Scene(scene_cmd::SceneCommand),
+    /// Build, inspect and check the benchmark: episodes, instructions, the expert filter, in
+    /// the VLN-CE layout.
+    #[command(subcommand)]
+    Dataset(dataset_cmd::DatasetCommand),
     /// Check policy weights against a reference sequence.
     #[command(subcommand)]
     Policy(policy_cmd::PolicyCommand),
@@ -75,6 +80,7 @@ pub fn main() -> ExitCode {
         Some(Command::Bench(cmd)) => bench_cmd::run(cmd),
         Some(Command::Policy(cmd)) => policy_cmd::run(cmd),
         Some(Command::Config(cmd)) => config_cmd::run(cmd),
+        Some(Command::Dataset(cmd)) => dataset_cmd::run(cmd),
         Some(Command::Scene(cmd)) => scene_cmd::run(cmd),
     };
     match result {

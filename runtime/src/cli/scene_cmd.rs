@@ -6,7 +6,7 @@ use robovln_config::{Config, Override};
 use robovln_sim::map::TopDownMap;
 use robovln_sim::nav::{self, NavGrid};
 use robovln_sim::robot::RobotSpec;
-use robovln_sim::scene::{glb, procedural, sh3d};
+use robovln_sim::scene::{glb, procedural};
 use robovln_sim::sensor::{self, Frame, image};
 use robovln_sim::{Scene, SimError};
 use serde_json::json;
@@ -204,17 +204,7 @@ fn first_person(
 
 /// Reads any scene source by its extension.
 pub(super) fn import(path: &Path) -> Result<Scene, CliError> {
-    let ext = path
-        .extension()
-        .map(|e| e.to_string_lossy().to_ascii_lowercase());
-    match ext.as_deref() {
-        Some("glb" | "gltf") => Ok(glb::load(path)?),
-        Some("xml" | "sh3d") => Ok(sh3d::load(path)?),
-        _ => Err(CliError::BadInput(format!(
-            "{}: unknown scene format; expected .glb, .gltf, a Sweet Home 3D .xml or .sh3d",
-            path.display()
-        ))),
-    }
+    Ok(robovln_sim::scene::load(path)?)
 }
 
 /// The scene's navigability grid for the configured robot; a scene without navigable floor is

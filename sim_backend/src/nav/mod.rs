@@ -8,7 +8,7 @@ mod free_space;
 mod grid;
 mod raster;
 
-pub use astar::{GridPath, astar};
+pub use astar::{GridPath, astar, astar_with_margin};
 pub use field::GeodesicField;
 pub(crate) use free_space::FreeSpace;
 pub use grid::{Cell, NavGrid};

@@ -9,11 +9,31 @@ mod palette;
 pub mod procedural;
 pub mod sh3d;
 
+use std::path::Path;
+
 use nalgebra::{Point2, Point3};
 use serde::{Deserialize, Serialize};
 
+use crate::SimError;
+
 pub use build::MeshBuilder;
 pub use palette::{COLOURS, NamedColour};
+
+/// Reads a scene from any source by its extension: glTF/GLB, or a Sweet Home 3D `.xml` or
+/// `.sh3d`.
+pub fn load(path: &Path) -> Result<Scene, SimError> {
+    let ext = path
+        .extension()
+        .map(|e| e.to_string_lossy().to_ascii_lowercase());
+    match ext.as_deref() {
+        Some("glb" | "gltf") => glb::load(path),
+        Some("xml" | "sh3d") => sh3d::load(path),
+        _ => Err(SimError::format(
+            path,
+            "unknown scene format; expected .glb, .gltf, a Sweet Home 3D .xml or .sh3d",
+        )),
+    }
+}
 
 /// Object id of structure: walls, floors and ceilings.
 pub const STRUCTURE_ID: u32 = 0;
