@@ -2,7 +2,8 @@
 //!
 //! Its roles (sim, reasoner, controller, recorder), the IPC messages, the clock and the
 //! fixed-rate loop arrive with the runtime issue (`DESIGN.md` §5); today it holds the command
-//! line and the configuration commands every later role loads its settings through.
+//! line, the benchmarks, and the dataset build, which needs both the world and the expert
+//! controller and so lives where both are in reach.
 
 pub mod bench;
 pub mod cli;
