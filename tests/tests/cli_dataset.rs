@@ -131,13 +131,8 @@ fn stats_report_the_kept_share_and_the_counts() {
     assert!((shares - 1.0).abs() < 1e-9);
     for s in splits_present(dir) {
         let file = vlnce::read_episodes(&split_file(dir, s)).unwrap();
-        let row = stats["splits"]
-            .as_array()
-            .unwrap()
-            .iter()
-            .find(|r| r[0] == s.name())
-            .unwrap();
-        assert_eq!(row[1]["kept"].as_u64().unwrap(), file.episodes.len() as u64);
+        let kept = stats["splits"][s.name()]["kept"].as_u64().unwrap();
+        assert_eq!(kept, file.episodes.len() as u64);
     }
 
     let printed = robovln(&["dataset", "stats", dir.to_str().unwrap()]);

@@ -8,7 +8,7 @@ use robovln_sim::map::draw_text;
 use tiny_skia::{Color, Paint, PathBuilder, Pixmap, Rect, Stroke, StrokeDash, Transform};
 
 use super::DatasetError;
-use super::stats::{ACTIONS, BuildStats};
+use super::stats::{ACTIONS, BuildStats, SplitTally};
 
 const WIDTH: u32 = 1400;
 const HEIGHT: u32 = 560;
@@ -40,12 +40,12 @@ pub fn save(stats: &BuildStats, path: &Path) -> Result<(), DatasetError> {
     let mut pm = Pixmap::new(WIDTH, HEIGHT)
         .ok_or_else(|| DatasetError::Runtime("cannot allocate the figure".into()))?;
     pm.fill(Color::WHITE);
-    let splits: Vec<(usize, &str, &super::stats::SplitTally)> = stats
-        .splits
-        .iter()
+    let splits: Vec<(usize, &str, &SplitTally)> = stats
+        .each()
+        .into_iter()
         .enumerate()
         .filter(|(_, (_, t))| t.kept > 0)
-        .map(|(i, (n, t))| (i, n.as_str(), t))
+        .map(|(i, (s, t))| (i, s.name(), t))
         .collect();
 
     // Left: oracle action shares, one bar per split in each action's group.
@@ -99,10 +99,10 @@ pub fn save(stats: &BuildStats, path: &Path) -> Result<(), DatasetError> {
         .iter()
         .map(|(_, _, t)| {
             let mut h = vec![0.0; bins];
-            for &s in &t.expert_steps {
+            for &s in &t.expert_steps_per_episode {
                 h[((s / BIN_STEPS) as usize).min(bins - 1)] += 1.0;
             }
-            let n = t.expert_steps.len().max(1) as f64;
+            let n = t.expert_steps_per_episode.len().max(1) as f64;
             h.iter().map(|c| c / n).collect()
         })
         .collect();

@@ -47,7 +47,7 @@ pub struct SplitTally {
     pub oracle_action_shares: [f64; 4],
     /// Expert steps of each kept episode, for the figure.
     #[serde(default)]
-    pub expert_steps: Vec<u32>,
+    pub expert_steps_per_episode: Vec<u32>,
 }
 
 impl SplitTally {
@@ -64,7 +64,8 @@ impl SplitTally {
         for (a, b) in self.oracle_actions.iter_mut().zip(o.oracle_actions) {
             *a += b;
         }
-        self.expert_steps.extend_from_slice(&o.expert_steps);
+        self.expert_steps_per_episode
+            .extend_from_slice(&o.expert_steps_per_episode);
     }
 
     /// Records one kept episode.
@@ -81,7 +82,7 @@ impl SplitTally {
             .count();
         self.expert_steps_total += steps as u64;
         self.expert_steps_max = self.expert_steps_max.max(steps as u64);
-        self.expert_steps
+        self.expert_steps_per_episode
             .push(u32::try_from(steps).unwrap_or(u32::MAX));
         self.instruction_words_total += words as u64;
         self.geodesic_m_total += geodesic_m;
@@ -107,6 +108,19 @@ impl SplitTally {
     }
 }
 
+/// One tally per split.
+#[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
+pub struct PerSplit {
+    /// `train`.
+    pub train: SplitTally,
+    /// `val_seen`.
+    pub val_seen: SplitTally,
+    /// `val_unseen`.
+    pub val_unseen: SplitTally,
+    /// `test_homes`.
+    pub test_homes: SplitTally,
+}
+
 /// Everything `stats.json` holds.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct BuildStats {
@@ -122,8 +136,8 @@ pub struct BuildStats {
     pub vocabulary: usize,
     /// Share of replayed candidates kept, over all splits.
     pub kept_share: f64,
-    /// Per split, by name.
-    pub splits: Vec<(String, SplitTally)>,
+    /// Per split.
+    pub splits: PerSplit,
     /// Over all splits.
     pub total: SplitTally,
     /// Wall-clock time of the build on this machine: a benchmark, not part of the data [s].
@@ -140,10 +154,7 @@ impl BuildStats {
             skipped_scenes: Vec::new(),
             vocabulary: 0,
             kept_share: 0.0,
-            splits: SPLITS
-                .iter()
-                .map(|s| (s.name().to_owned(), SplitTally::default()))
-                .collect(),
+            splits: PerSplit::default(),
             total: SplitTally::default(),
             build_seconds: 0.0,
         }
@@ -151,24 +162,31 @@ impl BuildStats {
 
     /// The tally of one split.
     pub fn tally_mut(&mut self, split: Split) -> &mut SplitTally {
-        let i = SPLITS.iter().position(|s| *s == split).unwrap_or(0);
-        &mut self.splits[i].1
+        let p = &mut self.splits;
+        match split {
+            Split::Train => &mut p.train,
+            Split::ValSeen => &mut p.val_seen,
+            Split::ValUnseen => &mut p.val_unseen,
+            Split::TestHomes => &mut p.test_homes,
+        }
     }
 
-    /// The tally of a split by name, if the dataset has it.
-    pub fn tally(&self, split: Split) -> Option<&SplitTally> {
-        self.splits
-            .iter()
-            .find(|(n, _)| n == split.name())
-            .map(|(_, t)| t)
+    /// Every split with its tally, in split order.
+    pub fn each(&self) -> [(Split, &SplitTally); 4] {
+        let p = &self.splits;
+        [
+            (Split::Train, &p.train),
+            (Split::ValSeen, &p.val_seen),
+            (Split::ValUnseen, &p.val_unseen),
+            (Split::TestHomes, &p.test_homes),
+        ]
     }
 
-    /// Sums the splits into the total and computes the shares and means.
+    /// Computes the shares and means of each split, then sums them into the total.
     pub fn finish(&mut self) {
-        // The dry counts of the replay are known per split before the episodes are recorded;
-        // recording fills the rest, so the totals are made last.
         let mut total = SplitTally::default();
-        for (_, t) in &mut self.splits {
+        for split in SPLITS {
+            let t = self.tally_mut(split);
             t.finish();
             total.add(t);
         }
@@ -216,10 +234,10 @@ impl BuildStats {
             "stop"
         );
         let rows = self
-            .splits
-            .iter()
+            .each()
+            .into_iter()
             .filter(|(_, t)| t.replayed > 0)
-            .map(|(n, t)| (n.as_str(), t))
+            .map(|(s, t)| (s.name(), t))
             .chain(std::iter::once(("all", &self.total)));
         for (name, t) in rows {
             let sh = t.oracle_action_shares.map(|x| format!("{:.1}%", 100.0 * x));
