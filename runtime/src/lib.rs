@@ -5,6 +5,13 @@
 //! line, the benchmarks, and the dataset build, which needs both the world and the expert
 //! controller and so lives where both are in reach.
 
+pub mod alloc_count;
 pub mod bench;
 pub mod cli;
+pub mod clock;
 pub mod dataset;
+pub mod ipc;
+pub mod latency;
+pub mod msg;
+pub mod roles;
+pub mod run;

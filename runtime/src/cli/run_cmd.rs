@@ -1,0 +1,206 @@
+//! `robovln run` (the supervisor, and the main job with no arguments) and the roles it starts:
+//! `robovln sim`, `robovln reason`, `robovln control`.
+
+use std::path::PathBuf;
+use std::sync::Arc;
+use std::sync::atomic::AtomicBool;
+
+use clap::{Args, ValueEnum};
+use robovln_config::{Config, Mode, Override};
+
+use super::{CliError, ConfigSource, output};
+use crate::clock::{Clock, MonotonicClock};
+use crate::roles::{self, RoleContext, RoleError};
+use crate::run::{self, RunError, report};
+
+/// How the roles share time.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
+pub enum ModeArg {
+    /// Simulated time; every role waits for its peer: bit-for-bit repeatable.
+    Lockstep,
+    /// Every role on the monotonic clock, with staleness limits.
+    Realtime,
+}
+
+/// Options every role and the supervisor share.
+#[derive(Debug, Clone, Default, Args)]
+pub struct RoleArgs {
+    /// How the roles share time (default: run.mode).
+    #[arg(long, value_enum)]
+    pub mode: Option<ModeArg>,
+    /// Prefix of the run's shared-memory services (default: ipc.domain, plus the supervisor's
+    /// process id under `robovln run`, so concurrent runs never meet).
+    #[arg(long, value_name = "D")]
+    pub domain: Option<String>,
+    #[command(flatten)]
+    pub source: ConfigSource,
+}
+
+/// `robovln run`.
+#[derive(Debug, Clone, Default, Args)]
+pub struct RunArgs {
+    /// The agent: expert (the oracle and the feedback controller) today.
+    #[arg(long, value_name = "A")]
+    pub agent: Option<String>,
+    /// Dataset split (default: run.split).
+    #[arg(long, value_name = "S")]
+    pub split: Option<String>,
+    /// Episodes from the split, in file order; 0 for all (default: run.episodes).
+    #[arg(long, value_name = "N")]
+    pub episodes: Option<u32>,
+    /// Output directory (default: run.out_dir/run.name).
+    #[arg(long, value_name = "DIR")]
+    pub out: Option<PathBuf>,
+    /// Run the roles as threads of this process instead of three processes.
+    #[arg(long)]
+    pub in_process: bool,
+    /// Print metrics.json instead of the tables.
+    #[arg(long)]
+    pub json: bool,
+    #[command(flatten)]
+    pub role: RoleArgs,
+}
+
+/// `robovln sim | reason | control`.
+#[derive(Debug, Clone, Args)]
+pub struct RoleCommandArgs {
+    /// Where the role writes its summary (default: run.out_dir/run.name).
+    #[arg(long, value_name = "DIR")]
+    pub run_dir: Option<PathBuf>,
+    #[command(flatten)]
+    pub role: RoleArgs,
+}
+
+fn flags(role: &RoleArgs) -> Vec<Override> {
+    let mut f = Vec::new();
+    if let Some(m) = role.mode {
+        let name = match m {
+            ModeArg::Lockstep => "lockstep",
+            ModeArg::Realtime => "realtime",
+        };
+        f.push(Override::new("run.mode", name, "--mode"));
+    }
+    if let Some(d) = &role.domain {
+        f.push(Override::new("ipc.domain", d.as_str(), "--domain"));
+    }
+    f
+}
+
+fn lockstep_only(cfg: &Config) -> Result<(), CliError> {
+    if cfg.run.mode == Mode::Realtime {
+        return Err(CliError::BadInput(
+            "run.mode = \"realtime\": the real-time mode is not built yet; use --mode lockstep"
+                .into(),
+        ));
+    }
+    Ok(())
+}
+
+fn role_error(role: &str, e: RoleError) -> CliError {
+    match e {
+        RoleError::BadInput(m) => CliError::BadInput(format!("{role}: {m}")),
+        other => CliError::Runtime(format!("{role}: {other}")),
+    }
+}
+
+impl From<RunError> for CliError {
+    fn from(e: RunError) -> Self {
+        match e {
+            RunError::BadInput(m) => Self::BadInput(m),
+            RunError::Runtime(m) => Self::Runtime(m),
+        }
+    }
+}
+
+/// Runs one role alone, as `robovln run` starts it or as a deployment does.
+pub fn run_role(name: &str, args: RoleCommandArgs) -> Result<(), CliError> {
+    let cfg = args.role.source.load(flags(&args.role))?;
+    lockstep_only(&cfg)?;
+    let ctx = RoleContext {
+        run_dir: run::run_dir(&cfg, args.run_dir),
+        domain: cfg.ipc.domain.clone(),
+        cfg,
+        cancel: Arc::new(AtomicBool::new(false)),
+    };
+    std::fs::create_dir_all(&ctx.run_dir)
+        .map_err(|e| CliError::Runtime(format!("{}: cannot create: {e}", ctx.run_dir.display())))?;
+    let result = match name {
+        "sim" => roles::sim::run(&ctx).map(|_| ()),
+        "reason" => roles::reason::run(&ctx).map(|_| ()),
+        _ => roles::control::run(&ctx).map(|_| ()),
+    };
+    result.map_err(|e| role_error(name, e))
+}
+
+/// `robovln run`, and the main job.
+pub fn run_supervised(args: RunArgs) -> Result<(), CliError> {
+    let mut overrides = flags(&args.role);
+    if let Some(a) = &args.agent {
+        overrides.push(Override::new("agent.kind", a.as_str(), "--agent"));
+    }
+    if let Some(s) = &args.split {
+        overrides.push(Override::new("run.split", s.as_str(), "--split"));
+    }
+    if let Some(n) = args.episodes {
+        overrides.push(Override::new("run.episodes", i64::from(n), "--episodes"));
+    }
+    if args.in_process {
+        overrides.push(Override::new("run.in_process", true, "--in-process"));
+    }
+    let cfg = args.role.source.load(overrides)?;
+    lockstep_only(&cfg)?;
+    run::ensure_dataset(&cfg)?;
+    let run_dir = run::run_dir(&cfg, args.out);
+    std::fs::create_dir_all(&run_dir)
+        .map_err(|e| CliError::Runtime(format!("{}: cannot create: {e}", run_dir.display())))?;
+    for stale in ["sim.json", "controller.json", "metrics.json"] {
+        let _ = std::fs::remove_file(run_dir.join(stale));
+    }
+    let domain = match &args.role.domain {
+        Some(d) => d.clone(),
+        None => format!("{}/run-{}", cfg.ipc.domain, std::process::id()),
+    };
+    let config_file = run_dir.join("config.toml");
+    std::fs::write(&config_file, cfg.to_canonical_toml())
+        .map_err(|e| CliError::Runtime(format!("{}: cannot write: {e}", config_file.display())))?;
+    let ctx = RoleContext {
+        cfg: cfg.clone(),
+        domain,
+        run_dir: run_dir.clone(),
+        cancel: Arc::new(AtomicBool::new(false)),
+    };
+    tracing::info!(
+        "running {} episodes of {} with the {:?} agent, {} ({}), into {}",
+        cfg.run.episodes,
+        cfg.run.split,
+        cfg.agent.kind,
+        if cfg.run.in_process {
+            "as threads"
+        } else {
+            "as three processes"
+        },
+        ctx.domain,
+        run_dir.display()
+    );
+    let clock = MonotonicClock;
+    let began = clock.now_ns();
+    if cfg.run.in_process {
+        run::run_in_process(&ctx)?;
+    } else {
+        let exe = std::env::current_exe()
+            .map_err(|e| CliError::Runtime(format!("cannot find the robovln executable: {e}")))?;
+        run::run_processes(&ctx, &exe, &config_file)?;
+    }
+    let wall = (clock.now_ns() - began) as f64 / 1e9;
+    let r = report::write(&cfg, &run_dir, wall, cfg.run.in_process)?;
+    if args.json {
+        output::json(&r.metrics)?;
+    } else {
+        output::stdout(&r.tables)?;
+        output::stdout(&format!(
+            "\noutputs in {}: metrics.json, report.md, maps/\n",
+            run_dir.display()
+        ))?;
+    }
+    Ok(())
+}

@@ -1,0 +1,173 @@
+//! The roles of a run: the sim steps the world and renders, the reasoner runs the high-level
+//! agent, the controller runs the fixed-rate loop. Each is a function over its own attachment
+//! to the run's domain, so the same code runs as a process (`robovln sim|reason|control`) or as
+//! a thread of `robovln run --in-process`.
+//!
+//! Today the roles run in lockstep: the sim publishes observation k and waits for command k;
+//! the reasoner answers every `agent.reasoner_period` ticks; the controller answers every tick.
+
+pub mod control;
+pub mod reason;
+pub mod sim;
+
+use std::fmt::Debug;
+use std::path::PathBuf;
+use std::sync::Arc;
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::time::Duration;
+
+use iceoryx2::prelude::ZeroCopySend;
+use robovln_config::Config;
+
+use crate::ipc::{IpcError, LatestReader, Received, Receiver};
+
+/// How often a waiting role looks up from its wait: for the run's end, or to be cancelled [ms].
+pub const WAIT_SLICE_MS: u64 = 100;
+
+/// Service names under the domain.
+pub mod topic {
+    /// Observations, sim → reasoner, controller.
+    pub const OBSERVATION: &str = "observation";
+    /// Sub-goals, reasoner → controller.
+    pub const SUBGOAL: &str = "subgoal";
+    /// Commands, controller → sim.
+    pub const COMMAND: &str = "command";
+    /// Episode starts, sim → all.
+    pub const EPISODE_START: &str = "episode_start";
+    /// Episode ends, sim → all.
+    pub const EPISODE_END: &str = "episode_end";
+}
+
+/// What every role of a run is told.
+#[derive(Debug, Clone)]
+pub struct RoleContext {
+    /// The effective config.
+    pub cfg: Config,
+    /// The domain prefix of the run's services.
+    pub domain: String,
+    /// Where the run's outputs go.
+    pub run_dir: PathBuf,
+    /// Set when another role of an in-process run failed: stop waiting for it.
+    pub cancel: Arc<AtomicBool>,
+}
+
+impl RoleContext {
+    /// How long a lockstep peer may take to answer.
+    pub fn answer_timeout(&self) -> Duration {
+        Duration::from_millis(u64::from(self.cfg.timing.lockstep_timeout_ms))
+    }
+
+    /// Whether the run was called off.
+    pub fn cancelled(&self) -> bool {
+        self.cancel.load(Ordering::Relaxed)
+    }
+
+    /// How long the roles may take to start and connect.
+    pub fn startup_timeout(&self) -> Duration {
+        self.answer_timeout().max(Duration::from_secs(60))
+    }
+}
+
+/// Why a role stopped early.
+#[derive(Debug, thiserror::Error)]
+pub enum RoleError {
+    /// Shared memory failed, or a peer went silent.
+    #[error(transparent)]
+    Ipc(#[from] IpcError),
+    /// Bad input: a dataset, scene or config the role cannot use.
+    #[error("{0}")]
+    BadInput(String),
+    /// Anything else.
+    #[error("{0}")]
+    Runtime(String),
+    /// Another role failed first.
+    #[error("stopped because another role failed")]
+    Cancelled,
+}
+
+/// Waits for the lockstep answer `wanted` accepts, at most `timing.lockstep_timeout_ms`, and
+/// stops early when the run is called off.
+pub fn await_answer<T: Debug + ZeroCopySend + 'static>(
+    ctx: &RoleContext,
+    rx: &Receiver<T>,
+    mut wanted: impl FnMut(&T) -> bool,
+) -> Result<Received<T>, RoleError> {
+    let slice = Duration::from_millis(WAIT_SLICE_MS);
+    let mut waited = Duration::ZERO;
+    loop {
+        match rx.wait_for(slice, &mut wanted) {
+            Ok(s) => return Ok(s),
+            Err(IpcError::Timeout { service, .. }) => {
+                if ctx.cancelled() {
+                    return Err(RoleError::Cancelled);
+                }
+                waited += slice;
+                if waited >= ctx.answer_timeout() {
+                    return Err(IpcError::Timeout {
+                        service,
+                        timeout_ms: waited.as_millis() as u64,
+                    }
+                    .into());
+                }
+            }
+            Err(e) => return Err(e.into()),
+        }
+    }
+}
+
+impl From<crate::dataset::DatasetError> for RoleError {
+    fn from(e: crate::dataset::DatasetError) -> Self {
+        match e {
+            crate::dataset::DatasetError::BadInput(m) => Self::BadInput(m),
+            crate::dataset::DatasetError::Runtime(m) => Self::Runtime(m),
+        }
+    }
+}
+
+impl From<robovln_sim::SimError> for RoleError {
+    fn from(e: robovln_sim::SimError) -> Self {
+        Self::BadInput(e.to_string())
+    }
+}
+
+/// [`await_answer`] for a latest-value slot.
+pub fn await_latest<T: Debug + ZeroCopySend + Copy + 'static>(
+    ctx: &RoleContext,
+    rx: &LatestReader<T>,
+    mut wanted: impl FnMut(&T) -> bool,
+) -> Result<T, RoleError> {
+    let slice = Duration::from_millis(WAIT_SLICE_MS);
+    let mut waited = Duration::ZERO;
+    loop {
+        match rx.wait_for(slice, &mut wanted) {
+            Ok(v) => return Ok(v),
+            Err(IpcError::Timeout { service, .. }) => {
+                if ctx.cancelled() {
+                    return Err(RoleError::Cancelled);
+                }
+                waited += slice;
+                if waited >= ctx.answer_timeout() {
+                    return Err(IpcError::Timeout {
+                        service,
+                        timeout_ms: waited.as_millis() as u64,
+                    }
+                    .into());
+                }
+            }
+            Err(e) => return Err(e.into()),
+        }
+    }
+}
+
+/// Writes a role's summary as pretty JSON into the run directory.
+pub fn write_summary(
+    ctx: &RoleContext,
+    file: &str,
+    value: &serde_json::Value,
+) -> Result<(), RoleError> {
+    let path = ctx.run_dir.join(file);
+    let text = serde_json::to_string_pretty(value)
+        .map_err(|e| RoleError::Runtime(format!("cannot encode {file}: {e}")))?;
+    std::fs::write(&path, text + "\n")
+        .map_err(|e| RoleError::Runtime(format!("{}: cannot write: {e}", path.display())))
+}

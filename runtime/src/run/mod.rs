@@ -1,0 +1,220 @@
+//! `robovln run`: the supervisor. It makes sure the benchmark exists, starts the roles (as
+//! processes, or as threads with `--in-process`), watches them, stops them all when one fails,
+//! and writes the run's outputs from what they report.
+
+pub mod report;
+
+use std::path::{Path, PathBuf};
+use std::process::{Child, Command, Stdio};
+use std::sync::Arc;
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::time::Duration;
+
+use robovln_config::Config;
+
+use crate::dataset::build::{BuildPlan, build, homes_in};
+use crate::dataset::{DatasetError, Split, split_file};
+use crate::roles::{self, RoleContext, RoleError};
+
+/// Why a run failed.
+#[derive(Debug, thiserror::Error)]
+pub enum RunError {
+    /// Bad input: a dataset, scene or config that cannot run.
+    #[error("{0}")]
+    BadInput(String),
+    /// A role failed, or the supervisor could not do its work.
+    #[error("{0}")]
+    Runtime(String),
+}
+
+impl From<DatasetError> for RunError {
+    fn from(e: DatasetError) -> Self {
+        match e {
+            DatasetError::BadInput(m) => Self::BadInput(m),
+            DatasetError::Runtime(m) => Self::Runtime(m),
+        }
+    }
+}
+
+/// The roles, in the order they are started.
+pub const ROLES: [&str; 3] = ["control", "reason", "sim"];
+
+/// Builds the default benchmark into `dataset.dir` when the split to run is not there yet.
+pub fn ensure_dataset(cfg: &Config) -> Result<(), RunError> {
+    let split = Split::parse(&cfg.run.split).ok_or_else(|| {
+        RunError::BadInput(format!(
+            "run.split = {:?}: unknown split; expected train, val_seen, val_unseen or test_homes",
+            cfg.run.split
+        ))
+    })?;
+    if split_file(&cfg.dataset.dir, split).exists() {
+        return Ok(());
+    }
+    let fetched = cfg
+        .run
+        .assets_dir
+        .join("sweethome3d")
+        .join(robovln_sim::scene::sh3d::EXAMPLES_DIR);
+    let homes_dir = if !cfg.dataset.homes_dir.as_os_str().is_empty() {
+        Some(cfg.dataset.homes_dir.clone())
+    } else {
+        fetched.is_dir().then_some(fetched)
+    };
+    let homes = match homes_dir {
+        Some(d) => homes_in(&d)?,
+        None => Vec::new(),
+    };
+    tracing::info!(
+        "building the benchmark into {} (first use; `robovln dataset build` does this alone)",
+        cfg.dataset.dir.display()
+    );
+    let plan = BuildPlan {
+        out: cfg.dataset.dir.clone(),
+        seen_scenes: cfg.dataset.seen_scenes,
+        unseen_scenes: cfg.dataset.unseen_scenes,
+        homes,
+        threads: threads(cfg),
+    };
+    let stats = build(cfg, &plan)?;
+    tracing::info!(
+        "benchmark built in {:.1} s: {} episodes, {:.1}% of candidates kept",
+        stats.build_seconds,
+        stats.total.kept,
+        100.0 * stats.kept_share
+    );
+    if !split_file(&cfg.dataset.dir, split).exists() {
+        return Err(RunError::BadInput(format!(
+            "the benchmark in {} has no {} split",
+            cfg.dataset.dir.display(),
+            split.name()
+        )));
+    }
+    Ok(())
+}
+
+/// Worker threads from `run.threads` (0: every core).
+pub fn threads(cfg: &Config) -> usize {
+    match cfg.run.threads {
+        0 => std::thread::available_parallelism().map_or(1, usize::from),
+        n => n as usize,
+    }
+}
+
+/// Runs the three roles as threads of this process.
+pub fn run_in_process(ctx: &RoleContext) -> Result<(), RunError> {
+    std::thread::scope(|s| {
+        let spawn = |name: &'static str, f: fn(&RoleContext) -> Result<(), RoleError>| {
+            let ctx = ctx.clone();
+            s.spawn(move || {
+                let r = f(&ctx);
+                if r.is_err() {
+                    ctx.cancel.store(true, Ordering::Relaxed);
+                }
+                (name, r)
+            })
+        };
+        let handles = [
+            spawn("controller", |c| roles::control::run(c).map(|_| ())),
+            spawn("reasoner", |c| roles::reason::run(c).map(|_| ())),
+            spawn("sim", |c| roles::sim::run(c).map(|_| ())),
+        ];
+        let mut first: Option<RunError> = None;
+        for h in handles {
+            let (name, r) = h
+                .join()
+                .unwrap_or(("a role", Err(RoleError::Runtime("it panicked".into()))));
+            match r {
+                Ok(()) | Err(RoleError::Cancelled) => {}
+                Err(e) => {
+                    let err = match e {
+                        RoleError::BadInput(m) => RunError::BadInput(format!("{name}: {m}")),
+                        other => RunError::Runtime(format!("the {name} failed: {other}")),
+                    };
+                    first.get_or_insert(err);
+                }
+            }
+        }
+        first.map_or(Ok(()), Err)
+    })
+}
+
+/// Runs the three roles as processes of `exe`, each with the run's config file, domain and
+/// directory; stops the rest as soon as one fails.
+pub fn run_processes(ctx: &RoleContext, exe: &Path, config_file: &Path) -> Result<(), RunError> {
+    let mut children: Vec<(&str, Child)> = Vec::new();
+    for role in ROLES {
+        let child = Command::new(exe)
+            .arg(role)
+            .arg("--config")
+            .arg(config_file)
+            .arg("--domain")
+            .arg(&ctx.domain)
+            .arg("--run-dir")
+            .arg(&ctx.run_dir)
+            .stdin(Stdio::null())
+            .stdout(Stdio::null())
+            .spawn()
+            .map_err(|e| {
+                RunError::Runtime(format!("cannot start `{} {role}`: {e}", exe.display()))
+            });
+        match child {
+            Ok(c) => children.push((role, c)),
+            Err(e) => {
+                stop_all(&mut children);
+                return Err(e);
+            }
+        }
+    }
+    let cancel: &Arc<AtomicBool> = &ctx.cancel;
+    let mut failure: Option<RunError> = None;
+    while !children.is_empty() {
+        let mut i = 0;
+        while i < children.len() {
+            let (role, child) = &mut children[i];
+            match child.try_wait() {
+                Ok(Some(status)) => {
+                    let role = *role;
+                    children.remove(i);
+                    if !status.success() && failure.is_none() {
+                        let code = status.code();
+                        failure = Some(if code == Some(2) {
+                            RunError::BadInput(format!(
+                                "`robovln {role}` exited with status 2 (bad input; its error is above)"
+                            ))
+                        } else {
+                            RunError::Runtime(format!(
+                                "`robovln {role}` failed ({status}); the other roles were stopped"
+                            ))
+                        });
+                        stop_all(&mut children);
+                    }
+                }
+                Ok(None) => i += 1,
+                Err(e) => {
+                    failure.get_or_insert(RunError::Runtime(format!(
+                        "cannot watch `robovln {role}`: {e}"
+                    )));
+                    stop_all(&mut children);
+                }
+            }
+        }
+        if cancel.load(Ordering::Relaxed) {
+            stop_all(&mut children);
+        }
+        std::thread::sleep(Duration::from_millis(20));
+    }
+    failure.map_or(Ok(()), Err)
+}
+
+fn stop_all(children: &mut Vec<(&str, Child)>) {
+    for (_, c) in children.iter_mut() {
+        let _ = c.kill();
+        let _ = c.wait();
+    }
+    children.clear();
+}
+
+/// The directory of a run: `--out`, else `run.out_dir/run.name`.
+pub fn run_dir(cfg: &Config, out: Option<PathBuf>) -> PathBuf {
+    out.unwrap_or_else(|| cfg.run.out_dir.join(&cfg.run.name))
+}

@@ -1,0 +1,246 @@
+//! The outputs of a run, from what the roles wrote into its directory: `metrics.json`,
+//! `report.md`, a top-down map per episode, and the tables `robovln run` prints.
+
+use std::fmt::Write as _;
+use std::path::Path;
+
+use nalgebra::Point2;
+use robovln_config::Config;
+use robovln_sim::map::TopDownMap;
+use robovln_sim::robot::RobotSpec;
+use serde_json::{Value, json};
+
+use super::RunError;
+use crate::dataset::check::load_split;
+use crate::dataset::{Split, scenes_dir};
+use crate::roles::control::STAGES;
+
+/// Task metrics in the order of the table, with their column names.
+const METRICS: [(&str, &str); 8] = [
+    ("success_paper", "SR"),
+    ("success_strict", "SR strict"),
+    ("spl", "SPL"),
+    ("ndtw", "nDTW"),
+    ("tl", "TL m"),
+    ("ne", "NE m"),
+    ("os", "OS"),
+    ("sdtw", "SDTW"),
+];
+
+fn read(dir: &Path, file: &str) -> Result<Value, RunError> {
+    let path = dir.join(file);
+    let text = std::fs::read_to_string(&path).map_err(|e| {
+        RunError::Runtime(format!(
+            "{}: cannot read what the role reported: {e}",
+            path.display()
+        ))
+    })?;
+    serde_json::from_str(&text).map_err(|e| RunError::Runtime(format!("{}: {e}", path.display())))
+}
+
+/// What a run gave, for the caller to print.
+#[derive(Debug, Clone)]
+pub struct RunReport {
+    /// `metrics.json` as written.
+    pub metrics: Value,
+    /// The metrics and latency tables.
+    pub tables: String,
+}
+
+/// Writes the outputs of the run in `dir`.
+pub fn write(
+    cfg: &Config,
+    dir: &Path,
+    wall_seconds: f64,
+    in_process: bool,
+) -> Result<RunReport, RunError> {
+    let sim = read(dir, "sim.json")?;
+    let control = read(dir, "controller.json")?;
+    let episodes: Vec<Value> = sim["episodes"]
+        .as_array()
+        .cloned()
+        .unwrap_or_default()
+        .into_iter()
+        .map(|e| {
+            let mut row = json!({
+                "episode_id": e["episode_id"],
+                "scene_id": e["scene_id"],
+                "collisions": e["collisions"],
+            });
+            if let (Some(row), Some(m)) = (row.as_object_mut(), e["metrics"].as_object()) {
+                for (k, v) in m {
+                    row.insert(k.clone(), v.clone());
+                }
+            }
+            row
+        })
+        .collect();
+    let n = episodes.len().max(1) as f64;
+    let mut mean = serde_json::Map::new();
+    for key in [
+        "ne",
+        "success_paper",
+        "success_strict",
+        "os",
+        "spl",
+        "spl_paper",
+        "tl",
+        "ndtw",
+        "sdtw",
+        "steps",
+    ] {
+        let sum: f64 = episodes.iter().filter_map(|e| e[key].as_f64()).sum();
+        mean.insert(key.to_owned(), json!(sum / n));
+    }
+    let sim_seconds: f64 = episodes
+        .iter()
+        .filter_map(|e| e["steps"].as_f64())
+        .sum::<f64>()
+        / cfg.timing.rate_hz;
+    let hash = cfg.hash();
+    let metrics = json!({
+        "agent": format!("{:?}", cfg.agent.kind).to_lowercase(),
+        "split": cfg.run.split,
+        "mode": format!("{:?}", cfg.run.mode).to_lowercase(),
+        "processes": if in_process { "threads" } else { "three processes" },
+        "config_hash": hash.to_string(),
+        "task": { "episodes": episodes, "mean": mean },
+        "latency_us": control["latency_us"],
+        "ticks": control["ticks"],
+        "allocations_after_warmup": control["allocations_after_warmup"],
+        "allocations_counted": control["allocations_counted"],
+        "safety": control["safety"],
+        "wall_seconds": wall_seconds,
+        "real_time_factor": if wall_seconds > 0.0 { sim_seconds / wall_seconds } else { 0.0 },
+    });
+    let text = serde_json::to_string_pretty(&metrics)
+        .map_err(|e| RunError::Runtime(format!("cannot encode metrics: {e}")))?;
+    std::fs::write(dir.join("metrics.json"), text + "\n").map_err(|e| {
+        RunError::Runtime(format!(
+            "{}: cannot write: {e}",
+            dir.join("metrics.json").display()
+        ))
+    })?;
+
+    let tables = tables(&metrics);
+    let mut md = String::new();
+    let _ = writeln!(
+        md,
+        "# Run report\n\nAgent `{}` on `{}`, {} mode, {}; config hash `{}`.\n",
+        metrics["agent"].as_str().unwrap_or(""),
+        cfg.run.split,
+        metrics["mode"].as_str().unwrap_or(""),
+        metrics["processes"].as_str().unwrap_or(""),
+        hash
+    );
+    let _ = writeln!(md, "```\n{tables}```\n");
+    let _ = writeln!(
+        md,
+        "Allocations in the control loop after {} warm-up ticks: {}{}.\n",
+        control["warmup_ticks"],
+        control["allocations_after_warmup"],
+        if control["allocations_counted"].as_bool() == Some(true) {
+            ""
+        } else {
+            " (not counted: no counting allocator)"
+        }
+    );
+    let _ = writeln!(
+        md,
+        "Wall time {wall_seconds:.1} s, {:.1}× real time.",
+        metrics["real_time_factor"].as_f64().unwrap_or(0.0)
+    );
+    std::fs::write(dir.join("report.md"), md).map_err(|e| {
+        RunError::Runtime(format!(
+            "{}: cannot write: {e}",
+            dir.join("report.md").display()
+        ))
+    })?;
+    if cfg.record.maps {
+        maps(cfg, dir, &sim)?;
+    }
+    Ok(RunReport { metrics, tables })
+}
+
+/// The metrics table and the latency table.
+pub fn tables(metrics: &Value) -> String {
+    let mut s = String::new();
+    let mean = &metrics["task"]["mean"];
+    let episodes = metrics["task"]["episodes"].as_array().map_or(0, Vec::len);
+    let _ = write!(s, "{:<10}", "episodes");
+    for (_, name) in METRICS {
+        let _ = write!(s, " {name:>9}");
+    }
+    let _ = write!(s, "\n{episodes:<10}");
+    for (key, _) in METRICS {
+        let _ = write!(s, " {:>9.3}", mean[key].as_f64().unwrap_or(f64::NAN));
+    }
+    let _ = writeln!(s, "\n");
+    let _ = writeln!(
+        s,
+        "{:<12} {:>9} {:>9} {:>9} {:>9} {:>9}   (µs, after warm-up)",
+        "stage", "p50", "p90", "p99", "p99.9", "max"
+    );
+    for stage in STAGES {
+        let h = &metrics["latency_us"][stage];
+        let f = |k: &str| h[k].as_f64().unwrap_or(0.0);
+        let _ = writeln!(
+            s,
+            "{:<12} {:>9.1} {:>9.1} {:>9.1} {:>9.1} {:>9.1}",
+            stage,
+            f("p50_us"),
+            f("p90_us"),
+            f("p99_us"),
+            f("p999_us"),
+            f("max_us")
+        );
+    }
+    let _ = writeln!(
+        s,
+        "\nallocations in the loop after warm-up: {}",
+        metrics["allocations_after_warmup"]
+    );
+    s
+}
+
+/// A top-down map per episode: the scene, the expert's path, the driven path and the goal
+/// radius.
+fn maps(cfg: &Config, dir: &Path, sim: &Value) -> Result<(), RunError> {
+    let split = Split::parse(&cfg.run.split)
+        .ok_or_else(|| RunError::BadInput(format!("run.split = {:?}", cfg.run.split)))?;
+    let loaded = load_split(&cfg.dataset.dir, split)?;
+    let gt = loaded.ground_truth.unwrap_or_default();
+    let maps_dir = dir.join("maps");
+    std::fs::create_dir_all(&maps_dir)
+        .map_err(|e| RunError::Runtime(format!("{}: cannot create: {e}", maps_dir.display())))?;
+    let spec = RobotSpec::from_config(cfg);
+    for e in sim["episodes"].as_array().into_iter().flatten() {
+        let Some(id) = e["episode_id"].as_u64() else {
+            continue;
+        };
+        let Some(episode) = loaded.episodes.episodes.iter().find(|x| x.episode_id == id) else {
+            continue;
+        };
+        let scene = robovln_sim::scene::load(&scenes_dir(&cfg.dataset.dir).join(&episode.scene_id))
+            .map_err(|er| RunError::BadInput(er.to_string()))?;
+        let grid = spec
+            .nav_grid(&scene, cfg.scene.nav_cell_m)
+            .map_err(|er| RunError::BadInput(er.to_string()))?;
+        let mut map = TopDownMap::new(&scene, &grid);
+        if let Some(truth) = gt.get(&id) {
+            let reference: Vec<Point2<f64>> = truth.locations.iter().map(|p| p.xy()).collect();
+            map.stroke(&reference, [40, 120, 220], 3.0, false);
+        }
+        let driven: Vec<Point2<f64>> = e["driven"]
+            .as_array()
+            .into_iter()
+            .flatten()
+            .filter_map(|p| Some(Point2::new(p[0].as_f64()?, p[1].as_f64()?)))
+            .collect();
+        map.stroke(&driven, [220, 60, 40], 2.0, false);
+        map.circle(&episode.goal_xy(), episode.goal_radius, [30, 160, 60], 2.0);
+        map.save(&maps_dir.join(format!("episode-{id}.png")))
+            .map_err(|er| RunError::Runtime(er.to_string()))?;
+    }
+    Ok(())
+}

@@ -1,0 +1,173 @@
+//! `robovln run` end to end in lockstep: the expert over three processes and over threads,
+//! repeatable run after run, undisturbed by a concurrent run, with no allocation in the loop.
+
+#![allow(clippy::unwrap_used)] // a test that cannot unwrap has failed
+
+use std::path::{Path, PathBuf};
+use std::sync::OnceLock;
+
+use robovln_tests::{robovln, robovln_bin};
+use serde_json::Value;
+
+/// A small benchmark, built once per test binary.
+fn dataset() -> &'static Path {
+    static DIR: OnceLock<(tempfile::TempDir, PathBuf)> = OnceLock::new();
+    &DIR.get_or_init(|| {
+        let tmp = tempfile::tempdir().unwrap();
+        let out = tmp.path().join("benchmark");
+        let run = robovln(&[
+            "dataset",
+            "build",
+            "--out",
+            out.to_str().unwrap(),
+            "--procedural",
+            "3",
+            "--set",
+            "run.assets_dir=/nonexistent",
+            "--set",
+            "dataset.train_per_scene=2",
+            "--set",
+            "dataset.val_seen_per_scene=1",
+            "--set",
+            "dataset.val_unseen_per_scene=6",
+        ]);
+        assert!(
+            run.status.success(),
+            "{}",
+            String::from_utf8_lossy(&run.stderr)
+        );
+        (tmp, out)
+    })
+    .1
+}
+
+fn run(out: &Path, extra: &[&str]) -> Value {
+    let data = format!("dataset.dir={}", dataset().display());
+    let mut args = vec![
+        "run",
+        "--agent",
+        "expert",
+        "--episodes",
+        "5",
+        "--out",
+        out.to_str().unwrap(),
+        "--set",
+        &data,
+        "--set",
+        "timing.strict_alloc=true",
+        "--json",
+    ];
+    args.extend_from_slice(extra);
+    let r = robovln(&args);
+    assert!(
+        r.status.success(),
+        "run failed: {}",
+        String::from_utf8_lossy(&r.stderr)
+    );
+    let printed: Value = serde_json::from_slice(&r.stdout).unwrap();
+    let written: Value =
+        serde_json::from_str(&std::fs::read_to_string(out.join("metrics.json")).unwrap()).unwrap();
+    assert_eq!(printed, written, "--json prints metrics.json");
+    written
+}
+
+fn driven(out: &Path) -> Value {
+    let sim: Value =
+        serde_json::from_str(&std::fs::read_to_string(out.join("sim.json")).unwrap()).unwrap();
+    sim["episodes"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|e| e["driven"].clone())
+        .collect()
+}
+
+#[test]
+fn two_runs_give_identical_task_metrics_and_the_expert_succeeds() {
+    let tmp = tempfile::tempdir().unwrap();
+    let (a, b) = (tmp.path().join("A"), tmp.path().join("B"));
+    let ma = run(&a, &[]);
+    let mb = run(&b, &[]);
+    assert_eq!(ma["task"], mb["task"], "task metrics differ between runs");
+    assert_eq!(driven(&a), driven(&b));
+    let episodes = ma["task"]["episodes"].as_array().unwrap();
+    assert_eq!(episodes.len(), 5);
+    let sr = ma["task"]["mean"]["success_strict"].as_f64().unwrap();
+    assert!(sr >= 0.9, "the expert's strict success rate is {sr}");
+    assert_eq!(ma["processes"], "three processes");
+    assert_eq!(ma["allocations_after_warmup"], 0);
+    assert_eq!(ma["allocations_counted"], true);
+    for stage in ["input", "policy", "safety", "publish", "obs_to_cmd"] {
+        assert!(
+            ma["latency_us"][stage]["count"].as_u64().unwrap() > 0,
+            "{stage}"
+        );
+    }
+    for f in ["report.md", "config.toml", "maps/episode-1.png"] {
+        assert!(a.join(f).exists(), "{f} written");
+    }
+}
+
+#[test]
+fn threads_drive_the_same_trajectories_as_three_processes() {
+    let tmp = tempfile::tempdir().unwrap();
+    let (p, t) = (tmp.path().join("processes"), tmp.path().join("threads"));
+    let mp = run(&p, &[]);
+    let mt = run(&t, &["--in-process"]);
+    assert_eq!(mt["processes"], "threads");
+    assert_eq!(driven(&p), driven(&t));
+    assert_eq!(mp["task"], mt["task"]);
+}
+
+#[test]
+fn concurrent_runs_under_their_own_domains_do_not_disturb_each_other() {
+    let tmp = tempfile::tempdir().unwrap();
+    let data = format!("dataset.dir={}", dataset().display());
+    let spawn = |name: &str, domain: &str| {
+        std::process::Command::new(robovln_bin())
+            .args([
+                "run",
+                "--episodes",
+                "5",
+                "--domain",
+                domain,
+                "--set",
+                &data,
+                "--out",
+            ])
+            .arg(tmp.path().join(name))
+            .stdout(std::process::Stdio::null())
+            .stderr(std::process::Stdio::piped())
+            .spawn()
+            .unwrap()
+    };
+    let first = spawn("one", "robovln/test-one");
+    let second = spawn("two", "robovln/test-two");
+    for child in [first, second] {
+        let out = child.wait_with_output().unwrap();
+        assert!(
+            out.status.success(),
+            "{}",
+            String::from_utf8_lossy(&out.stderr)
+        );
+    }
+    assert_eq!(
+        driven(&tmp.path().join("one")),
+        driven(&tmp.path().join("two"))
+    );
+}
+
+#[test]
+fn modes_and_agents_not_built_yet_are_refused_with_status_2() {
+    let tmp = tempfile::tempdir().unwrap();
+    let data = format!("dataset.dir={}", dataset().display());
+    let out = tmp.path().join("x");
+    for extra in [["--mode", "realtime"], ["--agent", "hcm"]] {
+        let mut args = vec!["run", "--set", &data, "--out", out.to_str().unwrap()];
+        args.extend_from_slice(&extra);
+        let r = robovln(&args);
+        assert_eq!(r.status.code(), Some(2), "{extra:?}");
+        let err = String::from_utf8_lossy(&r.stderr);
+        assert!(err.contains("error:"), "{err}");
+    }
+}
