@@ -253,6 +253,212 @@ impl Domain {
     }
 }
 
+/// Slots in a tick ring: how far the recorder may fall behind the controller.
+pub const RING_SLOTS: u64 = 1024;
+/// Key of the ring's head (the count of records written).
+const RING_HEAD: u64 = RING_SLOTS;
+
+impl Domain {
+    /// The writing end of a ring of `RING_SLOTS` records on `topic`, created here: a
+    /// blackboard whose entries are the slots and a head counter, so writing a record is two
+    /// stores into shared memory.
+    pub fn ring_writer<T: Debug + ZeroCopySend + Copy + 'static>(
+        &self,
+        topic: &str,
+        empty: T,
+    ) -> Result<RingWriter<T>, IpcError> {
+        let full = self.service_name(topic);
+        let name: ServiceName = full.as_str().try_into().map_err(|e| setup(&full, e))?;
+        let mut builder = self
+            .node
+            .service_builder(&name)
+            .blackboard_creator::<u64>()
+            .max_readers(self.cfg.max_subscribers as usize)
+            .max_nodes(self.cfg.max_nodes as usize)
+            .add::<u64>(RING_HEAD, 0);
+        for k in 0..RING_SLOTS {
+            builder = builder.add::<T>(k, empty);
+        }
+        let service = builder.create().map_err(|e| setup(&full, e))?;
+        let writer = service
+            .writer_builder()
+            .create()
+            .map_err(|e| setup(&full, e))?;
+        let head = writer
+            .entry::<u64>(&RING_HEAD)
+            .map_err(|e| setup(&full, e))?;
+        let slots = (0..RING_SLOTS)
+            .map(|k| writer.entry::<T>(&k).map_err(|e| setup(&full, e)))
+            .collect::<Result<Vec<_>, _>>()?;
+        let ready = format!("{topic}/ready");
+        let notifier = self
+            .event(&ready)?
+            .notifier_builder()
+            .create()
+            .map_err(|e| setup(&self.service_name(&ready), e))?;
+        Ok(RingWriter {
+            name: full,
+            head,
+            slots,
+            notifier,
+            written: 0,
+            _writer: writer,
+            _service: service,
+        })
+    }
+
+    /// The reading end of the ring on `topic`, once its writer has made it.
+    pub fn ring_reader<T: Debug + ZeroCopySend + Copy + 'static>(
+        &self,
+        topic: &str,
+        timeout: Duration,
+    ) -> Result<RingReader<T>, IpcError> {
+        let full = self.service_name(topic);
+        let name: ServiceName = full.as_str().try_into().map_err(|e| setup(&full, e))?;
+        let mut service = None;
+        wait_until(&full, timeout, || {
+            service = self
+                .node
+                .service_builder(&name)
+                .blackboard_opener::<u64>()
+                .max_readers(self.cfg.max_subscribers as usize)
+                .max_nodes(self.cfg.max_nodes as usize)
+                .open()
+                .ok();
+            service.is_some()
+        })?;
+        let service = service.ok_or_else(|| setup(&full, "not created"))?;
+        let reader = service
+            .reader_builder()
+            .create()
+            .map_err(|e| setup(&full, e))?;
+        let head = reader
+            .entry::<u64>(&RING_HEAD)
+            .map_err(|e| setup(&full, e))?;
+        let slots = (0..RING_SLOTS)
+            .map(|k| reader.entry::<T>(&k).map_err(|e| setup(&full, e)))
+            .collect::<Result<Vec<_>, _>>()?;
+        let ready = format!("{topic}/ready");
+        let listener = self
+            .event(&ready)?
+            .listener_builder()
+            .create()
+            .map_err(|e| setup(&self.service_name(&ready), e))?;
+        Ok(RingReader {
+            name: full,
+            head,
+            slots,
+            listener,
+            read: 0,
+            dropped: 0,
+            _reader: reader,
+            _service: service,
+        })
+    }
+}
+
+/// The writing end of a ring.
+pub struct RingWriter<T: Debug + ZeroCopySend + Copy + 'static> {
+    name: String,
+    head: EntryHandleMut<Svc, u64, u64>,
+    slots: Vec<EntryHandleMut<Svc, u64, T>>,
+    notifier: Notifier<Svc>,
+    written: u64,
+    _writer: Writer<Svc, u64>,
+    _service: blackboard::PortFactory<Svc, u64>,
+}
+
+impl<T: Debug + ZeroCopySend + Copy + 'static> Debug for RingWriter<T> {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("RingWriter")
+            .field("name", &self.name)
+            .field("written", &self.written)
+            .finish()
+    }
+}
+
+impl<T: Debug + ZeroCopySend + Copy + 'static> RingWriter<T> {
+    /// Appends a record, overwriting the oldest, and wakes the reader; never blocks, never
+    /// allocates.
+    pub fn push(&mut self, value: T) -> Result<(), IpcError> {
+        let slot = (self.written % RING_SLOTS) as usize;
+        self.slots[slot].update_with_copy(value);
+        self.written += 1;
+        self.head.update_with_copy(self.written);
+        self.notifier
+            .notify()
+            .map(|_| ())
+            .map_err(|e| IpcError::Transfer {
+                service: self.name.clone(),
+                message: format!("{e:?}"),
+            })
+    }
+}
+
+/// The reading end of a ring.
+pub struct RingReader<T: Debug + ZeroCopySend + Copy + 'static> {
+    name: String,
+    head: EntryHandle<Svc, u64, u64>,
+    slots: Vec<EntryHandle<Svc, u64, T>>,
+    listener: Listener<Svc>,
+    read: u64,
+    dropped: u64,
+    _reader: Reader<Svc, u64>,
+    _service: blackboard::PortFactory<Svc, u64>,
+}
+
+impl<T: Debug + ZeroCopySend + Copy + 'static> Debug for RingReader<T> {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("RingReader")
+            .field("name", &self.name)
+            .field("read", &self.read)
+            .finish()
+    }
+}
+
+impl<T: Debug + ZeroCopySend + Copy + 'static> RingReader<T> {
+    /// How many records have been written so far.
+    pub fn head(&self) -> u64 {
+        *self.head.get()
+    }
+
+    /// Every record written since the last call, oldest first; records overwritten before
+    /// they were read are counted in [`RingReader::dropped`].
+    pub fn drain(&mut self, each: impl FnMut(T)) {
+        let head = self.head();
+        self.drain_until(head, each);
+    }
+
+    /// [`RingReader::drain`] up to the `head` read earlier.
+    pub fn drain_until(&mut self, head: u64, mut each: impl FnMut(T)) {
+        if head.saturating_sub(self.read) > RING_SLOTS {
+            let lost = head - self.read - RING_SLOTS;
+            self.dropped += lost;
+            self.read += lost;
+        }
+        while self.read < head {
+            each(*self.slots[(self.read % RING_SLOTS) as usize].get());
+            self.read += 1;
+        }
+    }
+
+    /// Waits at most `timeout` for the writer to push.
+    pub fn wait(&self, timeout: Duration) -> Result<(), IpcError> {
+        self.listener
+            .timed_wait(|_| {}, timeout)
+            .map(|_| ())
+            .map_err(|e| IpcError::Transfer {
+                service: self.name.clone(),
+                message: format!("{e:?}"),
+            })
+    }
+
+    /// Records lost because the reader fell more than the ring behind.
+    pub fn dropped(&self) -> u64 {
+        self.dropped
+    }
+}
+
 /// The writing end of a latest-value slot.
 pub struct LatestWriter<T: Debug + ZeroCopySend + Copy + 'static> {
     name: String,
@@ -399,6 +605,14 @@ pub struct Receiver<T: Debug + ZeroCopySend + 'static> {
 }
 
 impl<T: Debug + ZeroCopySend + 'static> Receiver<T> {
+    /// Hands every sample waiting to `each`, oldest first.
+    pub fn drain(&self, mut each: impl FnMut(&T)) -> Result<(), IpcError> {
+        while let Some(s) = self.subscriber.receive().map_err(|e| self.fail(e))? {
+            each(s.payload());
+        }
+        Ok(())
+    }
+
     /// The newest sample waiting, if any; older ones are dropped.
     pub fn latest(&self) -> Result<Option<Received<T>>, IpcError> {
         let mut newest = None;

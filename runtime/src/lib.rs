@@ -13,5 +13,6 @@ pub mod dataset;
 pub mod ipc;
 pub mod latency;
 pub mod msg;
+pub mod replay;
 pub mod roles;
 pub mod run;

@@ -217,3 +217,74 @@ impl EpisodeStart {
         std::str::from_utf8(&self.text[..n]).unwrap_or("")
     }
 }
+
+/// One controller tick as the recorder keeps it: the observation it answered, the sub-goal it
+/// used, the command it sent and how long each stage took. The controller writes these into a
+/// preallocated ring in shared memory, so recording never blocks the loop nor allocates.
+#[derive(Debug, Clone, Copy, ZeroCopySend)]
+#[repr(C)]
+#[type_name("robovln::TickRecord/v1")]
+pub struct TickRecord {
+    /// [`VERSION`].
+    pub version: u32,
+    /// The sub-goal in use.
+    pub subgoal: u32,
+    /// Episode and tick.
+    pub episode_id: u64,
+    pub tick: u64,
+    /// Simulated time of the observation [ns].
+    pub sim_time_ns: u64,
+    /// The observation: pose `[x, y, yaw]`, velocity `[v, ω]`, geodesic distance to the goal.
+    pub pose: [f64; 3],
+    pub velocity: [f64; 2],
+    pub geodesic_m: f64,
+    /// The command `[v, ω]`.
+    pub command: [f64; 2],
+    /// Sub-goal probabilities.
+    pub probabilities: [f32; 4],
+    /// Stage durations: wake, input, policy, safety, publish, observation to command [ns].
+    pub stages_ns: [u64; 6],
+    /// The oracle's label, whether the body touched something, the command's stop flag, its
+    /// source and safety flags, whether the sub-goal was fresh this tick.
+    pub oracle: u8,
+    pub collided: u8,
+    pub stop: u8,
+    pub source: u8,
+    pub safety_flags: u8,
+    pub fresh_subgoal: u8,
+    pub _pad: [u8; 2],
+}
+
+impl TickRecord {
+    /// An empty slot.
+    pub const EMPTY: Self = Self {
+        version: VERSION,
+        subgoal: 0,
+        episode_id: u64::MAX,
+        tick: u64::MAX,
+        sim_time_ns: 0,
+        pose: [0.0; 3],
+        velocity: [0.0; 2],
+        geodesic_m: 0.0,
+        command: [0.0; 2],
+        probabilities: [0.0; 4],
+        stages_ns: [0; 6],
+        oracle: 0,
+        collided: 0,
+        stop: 0,
+        source: 0,
+        safety_flags: 0,
+        fresh_subgoal: 0,
+        _pad: [0; 2],
+    };
+}
+
+/// The recorder's acknowledgement in lockstep: it has written everything up to this tick.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, ZeroCopySend)]
+#[repr(C)]
+#[type_name("robovln::RecorderAck/v1")]
+pub struct RecorderAck {
+    /// Episode and tick written.
+    pub episode_id: u64,
+    pub tick: u64,
+}

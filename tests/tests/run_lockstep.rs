@@ -6,6 +6,7 @@
 use std::path::{Path, PathBuf};
 use std::sync::OnceLock;
 
+use robovln_runtime::replay::read_channels;
 use robovln_tests::{robovln, robovln_bin};
 use serde_json::Value;
 
@@ -106,6 +107,57 @@ fn two_runs_give_identical_task_metrics_and_the_expert_succeeds() {
     for f in ["report.md", "config.toml", "maps/episode-1.png"] {
         assert!(a.join(f).exists(), "{f} written");
     }
+
+    // The records hold the same decoded messages on every channel but the timing.
+    let (ra, rb) = (
+        read_channels(&a.join("run.mcap")).unwrap(),
+        read_channels(&b.join("run.mcap")).unwrap(),
+    );
+    assert_eq!(ra.keys().collect::<Vec<_>>(), rb.keys().collect::<Vec<_>>());
+    for (topic, messages) in &ra {
+        assert!(!messages.is_empty(), "{topic} is empty");
+        if topic != "/timing" {
+            assert!(messages == &rb[topic], "{topic} differs between runs");
+        }
+    }
+    let ticks: u64 = episodes
+        .iter()
+        .map(|e| e["steps"].as_f64().unwrap() as u64 + 1)
+        .sum();
+    assert_eq!(
+        ra["/cmd"].len() as u64,
+        ticks,
+        "one command per tick, the stop included"
+    );
+    assert_eq!(ra["/recorder"][0]["dropped_ticks"], 0);
+    assert_eq!(ra["/recorder"][0]["dropped_frames"], 0);
+    let frames = ra["/camera/rgb"].len();
+    assert!(frames > 0 && frames == ra["/camera/depth"].len());
+
+    // A fresh controller fed the recorded inputs answers with the recorded commands.
+    let replay = robovln(&["replay", a.join("run.mcap").to_str().unwrap()]);
+    assert!(
+        replay.status.success(),
+        "{}",
+        String::from_utf8_lossy(&replay.stderr)
+    );
+    let said = String::from_utf8(replay.stdout).unwrap();
+    assert!(
+        said.contains(&format!(
+            "{ticks} commands replayed, every one bit-identical"
+        )),
+        "{said}"
+    );
+}
+
+#[test]
+fn a_record_that_is_not_an_mcap_is_bad_input() {
+    let tmp = tempfile::tempdir().unwrap();
+    let fake = tmp.path().join("run.mcap");
+    std::fs::write(&fake, b"not an mcap").unwrap();
+    let r = robovln(&["replay", fake.to_str().unwrap()]);
+    assert_eq!(r.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&r.stderr).contains("run.mcap"));
 }
 
 #[test]

@@ -61,12 +61,15 @@ pub struct RunArgs {
     pub role: RoleArgs,
 }
 
-/// `robovln sim | reason | control`.
+/// `robovln sim | reason | control | record`.
 #[derive(Debug, Clone, Args)]
 pub struct RoleCommandArgs {
     /// Where the role writes its summary (default: run.out_dir/run.name).
     #[arg(long, value_name = "DIR")]
     pub run_dir: Option<PathBuf>,
+    /// For `record`: the MCAP file to write (default: record.file in the run directory).
+    #[arg(long, value_name = "F.mcap")]
+    pub out: Option<PathBuf>,
     #[command(flatten)]
     pub role: RoleArgs,
 }
@@ -114,10 +117,26 @@ impl From<RunError> for CliError {
 
 /// Runs one role alone, as `robovln run` starts it or as a deployment does.
 pub fn run_role(name: &str, args: RoleCommandArgs) -> Result<(), CliError> {
-    let cfg = args.role.source.load(flags(&args.role))?;
+    let mut cfg = args.role.source.load(flags(&args.role))?;
     lockstep_only(&cfg)?;
+    let mut run_dir = run::run_dir(&cfg, args.run_dir);
+    if let Some(out) = &args.out {
+        if name != "record" {
+            return Err(CliError::BadInput(format!(
+                "--out is for `robovln record`, not `robovln {name}`"
+            )));
+        }
+        let file = out.file_name().ok_or_else(|| {
+            CliError::BadInput(format!("--out {}: needs a file name", out.display()))
+        })?;
+        cfg.record.file = file.into();
+        run_dir = out
+            .parent()
+            .filter(|p| !p.as_os_str().is_empty())
+            .map_or_else(|| ".".into(), Into::into);
+    }
     let ctx = RoleContext {
-        run_dir: run::run_dir(&cfg, args.run_dir),
+        run_dir,
         domain: cfg.ipc.domain.clone(),
         cfg,
         cancel: Arc::new(AtomicBool::new(false)),
@@ -127,6 +146,7 @@ pub fn run_role(name: &str, args: RoleCommandArgs) -> Result<(), CliError> {
     let result = match name {
         "sim" => roles::sim::run(&ctx).map(|_| ()),
         "reason" => roles::reason::run(&ctx).map(|_| ()),
+        "record" => roles::record::run(&ctx).map(|_| ()),
         _ => roles::control::run(&ctx).map(|_| ()),
     };
     result.map_err(|e| role_error(name, e))
@@ -153,7 +173,12 @@ pub fn run_supervised(args: RunArgs) -> Result<(), CliError> {
     let run_dir = run::run_dir(&cfg, args.out);
     std::fs::create_dir_all(&run_dir)
         .map_err(|e| CliError::Runtime(format!("{}: cannot create: {e}", run_dir.display())))?;
-    for stale in ["sim.json", "controller.json", "metrics.json"] {
+    for stale in [
+        "sim.json",
+        "controller.json",
+        "recorder.json",
+        "metrics.json",
+    ] {
         let _ = std::fs::remove_file(run_dir.join(stale));
     }
     let domain = match &args.role.domain {

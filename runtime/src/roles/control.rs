@@ -9,7 +9,7 @@ use std::time::Duration;
 use nalgebra::Point2;
 use robovln_config::AgentKind;
 use robovln_policy::rt::controller::{
-    ControllerSpec, FeedbackController, PATH_CAPACITY, ReferencePath,
+    ControlOutput, ControllerSpec, FeedbackController, PATH_CAPACITY, ReferencePath,
 };
 use robovln_policy::rt::safety::{Safety, SafetyLimits};
 use serde_json::json;
@@ -19,7 +19,9 @@ use crate::alloc_count;
 use crate::clock::{Clock, MonotonicClock};
 use crate::ipc::{Domain, IpcError};
 use crate::latency::Histogram;
-use crate::msg::{self, Command, CommandSource, EpisodeEnd, EpisodeStart, Observation, SubGoal};
+use crate::msg::{
+    self, Command, CommandSource, EpisodeEnd, EpisodeStart, Observation, SubGoal, TickRecord,
+};
 
 /// The stages each tick is timed in.
 pub const STAGES: [&str; 5] = ["input", "policy", "safety", "publish", "obs_to_cmd"];
@@ -35,6 +37,81 @@ pub struct LoopStats {
     pub allocations: u64,
     /// Whether allocations could be counted (the counting allocator is installed).
     pub allocations_counted: bool,
+}
+
+/// What the controller computes each tick, apart from its inputs and outputs: the low-level
+/// policy and the safety stage. `robovln replay` runs the same code on recorded inputs.
+#[derive(Debug)]
+pub struct ControlStage {
+    controller: FeedbackController,
+    safety: Safety,
+    path: [Point2<f64>; PATH_CAPACITY],
+}
+
+/// One tick's command.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct StageOutput {
+    /// Linear and angular velocity after the safety stage [m/s, rad/s].
+    pub linear: f64,
+    pub angular: f64,
+    /// The agent stops: the episode ends.
+    pub stop: bool,
+    /// What the safety stage did.
+    pub safety_flags: u8,
+}
+
+impl ControlStage {
+    /// Built once, before the first tick.
+    pub fn new(cfg: &robovln_config::Config) -> Result<Self, RoleError> {
+        let origin = [Point2::new(0.0, 0.0)];
+        Ok(Self {
+            controller: FeedbackController::new(
+                ControllerSpec::from_config(cfg),
+                ReferencePath::new(&origin).map_err(|e| RoleError::Runtime(e.to_string()))?,
+            ),
+            safety: Safety::new(SafetyLimits::from_config(cfg)),
+            path: [Point2::new(0.0, 0.0); PATH_CAPACITY],
+        })
+    }
+
+    /// Starts an episode on the expert's path, without allocating.
+    pub fn start_episode(&mut self, episode_id: u64, path: &[[f64; 2]]) -> Result<(), RoleError> {
+        let n = path.len().min(PATH_CAPACITY);
+        for (slot, p) in self.path.iter_mut().zip(&path[..n]) {
+            *slot = Point2::new(p[0], p[1]);
+        }
+        self.controller
+            .restart(&self.path[..n.max(1)])
+            .map_err(|e| RoleError::BadInput(format!("episode {episode_id}: {e}")))
+    }
+
+    /// The low-level policy's command for the robot at `pose` (`[x, y, yaw]`).
+    pub fn policy(&mut self, pose: [f64; 3]) -> ControlOutput {
+        self.controller
+            .step(&Point2::new(pose[0], pose[1]), pose[2])
+    }
+
+    /// The policy's command through the safety stage.
+    pub fn safety(&mut self, out: ControlOutput) -> StageOutput {
+        let safe = self.safety.filter(out.linear, out.angular, true);
+        StageOutput {
+            linear: safe.linear,
+            angular: safe.angular,
+            stop: out.done,
+            safety_flags: safe.flags,
+        }
+    }
+
+    /// Both: the command for the robot at `pose`.
+    pub fn tick(&mut self, pose: [f64; 3]) -> StageOutput {
+        let raw = self.policy(pose);
+        self.safety(raw)
+    }
+
+    /// What the safety stage has done so far.
+    pub fn interventions(&self) -> robovln_policy::rt::safety::Interventions {
+        self.safety.interventions()
+    }
 }
 
 /// Runs the controller until the sim's last episode ends.
@@ -54,13 +131,9 @@ pub fn run(ctx: &RoleContext) -> Result<LoopStats, RoleError> {
     // Subscribed last: the sim starts once every role is subscribed here.
     let obs_rx = domain.receiver::<Observation>(topic::OBSERVATION)?;
 
-    let origin = [Point2::new(0.0, 0.0)];
-    let mut controller = FeedbackController::new(
-        ControllerSpec::from_config(cfg),
-        ReferencePath::new(&origin).map_err(|e| RoleError::Runtime(e.to_string()))?,
-    );
-    let mut safety = Safety::new(SafetyLimits::from_config(cfg));
-    let mut path_buf = [Point2::new(0.0, 0.0); PATH_CAPACITY];
+    let mut ring = domain.ring_writer::<TickRecord>(topic::TICKS, TickRecord::EMPTY)?;
+    let mut stage = ControlStage::new(cfg)?;
+    let mut subgoal = (0u32, [0.0f32; 4]);
     let period = u64::from(cfg.agent.reasoner_period.max(1));
     let warmup = u64::from(cfg.timing.warmup_ticks);
     let clock = MonotonicClock;
@@ -104,42 +177,66 @@ pub fn run(ctx: &RoleContext) -> Result<LoopStats, RoleError> {
         if episode != Some(o.episode_id) {
             let start = await_answer(ctx, &start_rx, |s| s.episode_id == o.episode_id)?;
             let s = start.payload();
-            let n = (s.path_len as usize).min(PATH_CAPACITY).min(msg::MAX_PATH);
-            for (slot, p) in path_buf.iter_mut().zip(&s.path[..n]) {
-                *slot = Point2::new(p[0], p[1]);
-            }
-            controller
-                .restart(&path_buf[..n.max(1)])
-                .map_err(|e| RoleError::BadInput(format!("episode {}: {e}", s.episode_id)))?;
+            let n = (s.path_len as usize).min(msg::MAX_PATH);
+            stage.start_episode(s.episode_id, &s.path[..n])?;
             episode = Some(o.episode_id);
         }
-        if o.tick % period == 0 {
+        let fresh = o.tick % period == 0;
+        if fresh {
             // Lockstep: the reasoner answers this tick before the controller does.
-            await_answer(ctx, &subgoal_rx, |g| {
+            let g = await_answer(ctx, &subgoal_rx, |g| {
                 g.episode_id == o.episode_id && g.tick == o.tick
             })?;
+            subgoal = (g.payload().subgoal, g.payload().probabilities);
         }
         let t_input = clock.now_ns();
-        let out = controller.step(&Point2::new(o.pose[0], o.pose[1]), o.pose[2]);
+        let raw = stage.policy(o.pose);
         let t_policy = clock.now_ns();
-        let safe = safety.filter(out.linear, out.angular, true);
+        let out = stage.safety(raw);
         let t_safety = clock.now_ns();
+        let mut record = TickRecord {
+            subgoal: subgoal.0,
+            episode_id: o.episode_id,
+            tick: o.tick,
+            sim_time_ns: o.sim_time_ns,
+            pose: o.pose,
+            velocity: o.velocity,
+            geodesic_m: o.geodesic_m,
+            command: [out.linear, out.angular],
+            probabilities: subgoal.1,
+            oracle: o.oracle,
+            collided: o.collided,
+            stop: u8::from(out.stop),
+            source: CommandSource::Expert as u8,
+            safety_flags: out.safety_flags,
+            fresh_subgoal: u8::from(fresh),
+            ..TickRecord::EMPTY
+        };
         let (episode_id, tick, stamp) = (o.episode_id, o.tick, o.stamp_ns);
         drop(obs);
         cmd_tx.write(Command {
             version: msg::VERSION,
-            stop: u8::from(out.done),
+            stop: u8::from(out.stop),
             source: CommandSource::Expert as u8,
-            safety_flags: safe.flags,
+            safety_flags: out.safety_flags,
             _pad: 0,
             episode_id,
             tick,
             stamp_ns: clock.now_ns(),
-            linear: safe.linear,
-            angular: safe.angular,
+            linear: out.linear,
+            angular: out.angular,
         })?;
         let t_publish = clock.now_ns();
-
+        let stages = [
+            0,
+            t_input - t_wake,
+            t_policy - t_input,
+            t_safety - t_policy,
+            t_publish - t_safety,
+            t_publish.saturating_sub(stamp),
+        ];
+        record.stages_ns = stages;
+        ring.push(record)?;
         stats.ticks += 1;
         if stats.ticks > warmup {
             let allocs = alloc_count::thread_allocations() - allocs_before;
@@ -150,13 +247,7 @@ pub fn run(ctx: &RoleContext) -> Result<LoopStats, RoleError> {
                 )));
             }
             stats.allocations += allocs;
-            for (h, ns) in stats.stages.iter_mut().zip([
-                t_input - t_wake,
-                t_policy - t_input,
-                t_safety - t_policy,
-                t_publish - t_safety,
-                t_publish.saturating_sub(stamp),
-            ]) {
+            for (h, &ns) in stats.stages.iter_mut().zip(&stages[1..]) {
                 h.record(ns);
             }
         }
@@ -166,7 +257,7 @@ pub fn run(ctx: &RoleContext) -> Result<LoopStats, RoleError> {
         .zip(&stats.stages)
         .map(|(name, h)| (name.to_string(), json!(h.summary())))
         .collect();
-    let i = safety.interventions();
+    let i = stage.interventions();
     write_summary(
         ctx,
         "controller.json",

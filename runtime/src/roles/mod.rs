@@ -8,6 +8,7 @@
 
 pub mod control;
 pub mod reason;
+pub mod record;
 pub mod sim;
 
 use std::fmt::Debug;
@@ -36,6 +37,10 @@ pub mod topic {
     pub const EPISODE_START: &str = "episode_start";
     /// Episode ends, sim → all.
     pub const EPISODE_END: &str = "episode_end";
+    /// The controller's tick records, controller → recorder.
+    pub const TICKS: &str = "ticks";
+    /// The recorder's progress, recorder → sim (lockstep).
+    pub const RECORDER_ACK: &str = "recorder_ack";
 }
 
 /// What every role of a run is told.

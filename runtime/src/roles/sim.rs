@@ -15,12 +15,12 @@ use robovln_sim::sensor::{self, Camera, Frame, Renderer};
 use robovln_sim::{Scene, scene};
 use serde_json::json;
 
-use super::{RoleContext, RoleError, await_latest, topic, write_summary};
+use super::{RoleContext, RoleError, await_latest, record, topic, write_summary};
 use crate::clock::{Clock, MonotonicClock};
 use crate::dataset::check::load_split;
 use crate::dataset::{Split, scenes_dir};
 use crate::ipc::{Domain, Sender, wait_until};
-use crate::msg::{self, Command, EpisodeEnd, EpisodeStart, Observation};
+use crate::msg::{self, Command, EpisodeEnd, EpisodeStart, Observation, RecorderAck};
 
 /// A scene made ready once for all its episodes.
 struct World {
@@ -96,11 +96,23 @@ pub fn run(ctx: &RoleContext) -> Result<Vec<EpisodeOutcome>, RoleError> {
     let start_tx = domain.sender::<EpisodeStart>(topic::EPISODE_START)?;
     let end_tx = domain.sender::<EpisodeEnd>(topic::EPISODE_END)?;
     let cmd_rx = domain.latest_reader::<Command>(topic::COMMAND, ctx.startup_timeout())?;
-    // Lockstep needs both peers listening before the first message.
+    let recording = cfg.record.enabled;
+    let ack_rx = if recording {
+        Some(domain.latest_reader::<RecorderAck>(topic::RECORDER_ACK, ctx.startup_timeout())?)
+    } else {
+        None
+    };
+    let ack_every = record::ack_every(cfg);
+    // Lockstep needs every peer listening before the first message.
+    let peers = 2 + usize::from(recording);
     wait_until(
-        "the reasoner and the controller",
+        "the reasoner, the controller and the recorder",
         ctx.startup_timeout(),
-        || obs_tx.subscribers() >= 2 && start_tx.subscribers() >= 2 && end_tx.subscribers() >= 2,
+        || {
+            obs_tx.subscribers() >= peers
+                && start_tx.subscribers() >= peers
+                && end_tx.subscribers() >= peers
+        },
     )?;
 
     let camera = Camera::from_config(cfg);
@@ -162,6 +174,13 @@ pub fn run(ctx: &RoleContext) -> Result<Vec<EpisodeOutcome>, RoleError> {
             let cmd = await_latest(ctx, &cmd_rx, |c| {
                 c.episode_id == e.episode_id && c.tick == tick
             })?;
+            if let Some(ack) = &ack_rx
+                && tick % ack_every == 0
+            {
+                // The recorder has written this tick: it never falls so far behind that it
+                // drops what a second run would record.
+                await_latest(ctx, ack, |a| a.episode_id == e.episode_id && a.tick == tick)?;
+            }
             if cmd.stop != 0 {
                 stopped = true;
                 break;

@@ -36,8 +36,15 @@ impl From<DatasetError> for RunError {
     }
 }
 
-/// The roles, in the order they are started.
-pub const ROLES: [&str; 3] = ["control", "reason", "sim"];
+/// The roles, in the order they are started; the recorder only when `record.enabled`.
+pub fn roles(cfg: &Config) -> Vec<&'static str> {
+    let mut r = vec!["control", "reason"];
+    if cfg.record.enabled {
+        r.push("record");
+    }
+    r.push("sim");
+    r
+}
 
 /// Builds the default benchmark into `dataset.dir` when the split to run is not there yet.
 pub fn ensure_dataset(cfg: &Config) -> Result<(), RunError> {
@@ -100,7 +107,7 @@ pub fn threads(cfg: &Config) -> usize {
     }
 }
 
-/// Runs the three roles as threads of this process.
+/// Runs the roles as threads of this process.
 pub fn run_in_process(ctx: &RoleContext) -> Result<(), RunError> {
     std::thread::scope(|s| {
         let spawn = |name: &'static str, f: fn(&RoleContext) -> Result<(), RoleError>| {
@@ -113,11 +120,14 @@ pub fn run_in_process(ctx: &RoleContext) -> Result<(), RunError> {
                 (name, r)
             })
         };
-        let handles = [
+        let mut handles = vec![
             spawn("controller", |c| roles::control::run(c).map(|_| ())),
             spawn("reasoner", |c| roles::reason::run(c).map(|_| ())),
-            spawn("sim", |c| roles::sim::run(c).map(|_| ())),
         ];
+        if ctx.cfg.record.enabled {
+            handles.push(spawn("recorder", |c| roles::record::run(c).map(|_| ())));
+        }
+        handles.push(spawn("sim", |c| roles::sim::run(c).map(|_| ())));
         let mut first: Option<RunError> = None;
         for h in handles {
             let (name, r) = h
@@ -138,11 +148,11 @@ pub fn run_in_process(ctx: &RoleContext) -> Result<(), RunError> {
     })
 }
 
-/// Runs the three roles as processes of `exe`, each with the run's config file, domain and
+/// Runs the roles as processes of `exe`, each with the run's config file, domain and
 /// directory; stops the rest as soon as one fails.
 pub fn run_processes(ctx: &RoleContext, exe: &Path, config_file: &Path) -> Result<(), RunError> {
     let mut children: Vec<(&str, Child)> = Vec::new();
-    for role in ROLES {
+    for role in roles(&ctx.cfg) {
         let child = Command::new(exe)
             .arg(role)
             .arg("--config")
