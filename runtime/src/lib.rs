@@ -13,6 +13,7 @@ pub mod dataset;
 pub mod ipc;
 pub mod latency;
 pub mod msg;
+pub mod plot;
 pub mod replay;
 pub mod roles;
 pub mod run;

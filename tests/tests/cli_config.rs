@@ -179,16 +179,19 @@ fn overrides_layer_over_the_file_and_are_checked_too() {
 }
 
 #[test]
-fn usage_errors_exit_2_and_no_arguments_print_help() {
+fn usage_errors_exit_2_and_help_lists_the_commands() {
+    // With no arguments robovln runs the main job (tests/tests/run_lockstep.rs); --help tells
+    // a user that, and lists the commands.
     let o = robovln(&["config", "frobnicate"]);
     assert_eq!(o.status.code(), Some(2));
-    let o = robovln(&[]);
+    let o = robovln(&["--help"]);
     assert_eq!(o.status.code(), Some(0));
     let help = stdout(&o);
     assert!(
-        help.contains("Usage: robovln") && help.contains("config"),
+        help.contains("Usage: robovln") && help.contains("config") && help.contains("run"),
         "{help}"
     );
+    assert!(help.contains("With no command at all"), "{help}");
 }
 
 #[test]

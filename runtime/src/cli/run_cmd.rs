@@ -223,9 +223,17 @@ pub fn run_supervised(args: RunArgs) -> Result<(), CliError> {
     } else {
         output::stdout(&r.tables)?;
         output::stdout(&format!(
-            "\noutputs in {}: metrics.json, report.md, maps/\n",
-            run_dir.display()
+            "\noutputs in {}: metrics.json, report.md, latency.png, maps/, {}\n",
+            run_dir.display(),
+            cfg.record.file.display()
         ))?;
+    }
+    let failed = report::failed_budgets(&r.metrics);
+    if !failed.is_empty() {
+        return Err(CliError::Runtime(format!(
+            "latency budget exceeded: {}",
+            failed.join("; ")
+        )));
     }
     Ok(())
 }

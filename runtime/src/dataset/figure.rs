@@ -5,7 +5,9 @@
 use std::path::Path;
 
 use robovln_sim::map::draw_text;
-use tiny_skia::{Color, Paint, PathBuilder, Pixmap, Rect, Stroke, StrokeDash, Transform};
+use tiny_skia::{Color, PathBuilder, Pixmap, StrokeDash};
+
+use crate::plot::{fill, line, stroke};
 
 use super::DatasetError;
 use super::stats::{ACTIONS, BuildStats, SplitTally};
@@ -166,11 +168,7 @@ pub fn save(stats: &BuildStats, path: &Path) -> Result<(), DatasetError> {
         x += 32.0 + label.len() as f32 * 12.0 + 40.0;
     }
 
-    let png = pm
-        .encode_png()
-        .map_err(|e| DatasetError::Runtime(format!("cannot encode the figure: {e}")))?;
-    std::fs::write(path, png)
-        .map_err(|e| DatasetError::Runtime(format!("{}: cannot write: {e}", path.display())))
+    crate::plot::save_png(&pm, path).map_err(DatasetError::Runtime)
 }
 
 /// The frame of a panel with five horizontal grid lines up to `top`.
@@ -195,38 +193,4 @@ fn axes(pm: &mut Pixmap, a: Area, top: f64, unit: &str, label: impl Fn(f64) -> S
         stroke(pm, &p, INK, 1.0, None);
     }
     draw_text(pm, a.x - 60.0, a.y - 24.0, unit, INK, 1.5);
-}
-
-fn paint(rgb: [u8; 3]) -> Paint<'static> {
-    let mut p = Paint::default();
-    p.set_color_rgba8(rgb[0], rgb[1], rgb[2], 255);
-    p
-}
-
-fn fill(pm: &mut Pixmap, x: f32, y: f32, w: f32, h: f32, rgb: [u8; 3]) {
-    if let Some(r) = Rect::from_xywh(x, y, w.max(1.0), h.max(0.5)) {
-        pm.fill_rect(r, &paint(rgb), Transform::identity(), None);
-    }
-}
-
-fn line(x0: f32, y0: f32, x1: f32, y1: f32) -> Option<tiny_skia::Path> {
-    let mut b = PathBuilder::new();
-    b.move_to(x0, y0);
-    b.line_to(x1, y1);
-    b.finish()
-}
-
-fn stroke(
-    pm: &mut Pixmap,
-    p: &tiny_skia::Path,
-    rgb: [u8; 3],
-    width: f32,
-    dash: Option<StrokeDash>,
-) {
-    let s = Stroke {
-        width,
-        dash,
-        ..Stroke::default()
-    };
-    pm.stroke_path(p, &paint(rgb), &s, Transform::identity(), None);
 }

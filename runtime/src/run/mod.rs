@@ -2,6 +2,7 @@
 //! processes, or as threads with `--in-process`), watches them, stops them all when one fails,
 //! and writes the run's outputs from what they report.
 
+mod latency_figure;
 pub mod report;
 
 use std::path::{Path, PathBuf};

@@ -98,6 +98,7 @@ pub fn write(
         .sum::<f64>()
         / cfg.timing.rate_hz;
     let hash = cfg.hash();
+    let budgets = budgets(cfg, &control["latency_us"]);
     let metrics = json!({
         "agent": format!("{:?}", cfg.agent.kind).to_lowercase(),
         "split": cfg.run.split,
@@ -106,6 +107,7 @@ pub fn write(
         "config_hash": hash.to_string(),
         "task": { "episodes": episodes, "mean": mean },
         "latency_us": control["latency_us"],
+        "budgets": budgets,
         "ticks": control["ticks"],
         "allocations_after_warmup": control["allocations_after_warmup"],
         "allocations_counted": control["allocations_counted"],
@@ -156,10 +158,60 @@ pub fn write(
             dir.join("report.md").display()
         ))
     })?;
+    super::latency_figure::save(
+        &metrics["latency_us"],
+        &metrics["budgets"],
+        &dir.join("latency.png"),
+    )
+    .map_err(RunError::Runtime)?;
     if cfg.record.maps {
         maps(cfg, dir, &sim)?;
     }
     Ok(RunReport { metrics, tables })
+}
+
+/// Each stage's p99 against its warn and fail budgets from `[timing.budget]`.
+fn budgets(cfg: &Config, latency: &Value) -> Value {
+    let b = &cfg.timing.budget;
+    let limits = [
+        ("input", b.input_warn_us, b.input_fail_us),
+        ("policy", b.policy_warn_us, b.policy_fail_us),
+        ("safety", b.safety_warn_us, b.safety_fail_us),
+        ("publish", b.publish_warn_us, b.publish_fail_us),
+        ("obs_to_cmd", b.obs_to_cmd_warn_us, b.obs_to_cmd_fail_us),
+    ];
+    let mut out = serde_json::Map::new();
+    for (stage, warn, fail) in limits {
+        let p99 = latency[stage]["p99_us"].as_f64().unwrap_or(0.0);
+        let status = if fail > 0 && p99 > f64::from(fail) {
+            "fail"
+        } else if warn > 0 && p99 > f64::from(warn) {
+            "warn"
+        } else {
+            "ok"
+        };
+        out.insert(
+            stage.to_owned(),
+            json!({ "p99_us": p99, "warn_us": warn, "fail_us": fail, "status": status }),
+        );
+    }
+    Value::Object(out)
+}
+
+/// The stages whose p99 is over their fail budget.
+pub fn failed_budgets(metrics: &Value) -> Vec<String> {
+    metrics["budgets"]
+        .as_object()
+        .into_iter()
+        .flatten()
+        .filter(|(_, b)| b["status"] == "fail")
+        .map(|(stage, b)| {
+            format!(
+                "{stage}: p99 {} µs over the fail budget of {} µs",
+                b["p99_us"], b["fail_us"]
+            )
+        })
+        .collect()
 }
 
 /// The metrics table and the latency table.
@@ -178,21 +230,22 @@ pub fn tables(metrics: &Value) -> String {
     let _ = writeln!(s, "\n");
     let _ = writeln!(
         s,
-        "{:<12} {:>9} {:>9} {:>9} {:>9} {:>9}   (µs, after warm-up)",
-        "stage", "p50", "p90", "p99", "p99.9", "max"
+        "{:<12} {:>9} {:>9} {:>9} {:>9} {:>9}  {:<6} (µs, after warm-up)",
+        "stage", "p50", "p90", "p99", "p99.9", "max", "budget"
     );
     for stage in STAGES {
         let h = &metrics["latency_us"][stage];
         let f = |k: &str| h[k].as_f64().unwrap_or(0.0);
         let _ = writeln!(
             s,
-            "{:<12} {:>9.1} {:>9.1} {:>9.1} {:>9.1} {:>9.1}",
+            "{:<12} {:>9.1} {:>9.1} {:>9.1} {:>9.1} {:>9.1}  {:<6}",
             stage,
             f("p50_us"),
             f("p90_us"),
             f("p99_us"),
             f("p999_us"),
-            f("max_us")
+            f("max_us"),
+            metrics["budgets"][stage]["status"].as_str().unwrap_or("")
         );
     }
     let _ = writeln!(
