@@ -24,6 +24,8 @@ pub fn run(ctx: &RoleContext) -> Result<u64, RoleError> {
     let domain = Domain::join(&ctx.domain, &cfg.ipc, "reasoner")?;
     let subgoal_tx = domain.sender::<SubGoal>(topic::SUBGOAL)?;
     let end_rx = domain.receiver::<EpisodeEnd>(topic::EPISODE_END)?;
+    // The expert needs no instruction, but the sim starts once every peer listens to episode
+    // starts, and a learned high level reads them.
     let _start_rx = domain.receiver::<msg::EpisodeStart>(topic::EPISODE_START)?;
     // Subscribed last: the sim starts once every role is subscribed here.
     let obs_rx = domain.receiver::<Observation>(topic::OBSERVATION)?;
