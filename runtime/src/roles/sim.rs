@@ -1,7 +1,6 @@
 //! The sim role: loads the episodes, steps the world with the commands it receives, renders
 //! every observation straight into a loaned shared-memory sample, and scores each episode.
 
-use std::collections::HashMap;
 use std::mem::MaybeUninit;
 
 use nalgebra::Point2;
@@ -118,17 +117,23 @@ pub fn run(ctx: &RoleContext) -> Result<Vec<EpisodeOutcome>, RoleError> {
     let camera = Camera::from_config(cfg);
     let spec = EpisodeSpec::from_config(cfg);
     let metric_spec = MetricSpec::from_config(cfg);
-    let dt_ns = (1e9 / cfg.timing.rate_hz).round() as u64;
-    let mut worlds: HashMap<String, World> = HashMap::new();
+    let dt_ns = cfg.timing.period_ns();
+    // Episodes come scene by scene, so one scene (with its renderer) is kept at a time.
+    let mut loaded_world: Option<(String, World)> = None;
     let mut outcomes = Vec::with_capacity(episodes.len());
     let mut sim_time_ns = 0u64;
     for (index, e) in episodes.iter().enumerate() {
-        if !worlds.contains_key(&e.scene_id) {
-            worlds.insert(e.scene_id.clone(), world(cfg, &dir, &e.scene_id)?);
+        if loaded_world
+            .as_ref()
+            .is_none_or(|(id, _)| *id != e.scene_id)
+        {
+            // The old scene's renderer goes before the new one is made.
+            drop(loaded_world.take());
+            loaded_world = Some((e.scene_id.clone(), world(cfg, &dir, &e.scene_id)?));
         }
-        let w = worlds
-            .get_mut(&e.scene_id)
-            .ok_or_else(|| RoleError::Runtime("scene cache".into()))?;
+        let Some((_, w)) = loaded_world.as_mut() else {
+            return Err(RoleError::Runtime("no scene loaded".into()));
+        };
         let field = GeodesicField::toward(&w.grid, &e.goal_xy()).ok_or_else(|| {
             RoleError::BadInput(format!(
                 "{}: episode {}: the goal lies off the navigable area",
