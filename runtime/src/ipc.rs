@@ -210,13 +210,13 @@ impl Domain {
         })
     }
 
-    /// The reading end of the latest-value slot on `topic`, once its writer has made it;
-    /// waits for that at most `timeout`.
-    pub fn latest_reader<T: Debug + ZeroCopySend + Copy + 'static>(
+    /// Opens the blackboard on `topic` once its writer has created it, waiting at most
+    /// `timeout`; with the service's full name.
+    fn open_blackboard(
         &self,
         topic: &str,
         timeout: Duration,
-    ) -> Result<LatestReader<T>, IpcError> {
+    ) -> Result<(String, blackboard::PortFactory<Svc, u64>), IpcError> {
         let full = self.service_name(topic);
         let name: ServiceName = full.as_str().try_into().map_err(|e| setup(&full, e))?;
         let mut service = None;
@@ -232,6 +232,17 @@ impl Domain {
             service.is_some()
         })?;
         let service = service.ok_or_else(|| setup(&full, "not created"))?;
+        Ok((full, service))
+    }
+
+    /// The reading end of the latest-value slot on `topic`, once its writer has made it;
+    /// waits for that at most `timeout`.
+    pub fn latest_reader<T: Debug + ZeroCopySend + Copy + 'static>(
+        &self,
+        topic: &str,
+        timeout: Duration,
+    ) -> Result<LatestReader<T>, IpcError> {
+        let (full, service) = self.open_blackboard(topic, timeout)?;
         let reader = service
             .reader_builder()
             .create()
@@ -313,21 +324,7 @@ impl Domain {
         topic: &str,
         timeout: Duration,
     ) -> Result<RingReader<T>, IpcError> {
-        let full = self.service_name(topic);
-        let name: ServiceName = full.as_str().try_into().map_err(|e| setup(&full, e))?;
-        let mut service = None;
-        wait_until(&full, timeout, || {
-            service = self
-                .node
-                .service_builder(&name)
-                .blackboard_opener::<u64>()
-                .max_readers(self.cfg.max_subscribers as usize)
-                .max_nodes(self.cfg.max_nodes as usize)
-                .open()
-                .ok();
-            service.is_some()
-        })?;
-        let service = service.ok_or_else(|| setup(&full, "not created"))?;
+        let (full, service) = self.open_blackboard(topic, timeout)?;
         let reader = service
             .reader_builder()
             .create()

@@ -97,11 +97,20 @@ pub fn await_answer<T: Debug + ZeroCopySend + 'static>(
     rx: &Receiver<T>,
     mut wanted: impl FnMut(&T) -> bool,
 ) -> Result<Received<T>, RoleError> {
+    await_in_slices(ctx, |slice| rx.wait_for(slice, &mut wanted))
+}
+
+/// Calls `wait` with slices of [`WAIT_SLICE_MS`] until it answers, the run is called off, or
+/// `timing.lockstep_timeout_ms` has passed in all.
+fn await_in_slices<V>(
+    ctx: &RoleContext,
+    mut wait: impl FnMut(Duration) -> Result<V, IpcError>,
+) -> Result<V, RoleError> {
     let slice = Duration::from_millis(WAIT_SLICE_MS);
     let mut waited = Duration::ZERO;
     loop {
-        match rx.wait_for(slice, &mut wanted) {
-            Ok(s) => return Ok(s),
+        match wait(slice) {
+            Ok(v) => return Ok(v),
             Err(IpcError::Timeout { service, .. }) => {
                 if ctx.cancelled() {
                     return Err(RoleError::Cancelled);
@@ -141,27 +150,7 @@ pub fn await_latest<T: Debug + ZeroCopySend + Copy + 'static>(
     rx: &LatestReader<T>,
     mut wanted: impl FnMut(&T) -> bool,
 ) -> Result<T, RoleError> {
-    let slice = Duration::from_millis(WAIT_SLICE_MS);
-    let mut waited = Duration::ZERO;
-    loop {
-        match rx.wait_for(slice, &mut wanted) {
-            Ok(v) => return Ok(v),
-            Err(IpcError::Timeout { service, .. }) => {
-                if ctx.cancelled() {
-                    return Err(RoleError::Cancelled);
-                }
-                waited += slice;
-                if waited >= ctx.answer_timeout() {
-                    return Err(IpcError::Timeout {
-                        service,
-                        timeout_ms: waited.as_millis() as u64,
-                    }
-                    .into());
-                }
-            }
-            Err(e) => return Err(e.into()),
-        }
-    }
+    await_in_slices(ctx, |slice| rx.wait_for(slice, &mut wanted))
 }
 
 /// Writes a role's summary as pretty JSON into the run directory.
