@@ -28,6 +28,43 @@ impl Clock for MonotonicClock {
     }
 }
 
+impl MonotonicClock {
+    /// Sleeps until `deadline_ns` on this clock: an absolute-deadline sleep
+    /// (`clock_nanosleep(TIMER_ABSTIME)`, so a late wake never shifts the schedule) to
+    /// `spin_ns` before it, then a busy wait for the rest, which trades a core for a punctual
+    /// wake. Returns how late it woke [ns].
+    pub fn sleep_until(&self, deadline_ns: u64, spin_ns: u64) -> u64 {
+        let wake_at = deadline_ns.saturating_sub(spin_ns);
+        let ts = libc::timespec {
+            tv_sec: (wake_at / 1_000_000_000) as libc::time_t,
+            tv_nsec: (wake_at % 1_000_000_000) as libc::c_long,
+        };
+        // A signal cuts the sleep short (EINTR); the deadline is absolute, so sleeping again
+        // with the same one is exact.
+        while self.now_ns() < wake_at {
+            // SAFETY: `ts` is a valid timespec; the remainder pointer may be null for an
+            // absolute sleep.
+            let rc = unsafe {
+                libc::clock_nanosleep(
+                    libc::CLOCK_MONOTONIC,
+                    libc::TIMER_ABSTIME,
+                    &ts,
+                    std::ptr::null_mut(),
+                )
+            };
+            if rc != 0 && rc != libc::EINTR {
+                break;
+            }
+        }
+        let mut now = self.now_ns();
+        while now < deadline_ns {
+            std::hint::spin_loop();
+            now = self.now_ns();
+        }
+        now - deadline_ns
+    }
+}
+
 /// Simulated time, advanced by whoever drives the simulation.
 #[derive(Debug, Default)]
 pub struct SimClock {
@@ -60,6 +97,20 @@ mod tests {
             assert!(now >= last);
             last = now;
         }
+    }
+
+    #[test]
+    fn an_absolute_sleep_never_wakes_early() {
+        let c = MonotonicClock;
+        for spin_ns in [0, 200_000] {
+            let deadline = c.now_ns() + 2_000_000;
+            let late = c.sleep_until(deadline, spin_ns);
+            assert!(c.now_ns() >= deadline);
+            assert_eq!(late, late.min(c.now_ns() - deadline));
+        }
+        // A deadline already past returns at once, late by what has passed.
+        let past = c.now_ns() - 1_000_000;
+        assert!(c.sleep_until(past, 0) >= 1_000_000);
     }
 
     #[test]

@@ -6,7 +6,7 @@
 use std::fmt::Debug;
 use std::time::Duration;
 
-use iceoryx2::port::listener::Listener;
+use iceoryx2::port::listener::{Listener, ListenerWaitError};
 use iceoryx2::port::notifier::Notifier;
 use iceoryx2::port::publisher::Publisher;
 use iceoryx2::port::reader::{EntryHandle, Reader};
@@ -88,6 +88,12 @@ impl Domain {
             prefix: domain.to_owned(),
             cfg: cfg.clone(),
         })
+    }
+
+    /// Releases what crashed processes left behind (their ports on every service), so that a
+    /// killed peer stops counting as connected. Cheap when there are none.
+    pub fn clean_up_dead_peers(&self) {
+        let _ = self.node.try_cleanup_dead_nodes();
     }
 
     /// The full name of a service of the domain.
@@ -441,13 +447,7 @@ impl<T: Debug + ZeroCopySend + Copy + 'static> RingReader<T> {
 
     /// Waits at most `timeout` for the writer to push.
     pub fn wait(&self, timeout: Duration) -> Result<(), IpcError> {
-        self.listener
-            .timed_wait(|_| {}, timeout)
-            .map(|_| ())
-            .map_err(|e| IpcError::Transfer {
-                service: self.name.clone(),
-                message: format!("{e:?}"),
-            })
+        sleep_on(&self.listener, &self.name, timeout)
     }
 
     /// Records lost because the reader fell more than the ring behind.
@@ -537,12 +537,7 @@ impl<T: Debug + ZeroCopySend + Copy + 'static> LatestReader<T> {
                 });
             }
             let slice = Duration::from_nanos((deadline - now).min(50_000_000));
-            self.listener
-                .timed_wait(|_| {}, slice)
-                .map_err(|e| IpcError::Transfer {
-                    service: self.name.clone(),
-                    message: format!("{e:?}"),
-                })?;
+            sleep_on(&self.listener, &self.name, slice)?;
         }
     }
 }
@@ -646,9 +641,7 @@ impl<T: Debug + ZeroCopySend + 'static> Receiver<T> {
             }
             // Bounded so that a missed wake-up costs at most this much.
             let slice = Duration::from_nanos((deadline - now).min(50_000_000));
-            self.listener
-                .timed_wait(|_| {}, slice)
-                .map_err(|e| self.fail(e))?;
+            sleep_on(&self.listener, &self.name, slice)?;
         }
     }
 
@@ -667,6 +660,18 @@ impl<T: Debug + ZeroCopySend + 'static> Receiver<T> {
             service: self.name.clone(),
             message: format!("{e:?}"),
         }
+    }
+}
+
+/// Sleeps on `listener` until a notification or `timeout`. A signal cutting the sleep short is
+/// no failure: the caller looks up and decides, and Ctrl-C has set the run's stop flag.
+fn sleep_on(listener: &Listener<Svc>, service: &str, timeout: Duration) -> Result<(), IpcError> {
+    match listener.timed_wait(|_| {}, timeout) {
+        Ok(_) | Err(ListenerWaitError::InterruptSignal) => Ok(()),
+        Err(e) => Err(IpcError::Transfer {
+            service: service.to_owned(),
+            message: format!("{e:?}"),
+        }),
     }
 }
 

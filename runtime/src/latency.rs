@@ -71,6 +71,11 @@ impl Histogram {
         self.total
     }
 
+    /// The longest duration recorded [ns].
+    pub fn max_ns(&self) -> u64 {
+        self.max_ns
+    }
+
     /// The duration under which a share `q` of the samples fall, to the bucket's resolution
     /// [ns]; 0 with no samples.
     pub fn quantile_ns(&self, q: f64) -> u64 {

@@ -223,17 +223,23 @@ impl EpisodeStart {
 /// preallocated ring in shared memory, so recording never blocks the loop nor allocates.
 #[derive(Debug, Clone, Copy, ZeroCopySend)]
 #[repr(C)]
-#[type_name("robovln::TickRecord/v1")]
+#[type_name("robovln::TickRecord/v2")]
 pub struct TickRecord {
     /// [`VERSION`].
     pub version: u32,
     /// The sub-goal in use.
     pub subgoal: u32,
-    /// Episode and tick.
+    /// Episode and tick of the observation answered.
     pub episode_id: u64,
     pub tick: u64,
+    /// The controller's own tick count, from 0: in real time several ticks can answer one
+    /// observation.
+    pub loop_tick: u64,
     /// Simulated time of the observation [ns].
     pub sim_time_ns: u64,
+    /// When the tick ran, the record's log time: the observation's simulated time in lockstep,
+    /// the controller's wake on the monotonic clock in real time [ns].
+    pub time_ns: u64,
     /// The observation: pose `[x, y, yaw]`, velocity `[v, ω]`, geodesic distance to the goal.
     pub pose: [f64; 3],
     pub velocity: [f64; 2],
@@ -262,7 +268,9 @@ impl TickRecord {
         subgoal: 0,
         episode_id: u64::MAX,
         tick: u64::MAX,
+        loop_tick: 0,
         sim_time_ns: 0,
+        time_ns: 0,
         pose: [0.0; 3],
         velocity: [0.0; 2],
         geodesic_m: 0.0,
@@ -287,4 +295,44 @@ pub struct RecorderAck {
     /// Episode and tick written.
     pub episode_id: u64,
     pub tick: u64,
+}
+
+/// The controller's running summary, published every `timing.diagnostics_period_ms` on a
+/// latest-value slot for any monitor to read: counts since the start, and per stage (wake,
+/// input, policy, safety, publish, observation to command) the p50, p99 and max so far.
+#[derive(Debug, Clone, Copy, ZeroCopySend)]
+#[repr(C)]
+#[type_name("robovln::Diagnostics/v1")]
+pub struct Diagnostics {
+    /// [`VERSION`].
+    pub version: u32,
+    /// 1 in real-time mode, 0 in lockstep.
+    pub realtime: u32,
+    /// When it was published, on the monotonic clock [ns].
+    pub stamp_ns: u64,
+    /// Ticks run, deadlines missed, ticks whose inputs were stale, allocations after warm-up.
+    pub ticks: u64,
+    pub overruns: u64,
+    pub stale_ticks: u64,
+    pub allocations: u64,
+    /// Per stage [ns].
+    pub p50_ns: [u64; 6],
+    pub p99_ns: [u64; 6],
+    pub max_ns: [u64; 6],
+}
+
+impl Diagnostics {
+    /// Before the first summary.
+    pub const NONE: Self = Self {
+        version: VERSION,
+        realtime: 0,
+        stamp_ns: 0,
+        ticks: 0,
+        overruns: 0,
+        stale_ticks: 0,
+        allocations: 0,
+        p50_ns: [0; 6],
+        p99_ns: [0; 6],
+        max_ns: [0; 6],
+    };
 }

@@ -80,6 +80,15 @@ pub struct ReplayReport {
 /// controller and compares its commands with the recorded ones, bit for bit.
 pub fn replay(path: &Path) -> Result<ReplayReport, ReplayError> {
     let cfg = recorded_config(path)?;
+    if cfg.run.mode == robovln_config::Mode::Realtime {
+        // A real-time controller answers whichever observation is newest at its own deadline,
+        // so its commands depend on timing and cannot be replayed bit for bit.
+        return Err(ReplayError::BadInput(format!(
+            "{}: recorded in real-time mode (run.mode = \"realtime\"); only lockstep records \
+             replay bit for bit",
+            path.display()
+        )));
+    }
     let channels = read_channels(path)?;
     let empty = Vec::new();
     let paths: BTreeMap<u64, Vec<[f64; 2]>> = channels

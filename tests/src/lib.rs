@@ -1,7 +1,7 @@
 //! Helpers for robovln's end-to-end tests, which drive the real `robovln` binary as separate
 //! processes.
 
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
 use std::process::{Command, Output};
 use std::sync::OnceLock;
 
@@ -70,4 +70,37 @@ pub fn sweethome3d_homes() -> Vec<PathBuf> {
         .collect();
     homes.sort();
     homes
+}
+
+/// A small benchmark of three procedural scenes (6 val_unseen episodes each), built once per
+/// test binary into a temporary directory.
+pub fn small_benchmark() -> &'static Path {
+    static DIR: OnceLock<(tempfile::TempDir, PathBuf)> = OnceLock::new();
+    &DIR.get_or_init(|| {
+        let tmp = tempfile::tempdir().expect("a temporary directory");
+        let out = tmp.path().join("benchmark");
+        let run = robovln(&[
+            "dataset",
+            "build",
+            "--out",
+            out.to_str().expect("a UTF-8 temporary path"),
+            "--procedural",
+            "3",
+            "--set",
+            "run.assets_dir=/nonexistent",
+            "--set",
+            "dataset.train_per_scene=2",
+            "--set",
+            "dataset.val_seen_per_scene=1",
+            "--set",
+            "dataset.val_unseen_per_scene=6",
+        ]);
+        assert!(
+            run.status.success(),
+            "{}",
+            String::from_utf8_lossy(&run.stderr)
+        );
+        (tmp, out)
+    })
+    .1
 }

@@ -187,7 +187,16 @@ fn bench_sim_times_the_step_against_the_exact_collision_baseline() {
             .status
             .success()
     );
-    let o = robovln(&["bench", "sim", &scene, "--steps", "500", "--json"]);
+    let o = robovln(&[
+        "bench",
+        "sim",
+        &scene,
+        "--steps",
+        "500",
+        "--loop-episodes",
+        "0",
+        "--json",
+    ]);
     assert_eq!(o.status.code(), Some(0), "{}", stderr(&o));
     let v: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
     let row = &v["scenes"][0];

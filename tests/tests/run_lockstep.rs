@@ -3,43 +3,14 @@
 
 #![allow(clippy::unwrap_used)] // a test that cannot unwrap has failed
 
-use std::path::{Path, PathBuf};
-use std::sync::OnceLock;
+use std::path::Path;
 
 use robovln_runtime::replay::read_channels;
-use robovln_tests::{robovln, robovln_bin};
+use robovln_tests::{robovln, robovln_bin, small_benchmark};
 use serde_json::Value;
 
-/// A small benchmark, built once per test binary.
 fn dataset() -> &'static Path {
-    static DIR: OnceLock<(tempfile::TempDir, PathBuf)> = OnceLock::new();
-    &DIR.get_or_init(|| {
-        let tmp = tempfile::tempdir().unwrap();
-        let out = tmp.path().join("benchmark");
-        let run = robovln(&[
-            "dataset",
-            "build",
-            "--out",
-            out.to_str().unwrap(),
-            "--procedural",
-            "3",
-            "--set",
-            "run.assets_dir=/nonexistent",
-            "--set",
-            "dataset.train_per_scene=2",
-            "--set",
-            "dataset.val_seen_per_scene=1",
-            "--set",
-            "dataset.val_unseen_per_scene=6",
-        ]);
-        assert!(
-            run.status.success(),
-            "{}",
-            String::from_utf8_lossy(&run.stderr)
-        );
-        (tmp, out)
-    })
-    .1
+    small_benchmark()
 }
 
 fn run(out: &Path, extra: &[&str]) -> Value {
@@ -210,16 +181,24 @@ fn concurrent_runs_under_their_own_domains_do_not_disturb_each_other() {
 }
 
 #[test]
-fn modes_and_agents_not_built_yet_are_refused_with_status_2() {
+fn agents_not_built_yet_are_refused_with_status_2_before_any_role_starts() {
     let tmp = tempfile::tempdir().unwrap();
     let data = format!("dataset.dir={}", dataset().display());
     let out = tmp.path().join("x");
-    for extra in [["--mode", "realtime"], ["--agent", "hcm"]] {
-        let mut args = vec!["run", "--set", &data, "--out", out.to_str().unwrap()];
-        args.extend_from_slice(&extra);
-        let r = robovln(&args);
-        assert_eq!(r.status.code(), Some(2), "{extra:?}");
-        let err = String::from_utf8_lossy(&r.stderr);
-        assert!(err.contains("error:"), "{err}");
-    }
+    let r = robovln(&[
+        "run",
+        "--set",
+        &data,
+        "--out",
+        out.to_str().unwrap(),
+        "--agent",
+        "hcm",
+    ]);
+    assert_eq!(r.status.code(), Some(2));
+    let err = String::from_utf8_lossy(&r.stderr);
+    assert!(
+        err.contains("error:") && err.contains("agent.kind"),
+        "{err}"
+    );
+    assert!(!out.join("sim.json").exists(), "no role ran");
 }

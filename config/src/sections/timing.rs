@@ -12,8 +12,10 @@ pub struct TimingConfig {
     /// Busy-wait this long before each deadline instead of sleeping, to cut wake lateness; 0
     /// sleeps all the way [µs].
     pub spin_us: u32,
-    /// What a tick that ran past its deadline does: `hold` the last command, `stop`, or `skip`
-    /// the missed periods; every overrun is counted [choice].
+    /// What the base is told after a tick ran past the next deadline: `hold` the late command
+    /// (sent again, freshly stamped), `stop`, or `skip` (nothing; the base's watchdog judges).
+    /// Either way the missed periods are dropped, never caught up in a burst, and counted
+    /// [choice].
     pub overrun: OverrunPolicy,
     /// An observation older than this makes the controller stop; at least one period [ms].
     pub observation_stale_ms: f64,
@@ -52,11 +54,11 @@ pub struct TimingConfig {
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, JsonSchema)]
 #[serde(rename_all = "snake_case")]
 pub enum OverrunPolicy {
-    /// Publish the previous command again.
+    /// Send the late tick's command again with a fresh stamp.
     Hold,
-    /// Publish a stop command.
+    /// Send a stop command (source `safety`).
     Stop,
-    /// Drop the missed periods and resume on the next deadline in the future.
+    /// Send nothing more; the next tick comes on the next deadline still ahead.
     Skip,
 }
 

@@ -4,11 +4,31 @@
 //! Benchmarks are the one place outside the runtime's `Clock` that reads the OS clock: what
 //! they measure is wall time itself.
 
+pub mod ipc;
 pub mod policy;
 pub mod render;
 pub mod sim;
+pub mod timer;
 
 use serde_json::json;
+
+/// The machine measured on: CPU model, cores, kernel.
+pub fn machine() -> String {
+    let cpu = std::fs::read_to_string("/proc/cpuinfo")
+        .ok()
+        .and_then(|text| {
+            text.lines()
+                .find(|l| l.starts_with("model name"))
+                .and_then(|l| l.split(':').nth(1))
+                .map(|m| m.trim().to_owned())
+        })
+        .unwrap_or_else(|| std::env::consts::ARCH.to_owned());
+    let cores = std::thread::available_parallelism().map_or(1, usize::from);
+    let kernel = std::fs::read_to_string("/proc/sys/kernel/osrelease")
+        .map(|k| format!(", Linux {}", k.trim()))
+        .unwrap_or_default();
+    format!("{cpu}, {cores} cores{kernel}")
+}
 
 /// A latency distribution [µs].
 #[derive(Debug, Clone, Copy, PartialEq)]

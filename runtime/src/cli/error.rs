@@ -16,14 +16,18 @@ pub enum CliError {
     /// The input was fine but the work failed: exit status 1.
     #[error("{0}")]
     Runtime(String),
+    /// Stopped by Ctrl-C or SIGTERM: exit status 130, as a shell reports SIGINT.
+    #[error("{0}")]
+    Interrupted(String),
 }
 
 impl CliError {
-    /// 2 for bad input, 1 for a runtime failure.
+    /// 2 for bad input, 1 for a runtime failure, 130 when interrupted.
     pub fn exit_code(&self) -> ExitCode {
         match self {
             Self::Config(_) | Self::BadInput(_) => ExitCode::from(2),
             Self::Runtime(_) => ExitCode::from(1),
+            Self::Interrupted(_) => ExitCode::from(130),
         }
     }
 }

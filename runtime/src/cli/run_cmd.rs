@@ -6,10 +6,9 @@ use std::sync::Arc;
 use std::sync::atomic::AtomicBool;
 
 use clap::{Args, ValueEnum};
-use robovln_config::{Config, Mode, Override};
+use robovln_config::{AgentKind, Config, Override};
 
 use super::{CliError, ConfigSource, output};
-use crate::clock::{Clock, MonotonicClock};
 use crate::roles::{self, RoleContext, RoleError};
 use crate::run::{self, RunError, report};
 
@@ -89,18 +88,24 @@ fn flags(role: &RoleArgs) -> Vec<Override> {
     f
 }
 
-fn lockstep_only(cfg: &Config) -> Result<(), CliError> {
-    if cfg.run.mode == Mode::Realtime {
-        return Err(CliError::BadInput(
-            "run.mode = \"realtime\": the real-time mode is not built yet; use --mode lockstep"
-                .into(),
-        ));
+/// Refuses what the roles cannot run before any of them starts, so a bad flag costs no
+/// start-up and exits 2.
+fn runnable(cfg: &Config) -> Result<(), CliError> {
+    if cfg.agent.kind != AgentKind::Expert {
+        return Err(CliError::BadInput(format!(
+            "agent.kind = {:?}: only the expert agent runs today; the learned agents arrive \
+             with training (use --agent expert)",
+            cfg.agent.kind
+        )));
     }
     Ok(())
 }
 
 fn role_error(role: &str, e: RoleError) -> CliError {
     match e {
+        RoleError::Cancelled if crate::signals::interrupted() => {
+            CliError::Interrupted(format!("{role}: interrupted"))
+        }
         RoleError::BadInput(m) => CliError::BadInput(format!("{role}: {m}")),
         other => CliError::Runtime(format!("{role}: {other}")),
     }
@@ -111,14 +116,16 @@ impl From<RunError> for CliError {
         match e {
             RunError::BadInput(m) => Self::BadInput(m),
             RunError::Runtime(m) => Self::Runtime(m),
+            RunError::Interrupted(m) => Self::Interrupted(m),
         }
     }
 }
 
 /// Runs one role alone, as `robovln run` starts it or as a deployment does.
 pub fn run_role(name: &str, args: RoleCommandArgs) -> Result<(), CliError> {
+    // Ctrl-C and SIGTERM stop the role at its next look-up, its outputs closed.
+    crate::signals::install();
     let mut cfg = args.role.source.load(flags(&args.role))?;
-    lockstep_only(&cfg)?;
     let mut run_dir = run::run_dir(&cfg, args.run_dir);
     if let Some(out) = &args.out {
         if name != "record" {
@@ -168,56 +175,15 @@ pub fn run_supervised(args: RunArgs) -> Result<(), CliError> {
         overrides.push(Override::new("run.in_process", true, "--in-process"));
     }
     let cfg = args.role.source.load(overrides)?;
-    lockstep_only(&cfg)?;
+    runnable(&cfg)?;
+    crate::signals::install();
     run::ensure_dataset(&cfg)?;
     let run_dir = run::run_dir(&cfg, args.out);
-    std::fs::create_dir_all(&run_dir)
-        .map_err(|e| CliError::Runtime(format!("{}: cannot create: {e}", run_dir.display())))?;
-    for stale in [
-        "sim.json",
-        "controller.json",
-        "recorder.json",
-        "metrics.json",
-    ] {
-        let _ = std::fs::remove_file(run_dir.join(stale));
-    }
     let domain = match &args.role.domain {
         Some(d) => d.clone(),
         None => format!("{}/run-{}", cfg.ipc.domain, std::process::id()),
     };
-    let config_file = run_dir.join("config.toml");
-    std::fs::write(&config_file, cfg.to_canonical_toml())
-        .map_err(|e| CliError::Runtime(format!("{}: cannot write: {e}", config_file.display())))?;
-    let ctx = RoleContext {
-        cfg: cfg.clone(),
-        domain,
-        run_dir: run_dir.clone(),
-        cancel: Arc::new(AtomicBool::new(false)),
-    };
-    tracing::info!(
-        "running {} episodes of {} with the {:?} agent, {} ({}), into {}",
-        cfg.run.episodes,
-        cfg.run.split,
-        cfg.agent.kind,
-        if cfg.run.in_process {
-            "as threads"
-        } else {
-            "as three processes"
-        },
-        ctx.domain,
-        run_dir.display()
-    );
-    let clock = MonotonicClock;
-    let began = clock.now_ns();
-    if cfg.run.in_process {
-        run::run_in_process(&ctx)?;
-    } else {
-        let exe = std::env::current_exe()
-            .map_err(|e| CliError::Runtime(format!("cannot find the robovln executable: {e}")))?;
-        run::run_processes(&ctx, &exe, &config_file)?;
-    }
-    let wall = (clock.now_ns() - began) as f64 / 1e9;
-    let r = report::write(&cfg, &run_dir, wall, cfg.run.in_process)?;
+    let r = run::execute(&cfg, &run_dir, domain)?;
     if args.json {
         output::json(&r.metrics)?;
     } else {

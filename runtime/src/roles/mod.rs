@@ -41,6 +41,8 @@ pub mod topic {
     pub const TICKS: &str = "ticks";
     /// The recorder's progress, recorder → sim (lockstep).
     pub const RECORDER_ACK: &str = "recorder_ack";
+    /// The controller's running summary, controller → any monitor.
+    pub const DIAGNOSTICS: &str = "diagnostics";
 }
 
 /// What every role of a run is told.
@@ -62,9 +64,9 @@ impl RoleContext {
         Duration::from_millis(u64::from(self.cfg.timing.lockstep_timeout_ms))
     }
 
-    /// Whether the run was called off.
+    /// Whether the run was called off: another role failed, or Ctrl-C or SIGTERM arrived.
     pub fn cancelled(&self) -> bool {
-        self.cancel.load(Ordering::Relaxed)
+        self.cancel.load(Ordering::Relaxed) || crate::signals::interrupted()
     }
 
     /// How long the roles may take to start and connect.
@@ -85,8 +87,8 @@ pub enum RoleError {
     /// Anything else.
     #[error("{0}")]
     Runtime(String),
-    /// Another role failed first.
-    #[error("stopped because another role failed")]
+    /// Another role failed first, or the run was interrupted.
+    #[error("stopped because another role failed or the run was interrupted")]
     Cancelled,
 }
 

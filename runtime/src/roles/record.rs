@@ -14,15 +14,18 @@ use base64::Engine as _;
 use base64::engine::general_purpose::STANDARD as BASE64;
 use mcap::records::{MessageHeader, Metadata};
 use mcap::{WriteOptions, Writer};
-use robovln_config::{Compression, Config};
+use robovln_config::{Compression, Config, Mode};
 use serde_json::{Value, json};
 
 use super::{RoleContext, RoleError, WAIT_SLICE_MS, topic, write_summary};
 use crate::ipc::Domain;
-use crate::msg::{CommandSource, EpisodeEnd, EpisodeStart, Observation, RecorderAck, TickRecord};
+use crate::msg::{
+    CommandSource, Diagnostics, EpisodeEnd, EpisodeStart, Observation, RecorderAck, TickRecord,
+};
+use crate::roles::control::STAGES;
 
 /// The channels, with their schema names.
-pub const CHANNELS: [(&str, &str); 11] = [
+pub const CHANNELS: [(&str, &str); 12] = [
     ("/robot/pose", "foxglove.PoseInFrame"),
     ("/path/reference", "foxglove.PosesInFrame"),
     ("/path/driven", "foxglove.PosesInFrame"),
@@ -34,6 +37,7 @@ pub const CHANNELS: [(&str, &str); 11] = [
     ("/episode", "robovln.Episode"),
     ("/observation", "robovln.Observation"),
     ("/recorder", "robovln.RecorderStats"),
+    ("/diagnostics", "robovln.Diagnostics"),
 ];
 
 /// Ticks between lockstep acknowledgements when no images are recorded.
@@ -168,6 +172,15 @@ pub fn run(ctx: &RoleContext) -> Result<RecorderStats, RoleError> {
     let end_rx = domain.receiver::<EpisodeEnd>(topic::EPISODE_END)?;
     let obs_rx = domain.receiver::<Observation>(topic::OBSERVATION)?;
     let mut ring = domain.ring_reader::<TickRecord>(topic::TICKS, ctx.startup_timeout())?;
+    let realtime = cfg.run.mode == Mode::Realtime;
+    // The controller's running summary is timing, which differs run to run: recorded in real
+    // time only, so that lockstep records stay identical on every channel but `/timing`.
+    let diagnostics = if realtime {
+        Some(domain.latest_reader::<Diagnostics>(topic::DIAGNOSTICS, ctx.startup_timeout())?)
+    } else {
+        None
+    };
+    let mut last_diagnostics = 0u64;
     let mut mcap = Mcap::create(&record_file(ctx), cfg)?;
 
     let image_every = u64::from(cfg.record.image_every);
@@ -208,30 +221,58 @@ pub fn run(ctx: &RoleContext) -> Result<RecorderStats, RoleError> {
             let mut records = Vec::new();
             ring.drain_until(head, |r| records.push(r));
             for r in records {
-                if last_written.is_none_or(|(id, _, _)| id != r.episode_id) {
+                let new_observation =
+                    last_written.is_none_or(|(id, tick, _)| (id, tick) != (r.episode_id, r.tick));
+                if r.episode_id != NO_EPISODE
+                    && last_written.is_none_or(|(id, _, _)| id != r.episode_id)
+                {
                     if let Some((id, _, t)) = last_written {
                         finished |= write_end(&mut mcap, &mut pending_ends, id, t, &driven)?;
                     }
-                    while let Some((id, s)) = pending_starts.pop_front() {
-                        if id == r.episode_id {
-                            driven.clear();
-                            mcap.write("/path/reference", r.sim_time_ns, &s["reference"])?;
-                            mcap.write("/episode", r.sim_time_ns, &s["episode"])?;
-                            break;
-                        }
+                    // Starts of episodes that never got a tick are dropped with it.
+                    if let Some(at) = pending_starts
+                        .iter()
+                        .position(|(id, _)| *id == r.episode_id)
+                    {
+                        let (_, s) = &pending_starts[at];
+                        driven.clear();
+                        mcap.write("/path/reference", r.time_ns, &s["reference"])?;
+                        mcap.write("/episode", r.time_ns, &s["episode"])?;
+                        pending_starts.drain(..=at);
                     }
                 }
                 write_tick(&mut mcap, &r)?;
-                driven.push(pose(r.pose[0], r.pose[1], r.pose[2]));
-                last_written = Some((r.episode_id, r.tick, r.sim_time_ns));
                 stats.ticks += 1;
-                frames_due += u64::from(image_every > 0 && r.tick % image_every == 0);
+                if r.episode_id == NO_EPISODE {
+                    // A real-time tick before the first observation: a command, no pose.
+                    continue;
+                }
+                driven.push(pose(r.pose[0], r.pose[1], r.pose[2]));
+                last_written = Some((r.episode_id, r.tick, r.time_ns));
+                frames_due +=
+                    u64::from(new_observation && image_every > 0 && r.tick % image_every == 0);
                 if r.tick % ack_every == 0 {
                     ack_tx.write(RecorderAck {
                         episode_id: r.episode_id,
                         tick: r.tick,
                     })?;
                 }
+            }
+            if let Some(d) = &diagnostics {
+                let d = d.get();
+                if d.stamp_ns != last_diagnostics {
+                    last_diagnostics = d.stamp_ns;
+                    mcap.write("/diagnostics", d.stamp_ns, &diagnostics_json(&d))?;
+                }
+            }
+            if realtime {
+                // In real time the controller ticks on its own clock, through episode ends
+                // and after its peers die: an end is written when it comes.
+                while let Some(e) = pending_ends.front() {
+                    let (id, t) = (e.episode_id, last_written.map_or(0, |(_, _, t)| t));
+                    finished |= write_end(&mut mcap, &mut pending_ends, id, t, &driven)?;
+                }
+                return Ok(());
             }
             // The run's last episode has no next one to close it: its end is written once its
             // last tick is.
@@ -315,8 +356,19 @@ fn write_end(
     Ok(e.last != 0)
 }
 
+/// The episode of a tick record that answered no observation.
+const NO_EPISODE: u64 = u64::MAX;
+
 fn write_tick(mcap: &mut Mcap, r: &TickRecord) -> Result<(), RoleError> {
-    let t = r.sim_time_ns;
+    if r.episode_id != NO_EPISODE {
+        write_observed(mcap, r)?;
+    }
+    write_command(mcap, r)
+}
+
+/// The pose and observation a tick answered.
+fn write_observed(mcap: &mut Mcap, r: &TickRecord) -> Result<(), RoleError> {
+    let t = r.time_ns;
     mcap.write(
         "/robot/pose",
         t,
@@ -335,7 +387,12 @@ fn write_tick(mcap: &mut Mcap, r: &TickRecord) -> Result<(), RoleError> {
             "oracle": r.oracle,
             "collided": r.collided != 0,
         }),
-    )?;
+    )
+}
+
+/// The command, the sub-goal in use and the stage timings of a tick.
+fn write_command(mcap: &mut Mcap, r: &TickRecord) -> Result<(), RoleError> {
+    let t = r.time_ns;
     let source = CommandSource::from_u8(r.source).map_or("unknown", CommandSource::name);
     mcap.write(
         "/cmd",
@@ -343,6 +400,7 @@ fn write_tick(mcap: &mut Mcap, r: &TickRecord) -> Result<(), RoleError> {
         &json!({
             "episode_id": r.episode_id,
             "tick": r.tick,
+            "loop_tick": r.loop_tick,
             "v": r.command[0],
             "omega": r.command[1],
             "stop": r.stop != 0,
@@ -357,6 +415,7 @@ fn write_tick(mcap: &mut Mcap, r: &TickRecord) -> Result<(), RoleError> {
             &json!({
                 "episode_id": r.episode_id,
                 "tick": r.tick,
+                "loop_tick": r.loop_tick,
                 "subgoal": r.subgoal,
                 "probabilities": r.probabilities,
             }),
@@ -377,6 +436,27 @@ fn write_tick(mcap: &mut Mcap, r: &TickRecord) -> Result<(), RoleError> {
             "obs_to_cmd_us": us[5],
         }),
     )
+}
+
+fn diagnostics_json(d: &Diagnostics) -> Value {
+    let us = |ns: &[u64; 6]| -> Value {
+        STAGES
+            .iter()
+            .zip(ns)
+            .map(|(stage, &v)| ((*stage).to_owned(), json!(v as f64 / 1000.0)))
+            .collect::<serde_json::Map<_, _>>()
+            .into()
+    };
+    json!({
+        "realtime": d.realtime != 0,
+        "ticks": d.ticks,
+        "overruns": d.overruns,
+        "stale_ticks": d.stale_ticks,
+        "allocations": d.allocations,
+        "p50_us": us(&d.p50_ns),
+        "p99_us": us(&d.p99_ns),
+        "max_us": us(&d.max_ns),
+    })
 }
 
 fn start_json(s: &EpisodeStart) -> Value {

@@ -69,7 +69,9 @@ pub fn save(latency: &Value, budgets: &Value, path: &Path) -> Result<(), String>
         let y = TOP + ROW * i as f32 + ROW / 2.0;
         draw_text(&mut pm, 10.0, y - 6.0, stage, INK, 1.5);
         let h = &latency[*stage];
-        if let (Some(p50), Some(max)) = (h["p50_us"].as_f64(), h["max_us"].as_f64()) {
+        if let (Some(p50), Some(max)) = (h["p50_us"].as_f64(), h["max_us"].as_f64())
+            && h["count"].as_u64() != Some(0)
+        {
             fill(
                 &mut pm,
                 x_of(p50),

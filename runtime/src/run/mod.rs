@@ -9,10 +9,11 @@ use std::path::{Path, PathBuf};
 use std::process::{Child, Command, Stdio};
 use std::sync::Arc;
 use std::sync::atomic::{AtomicBool, Ordering};
-use std::time::Duration;
+use std::time::{Duration, Instant};
 
 use robovln_config::Config;
 
+use crate::clock::{Clock, MonotonicClock};
 use crate::dataset::build::{BuildPlan, build, homes_in};
 use crate::dataset::{DatasetError, Split, split_file};
 use crate::roles::{self, RoleContext, RoleError};
@@ -26,6 +27,9 @@ pub enum RunError {
     /// A role failed, or the supervisor could not do its work.
     #[error("{0}")]
     Runtime(String),
+    /// Ctrl-C or SIGTERM stopped the run.
+    #[error("{0}")]
+    Interrupted(String),
 }
 
 impl From<DatasetError> for RunError {
@@ -108,6 +112,59 @@ pub fn threads(cfg: &Config) -> usize {
     }
 }
 
+/// Runs the roles for `cfg` under `domain`, as threads or processes as `run.in_process` says,
+/// and writes the run's outputs into `run_dir`.
+pub fn execute(
+    cfg: &Config,
+    run_dir: &Path,
+    domain: String,
+) -> Result<report::RunReport, RunError> {
+    std::fs::create_dir_all(run_dir)
+        .map_err(|e| RunError::Runtime(format!("{}: cannot create: {e}", run_dir.display())))?;
+    for stale in [
+        "sim.json",
+        "controller.json",
+        "recorder.json",
+        "metrics.json",
+    ] {
+        let _ = std::fs::remove_file(run_dir.join(stale));
+    }
+    let config_file = run_dir.join("config.toml");
+    std::fs::write(&config_file, cfg.to_canonical_toml())
+        .map_err(|e| RunError::Runtime(format!("{}: cannot write: {e}", config_file.display())))?;
+    let ctx = RoleContext {
+        cfg: cfg.clone(),
+        domain,
+        run_dir: run_dir.to_owned(),
+        cancel: Arc::new(AtomicBool::new(false)),
+    };
+    tracing::info!(
+        "running {} episodes of {} with the {:?} agent in {:?} mode, {} ({}), into {}",
+        cfg.run.episodes,
+        cfg.run.split,
+        cfg.agent.kind,
+        cfg.run.mode,
+        if cfg.run.in_process {
+            "as threads"
+        } else {
+            "as three processes"
+        },
+        ctx.domain,
+        run_dir.display()
+    );
+    let clock = MonotonicClock;
+    let began = clock.now_ns();
+    if cfg.run.in_process {
+        run_in_process(&ctx)?;
+    } else {
+        let exe = std::env::current_exe()
+            .map_err(|e| RunError::Runtime(format!("cannot find the robovln executable: {e}")))?;
+        run_processes(&ctx, &exe, &config_file)?;
+    }
+    let wall = (clock.now_ns() - began) as f64 / 1e9;
+    report::write(cfg, run_dir, wall, cfg.run.in_process)
+}
+
 /// Runs the roles as threads of this process.
 pub fn run_in_process(ctx: &RoleContext) -> Result<(), RunError> {
     std::thread::scope(|s| {
@@ -145,9 +202,22 @@ pub fn run_in_process(ctx: &RoleContext) -> Result<(), RunError> {
                 }
             }
         }
+        if crate::signals::interrupted() {
+            return Err(interrupted(ctx));
+        }
         first.map_or(Ok(()), Err)
     })
 }
+
+fn interrupted(ctx: &RoleContext) -> RunError {
+    RunError::Interrupted(format!(
+        "interrupted; every role stopped and the record was closed; partial outputs in {}",
+        ctx.run_dir.display()
+    ))
+}
+
+/// How long roles asked to stop get before they are killed.
+const STOP_GRACE: Duration = Duration::from_secs(10);
 
 /// Runs the roles as processes of `exe`, each with the run's config file, domain and
 /// directory; stops the rest as soon as one fails.
@@ -178,7 +248,22 @@ pub fn run_processes(ctx: &RoleContext, exe: &Path, config_file: &Path) -> Resul
     }
     let cancel: &Arc<AtomicBool> = &ctx.cancel;
     let mut failure: Option<RunError> = None;
+    let mut asked_to_stop: Option<Instant> = None;
     while !children.is_empty() {
+        if crate::signals::interrupted() {
+            // A terminal's Ctrl-C reaches the children too; a SIGTERM to the supervisor alone
+            // is passed on. Each role stops at its next look-up, the recorder closing its file.
+            let asked = *asked_to_stop.get_or_insert_with(|| {
+                for (_, c) in &children {
+                    crate::signals::terminate(c.id());
+                }
+                Instant::now()
+            });
+            failure.get_or_insert_with(|| interrupted(ctx));
+            if asked.elapsed() > STOP_GRACE {
+                stop_all(&mut children);
+            }
+        }
         let mut i = 0;
         while i < children.len() {
             let (role, child) = &mut children[i];
@@ -186,7 +271,7 @@ pub fn run_processes(ctx: &RoleContext, exe: &Path, config_file: &Path) -> Resul
                 Ok(Some(status)) => {
                     let role = *role;
                     children.remove(i);
-                    if !status.success() && failure.is_none() {
+                    if !status.success() && failure.is_none() && asked_to_stop.is_none() {
                         let code = status.code();
                         failure = Some(if code == Some(2) {
                             RunError::BadInput(format!(

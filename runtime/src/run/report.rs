@@ -111,6 +111,9 @@ pub fn write(
         "ticks": control["ticks"],
         "allocations_after_warmup": control["allocations_after_warmup"],
         "allocations_counted": control["allocations_counted"],
+        "overruns": control["overruns"],
+        "stale_ticks": control["stale_ticks"],
+        "realtime_setup": control["realtime_setup"],
         "safety": control["safety"],
         "wall_seconds": wall_seconds,
         "real_time_factor": if wall_seconds > 0.0 { sim_seconds / wall_seconds } else { 0.0 },
@@ -174,6 +177,7 @@ pub fn write(
 fn budgets(cfg: &Config, latency: &Value) -> Value {
     let b = &cfg.timing.budget;
     let limits = [
+        ("wake", b.wake_warn_us, b.wake_fail_us),
         ("input", b.input_warn_us, b.input_fail_us),
         ("policy", b.policy_warn_us, b.policy_fail_us),
         ("safety", b.safety_warn_us, b.safety_fail_us),
@@ -236,6 +240,11 @@ pub fn tables(metrics: &Value) -> String {
     for stage in STAGES {
         let h = &metrics["latency_us"][stage];
         let f = |k: &str| h[k].as_f64().unwrap_or(0.0);
+        if h["count"].as_u64() == Some(0) {
+            // Lockstep ticks are woken by their observation: they have no wake lateness.
+            let _ = writeln!(s, "{stage:<12} {:>9}  (not measured in this mode)", "-");
+            continue;
+        }
         let _ = writeln!(
             s,
             "{:<12} {:>9.1} {:>9.1} {:>9.1} {:>9.1} {:>9.1}  {:<6}",
@@ -250,8 +259,8 @@ pub fn tables(metrics: &Value) -> String {
     }
     let _ = writeln!(
         s,
-        "\nallocations in the loop after warm-up: {}",
-        metrics["allocations_after_warmup"]
+        "\nallocations in the loop after warm-up: {}; overruns: {}; ticks with stale inputs: {}",
+        metrics["allocations_after_warmup"], metrics["overruns"], metrics["stale_ticks"]
     );
     s
 }

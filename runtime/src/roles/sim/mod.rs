@@ -1,10 +1,14 @@
 //! The sim role: loads the episodes, steps the world with the commands it receives, renders
 //! every observation straight into a loaned shared-memory sample, and scores each episode.
 
+mod pacing;
+
+pub use pacing::WatchdogStats;
+
 use std::mem::MaybeUninit;
 
 use nalgebra::Point2;
-use robovln_config::Config;
+use robovln_config::{Config, Mode};
 use robovln_sim::episode::generate::EpisodeSpec;
 use robovln_sim::metrics::{self, DrivenTrajectory, EpisodeMetrics, MetricSpec};
 use robovln_sim::nav::{GeodesicField, NavGrid};
@@ -14,7 +18,8 @@ use robovln_sim::sensor::{self, Camera, Frame, Renderer};
 use robovln_sim::{Scene, scene};
 use serde_json::json;
 
-use super::{RoleContext, RoleError, await_latest, record, topic, write_summary};
+use self::pacing::Pacing;
+use super::{RoleContext, RoleError, topic, write_summary};
 use crate::clock::{Clock, MonotonicClock};
 use crate::dataset::check::load_split;
 use crate::dataset::{Split, scenes_dir};
@@ -64,6 +69,8 @@ pub struct EpisodeOutcome {
     pub driven: Vec<Point2<f64>>,
     /// Steps on which the body touched an obstacle.
     pub collisions: u64,
+    /// The robot's velocity `[v, ω]` when the episode ended.
+    pub final_velocity: [f64; 2],
 }
 
 /// Runs the sim role to the end of the configured episodes.
@@ -101,7 +108,6 @@ pub fn run(ctx: &RoleContext) -> Result<Vec<EpisodeOutcome>, RoleError> {
     } else {
         None
     };
-    let ack_every = record::ack_every(cfg);
     // Lockstep needs every peer listening before the first message.
     let peers = 2 + usize::from(recording);
     wait_until(
@@ -117,7 +123,7 @@ pub fn run(ctx: &RoleContext) -> Result<Vec<EpisodeOutcome>, RoleError> {
     let camera = Camera::from_config(cfg);
     let spec = EpisodeSpec::from_config(cfg);
     let metric_spec = MetricSpec::from_config(cfg);
-    let dt_ns = cfg.timing.period_ns();
+    let mut pacing = Pacing::new(cfg, ack_rx);
     // Episodes come scene by scene, so one scene (with its renderer) is kept at a time.
     let mut loaded_world: Option<(String, World)> = None;
     let mut outcomes = Vec::with_capacity(episodes.len());
@@ -151,6 +157,14 @@ pub fn run(ctx: &RoleContext) -> Result<Vec<EpisodeOutcome>, RoleError> {
                 ))
             })?;
         send_start(&start_tx, e, index, &path)?;
+        tracing::info!(
+            "episode {} ({}/{}) starts in {}",
+            e.episode_id,
+            index + 1,
+            episodes.len(),
+            e.scene_id
+        );
+        sim_time_ns = pacing.start_episode(sim_time_ns);
 
         let oracle = Oracle::new(&w.grid, &field, OracleSpec::default());
         let mut state = RobotState::at(e.start_xy(), e.start_yaw());
@@ -176,23 +190,15 @@ pub fn run(ctx: &RoleContext) -> Result<Vec<EpisodeOutcome>, RoleError> {
                     geodesic,
                 },
             )?;
-            let cmd = await_latest(ctx, &cmd_rx, |c| {
-                c.episode_id == e.episode_id && c.tick == tick
-            })?;
-            if let Some(ack) = &ack_rx
-                && tick % ack_every == 0
-            {
-                // The recorder has written this tick: it never falls so far behind that it
-                // drops what a second run would record.
-                await_latest(ctx, ack, |a| a.episode_id == e.episode_id && a.tick == tick)?;
-            }
-            if cmd.stop != 0 {
+            let (cmd, next_time_ns) =
+                pacing.command(ctx, &cmd_rx, e.episode_id, tick, sim_time_ns)?;
+            if cmd.stop {
                 stopped = true;
                 break;
             }
             w.robot.step(&mut state, cmd.linear, cmd.angular);
             collisions += u64::from(state.collided);
-            sim_time_ns += dt_ns;
+            sim_time_ns = next_time_ns;
             driven.push(state.position);
         }
         let reference: Vec<Point2<f64>> = gt
@@ -245,12 +251,19 @@ pub fn run(ctx: &RoleContext) -> Result<Vec<EpisodeOutcome>, RoleError> {
             metrics: m,
             driven,
             collisions,
+            final_velocity: [state.linear, state.angular],
         });
     }
     // Wake peers waiting on an observation, so they see the last episode end, and stay until
     // they have read it: a sample is gone with its publisher.
+    // Peers that died hold their subscriptions until their resources are cleaned up.
     obs_tx.notify()?;
-    if wait_until("the peers to finish", ctx.startup_timeout(), || {
+    let patience = match cfg.run.mode {
+        Mode::Lockstep => ctx.startup_timeout(),
+        Mode::Realtime => std::time::Duration::from_secs(5),
+    };
+    domain.clean_up_dead_peers();
+    if wait_until("the peers to finish", patience, || {
         obs_tx.subscribers() == 0
     })
     .is_err()
@@ -265,6 +278,7 @@ pub fn run(ctx: &RoleContext) -> Result<Vec<EpisodeOutcome>, RoleError> {
                 "scene_id": o.scene_id,
                 "metrics": o.metrics,
                 "collisions": o.collisions,
+                "final_velocity": o.final_velocity,
                 "driven": o.driven.iter().map(|p| [p.x, p.y]).collect::<Vec<_>>(),
             })
         })
@@ -272,7 +286,7 @@ pub fn run(ctx: &RoleContext) -> Result<Vec<EpisodeOutcome>, RoleError> {
     write_summary(
         ctx,
         "sim.json",
-        &json!({ "split": split.name(), "episodes": summary }),
+        &json!({ "split": split.name(), "watchdog": pacing.watchdog(), "episodes": summary }),
     )?;
     Ok(outcomes)
 }

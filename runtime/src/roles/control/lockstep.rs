@@ -1,0 +1,100 @@
+//! The lockstep loop: each tick is woken by observation k and answers it with command k, after
+//! the reasoner's sub-goal for k on the ticks it answers.
+
+use std::time::Duration;
+
+use super::{Books, ControlStage, Goal, Ports, Seen, Times};
+use crate::alloc_count;
+use crate::clock::Clock;
+use crate::ipc::{Domain, IpcError};
+use crate::msg::{self, CommandSource};
+use crate::roles::{RoleContext, RoleError, WAIT_SLICE_MS, await_answer, topic};
+
+pub(super) fn run(
+    ctx: &RoleContext,
+    domain: &Domain,
+    ports: &mut Ports,
+    stage: &mut ControlStage,
+    books: &mut Books<'_>,
+) -> Result<(), RoleError> {
+    let period = u64::from(ctx.cfg.agent.reasoner_period.max(1));
+    let mut goal: Option<Goal> = None;
+    let mut episode: Option<u64> = None;
+    let mut last: Option<(u64, u64)> = None;
+    let mut silent_ms = 0u64;
+    loop {
+        let got = ports
+            .observation
+            .wait_for(Duration::from_millis(WAIT_SLICE_MS), |o| {
+                last != Some((o.episode_id, o.tick))
+            });
+        let obs = match got {
+            Ok(obs) => obs,
+            Err(IpcError::Timeout { .. }) => {
+                if ports.end.latest()?.is_some_and(|e| e.payload().last != 0) {
+                    return Ok(());
+                }
+                if ctx.cancelled() {
+                    return Err(RoleError::Cancelled);
+                }
+                silent_ms += WAIT_SLICE_MS;
+                if silent_ms >= ctx.startup_timeout().as_millis() as u64 {
+                    return Err(IpcError::Timeout {
+                        service: domain.service_name(topic::OBSERVATION),
+                        timeout_ms: silent_ms,
+                    }
+                    .into());
+                }
+                continue;
+            }
+            Err(e) => return Err(e.into()),
+        };
+        silent_ms = 0;
+        let wake = books.clock.now_ns();
+        let allocations = alloc_count::thread_allocations();
+        let o = Seen::of(obs.payload());
+        drop(obs);
+        last = Some((o.episode_id, o.tick));
+        if episode != Some(o.episode_id) {
+            let start = await_answer(ctx, &ports.start, |s| s.episode_id == o.episode_id)?;
+            let s = start.payload();
+            let n = (s.path_len as usize).min(msg::MAX_PATH);
+            stage.start_episode(s.episode_id, &s.path[..n])?;
+            episode = Some(o.episode_id);
+        }
+        let fresh_subgoal = o.tick.is_multiple_of(period);
+        if fresh_subgoal {
+            // The reasoner answers this tick before the controller does.
+            let g = await_answer(ctx, &ports.subgoal, |g| {
+                g.episode_id == o.episode_id && g.tick == o.tick
+            })?;
+            goal = Some(Goal::of(g.payload()));
+        }
+        let input = books.clock.now_ns();
+        let raw = stage.policy(o.pose);
+        let policy = books.clock.now_ns();
+        let out = stage.safety(raw, true);
+        let safety = books.clock.now_ns();
+        let record = super::record(
+            &o,
+            goal.as_ref(),
+            &out,
+            CommandSource::Expert,
+            fresh_subgoal,
+            o.sim_time_ns,
+        );
+        books.close(
+            ports,
+            record,
+            Times {
+                late: None,
+                wake,
+                input,
+                policy,
+                safety,
+                observation: Some(o.stamp_ns),
+                allocations,
+            },
+        )?;
+    }
+}
