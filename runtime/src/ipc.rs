@@ -132,6 +132,24 @@ impl Domain {
             .map_err(|e| setup(&full, e))
     }
 
+    /// The notifier on `topic/ready`, which wakes the readers of `topic`.
+    fn ready_notifier(&self, topic: &str) -> Result<Notifier<Svc>, IpcError> {
+        let ready = format!("{topic}/ready");
+        self.event(&ready)?
+            .notifier_builder()
+            .create()
+            .map_err(|e| setup(&self.service_name(&ready), e))
+    }
+
+    /// The listener on `topic/ready`, which a reader of `topic` sleeps on.
+    fn ready_listener(&self, topic: &str) -> Result<Listener<Svc>, IpcError> {
+        let ready = format!("{topic}/ready");
+        self.event(&ready)?
+            .listener_builder()
+            .create()
+            .map_err(|e| setup(&self.service_name(&ready), e))
+    }
+
     /// A publisher on `topic` and a notifier on `topic/ready`.
     pub fn sender<T: Debug + ZeroCopySend>(&self, topic: &str) -> Result<Sender<T>, IpcError> {
         let service = self.topic::<T>(topic)?;
@@ -139,12 +157,7 @@ impl Domain {
             .publisher_builder()
             .create()
             .map_err(|e| setup(&self.service_name(topic), e))?;
-        let ready = format!("{topic}/ready");
-        let notifier = self
-            .event(&ready)?
-            .notifier_builder()
-            .create()
-            .map_err(|e| setup(&self.service_name(&ready), e))?;
+        let notifier = self.ready_notifier(topic)?;
         Ok(Sender {
             name: self.service_name(topic),
             service,
@@ -160,12 +173,7 @@ impl Domain {
             .subscriber_builder()
             .create()
             .map_err(|e| setup(&self.service_name(topic), e))?;
-        let ready = format!("{topic}/ready");
-        let listener = self
-            .event(&ready)?
-            .listener_builder()
-            .create()
-            .map_err(|e| setup(&self.service_name(&ready), e))?;
+        let listener = self.ready_listener(topic)?;
         Ok(Receiver {
             name: self.service_name(topic),
             service,
@@ -201,12 +209,7 @@ impl Domain {
             .create()
             .map_err(|e| setup(&full, e))?;
         let entry = writer.entry::<T>(&0).map_err(|e| setup(&full, e))?;
-        let ready = format!("{topic}/ready");
-        let notifier = self
-            .event(&ready)?
-            .notifier_builder()
-            .create()
-            .map_err(|e| setup(&self.service_name(&ready), e))?;
+        let notifier = self.ready_notifier(topic)?;
         Ok(LatestWriter {
             name: full,
             entry,
@@ -254,12 +257,7 @@ impl Domain {
             .create()
             .map_err(|e| setup(&full, e))?;
         let entry = reader.entry::<T>(&0).map_err(|e| setup(&full, e))?;
-        let ready = format!("{topic}/ready");
-        let listener = self
-            .event(&ready)?
-            .listener_builder()
-            .create()
-            .map_err(|e| setup(&self.service_name(&ready), e))?;
+        let listener = self.ready_listener(topic)?;
         Ok(LatestReader {
             name: full,
             entry,
@@ -307,12 +305,7 @@ impl Domain {
         let slots = (0..RING_SLOTS)
             .map(|k| writer.entry::<T>(&k).map_err(|e| setup(&full, e)))
             .collect::<Result<Vec<_>, _>>()?;
-        let ready = format!("{topic}/ready");
-        let notifier = self
-            .event(&ready)?
-            .notifier_builder()
-            .create()
-            .map_err(|e| setup(&self.service_name(&ready), e))?;
+        let notifier = self.ready_notifier(topic)?;
         Ok(RingWriter {
             name: full,
             head,
@@ -341,12 +334,7 @@ impl Domain {
         let slots = (0..RING_SLOTS)
             .map(|k| reader.entry::<T>(&k).map_err(|e| setup(&full, e)))
             .collect::<Result<Vec<_>, _>>()?;
-        let ready = format!("{topic}/ready");
-        let listener = self
-            .event(&ready)?
-            .listener_builder()
-            .create()
-            .map_err(|e| setup(&self.service_name(&ready), e))?;
+        let listener = self.ready_listener(topic)?;
         Ok(RingReader {
             name: full,
             head,

@@ -21,6 +21,7 @@ use iceoryx2::prelude::ZeroCopySend;
 use robovln_config::Config;
 
 use crate::ipc::{IpcError, LatestReader, Received, Receiver};
+use crate::msg::{EpisodeEnd, Observation};
 
 /// How often a waiting role looks up from its wait: for the run's end, or to be cancelled [ms].
 pub const WAIT_SLICE_MS: u64 = 100;
@@ -143,6 +144,41 @@ impl From<crate::dataset::DatasetError> for RoleError {
 impl From<robovln_sim::SimError> for RoleError {
     fn from(e: robovln_sim::SimError) -> Self {
         Self::BadInput(e.to_string())
+    }
+}
+
+/// Waits for the next observation other than `last` (episode, tick). Returns `None` once the
+/// sim's last episode has ended; fails when the run is called off, or when the sim stays silent
+/// longer than the start-up timeout.
+pub fn next_observation(
+    ctx: &RoleContext,
+    observations: &Receiver<Observation>,
+    ends: &Receiver<EpisodeEnd>,
+    last: Option<(u64, u64)>,
+) -> Result<Option<Received<Observation>>, RoleError> {
+    let slice = Duration::from_millis(WAIT_SLICE_MS);
+    let mut silent = Duration::ZERO;
+    loop {
+        match observations.wait_for(slice, |o| last != Some((o.episode_id, o.tick))) {
+            Ok(obs) => return Ok(Some(obs)),
+            Err(IpcError::Timeout { service, .. }) => {
+                if ends.latest()?.is_some_and(|e| e.payload().last != 0) {
+                    return Ok(None);
+                }
+                if ctx.cancelled() {
+                    return Err(RoleError::Cancelled);
+                }
+                silent += slice;
+                if silent >= ctx.startup_timeout() {
+                    return Err(IpcError::Timeout {
+                        service,
+                        timeout_ms: silent.as_millis() as u64,
+                    }
+                    .into());
+                }
+            }
+            Err(e) => return Err(e.into()),
+        }
     }
 }
 

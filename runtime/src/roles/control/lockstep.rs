@@ -1,18 +1,14 @@
 //! The lockstep loop: each tick is woken by observation k and answers it with command k, after
 //! the reasoner's sub-goal for k on the ticks it answers.
 
-use std::time::Duration;
-
 use super::{Books, ControlStage, Goal, Ports, Seen, Times};
 use crate::alloc_count;
 use crate::clock::Clock;
-use crate::ipc::{Domain, IpcError};
 use crate::msg::{self, CommandSource};
-use crate::roles::{RoleContext, RoleError, WAIT_SLICE_MS, await_answer, topic};
+use crate::roles::{RoleContext, RoleError, await_answer, next_observation};
 
 pub(super) fn run(
     ctx: &RoleContext,
-    domain: &Domain,
     ports: &mut Ports,
     stage: &mut ControlStage,
     books: &mut Books<'_>,
@@ -21,35 +17,7 @@ pub(super) fn run(
     let mut goal: Option<Goal> = None;
     let mut episode: Option<u64> = None;
     let mut last: Option<(u64, u64)> = None;
-    let mut silent_ms = 0u64;
-    loop {
-        let got = ports
-            .observation
-            .wait_for(Duration::from_millis(WAIT_SLICE_MS), |o| {
-                last != Some((o.episode_id, o.tick))
-            });
-        let obs = match got {
-            Ok(obs) => obs,
-            Err(IpcError::Timeout { .. }) => {
-                if ports.end.latest()?.is_some_and(|e| e.payload().last != 0) {
-                    return Ok(());
-                }
-                if ctx.cancelled() {
-                    return Err(RoleError::Cancelled);
-                }
-                silent_ms += WAIT_SLICE_MS;
-                if silent_ms >= ctx.startup_timeout().as_millis() as u64 {
-                    return Err(IpcError::Timeout {
-                        service: domain.service_name(topic::OBSERVATION),
-                        timeout_ms: silent_ms,
-                    }
-                    .into());
-                }
-                continue;
-            }
-            Err(e) => return Err(e.into()),
-        };
-        silent_ms = 0;
+    while let Some(obs) = next_observation(ctx, &ports.observation, &ports.end, last)? {
         let wake = books.clock.now_ns();
         let allocations = alloc_count::thread_allocations();
         let o = Seen::of(obs.payload());
@@ -97,4 +65,5 @@ pub(super) fn run(
             },
         )?;
     }
+    Ok(())
 }

@@ -302,7 +302,7 @@ pub fn run(ctx: &RoleContext) -> Result<LoopStats, RoleError> {
     let mut books = Books::new(ctx);
     let setup: Vec<SetupStep> = match cfg.run.mode {
         Mode::Lockstep => {
-            lockstep::run(ctx, &domain, &mut ports, &mut stage, &mut books)?;
+            lockstep::run(ctx, &mut ports, &mut stage, &mut books)?;
             Vec::new()
         }
         Mode::Realtime => realtime::run(ctx, &domain, &mut ports, &mut stage, &mut books)?,
