@@ -17,7 +17,7 @@ fn json_of(args: &[&str]) -> Value {
 }
 
 #[test]
-fn bench_loop_times_every_tick_at_both_rates_both_ways() {
+fn bench_loop_times_every_tick_at_both_rates_every_way() {
     let v = json_of(&["bench", "loop", "--seconds", "1", "--json"]);
     assert!(v["machine"].as_str().unwrap().contains("cores"), "{v}");
     let rows = v["rows"].as_array().unwrap();
@@ -34,9 +34,11 @@ fn bench_loop_times_every_tick_at_both_rates_both_ways() {
     assert_eq!(
         shape,
         [
-            (30.0, "absolute", 30),
+            (30.0, "bare", 30),
+            (30.0, "runtime", 30),
             (30.0, "relative", 30),
-            (1000.0, "absolute", 1000),
+            (1000.0, "bare", 1000),
+            (1000.0, "runtime", 1000),
             (1000.0, "relative", 1000)
         ]
     );
@@ -46,6 +48,12 @@ fn bench_loop_times_every_tick_at_both_rates_both_ways() {
         assert!(w["p99_us"].as_f64() <= w["max_us"].as_f64(), "{r}");
     }
     assert!(v["realtime_setup"].is_array());
+    let ratios = v["runtime_over_floor"].as_array().unwrap();
+    assert_eq!(ratios.len(), 2);
+    assert!(
+        ratios.iter().all(|r| r["p50"].as_f64().unwrap() > 0.0),
+        "{v}"
+    );
 }
 
 #[test]

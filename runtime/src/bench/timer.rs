@@ -1,17 +1,20 @@
-//! The loop's timer alone: how late a thread wakes for its deadlines at a fixed rate, on the
-//! controller's own schedule (absolute deadlines) and, as the baseline, with the naive relative
-//! sleep (`sleep(period)` after each tick), whose lateness adds up into drift.
+//! The loop's timer: how late a thread wakes for its deadlines at a fixed rate. The floor is a
+//! bare absolute-deadline loop (`clock_nanosleep(TIMER_ABSTIME)`, `next += period`, nothing
+//! else); the runtime row is the controller's schedule with `timing.spin_us` of spin and a
+//! controller step (policy and safety stage) on each wake; the naive baseline sleeps
+//! `sleep(period)` after each wake, so its lateness adds up into drift.
 
 use std::time::Duration;
 
 use crate::clock::{Clock, MonotonicClock};
 use crate::latency::{Histogram, Summary};
+use crate::roles::control::ControlStage;
 use crate::schedule::Schedule;
 
 /// One way of keeping a rate, measured.
 #[derive(Debug, Clone)]
 pub struct TimerRow {
-    /// `absolute` or `relative`.
+    /// `bare`, `runtime` or `relative`.
     pub method: &'static str,
     /// Ticks asked for [Hz].
     pub rate_hz: f64,
@@ -19,35 +22,55 @@ pub struct TimerRow {
     pub ticks: u64,
     /// Wake lateness against each tick's intended time.
     pub late: Summary,
-    /// Deadlines missed (absolute only).
+    /// Deadlines missed (the runtime's schedule only).
     pub overruns: u64,
     /// How far the last wake was behind its place on the ideal schedule [µs]: one wake's
     /// lateness for absolute deadlines, every wake's lateness summed for relative sleeps.
     pub drift_us: f64,
 }
 
-/// Ticks `ticks` times at `rate_hz` both ways, with `spin_ns` of busy wait on the schedule.
-pub fn measure(rate_hz: f64, ticks: u64, spin_ns: u64) -> [TimerRow; 2] {
+/// Ticks `ticks` times at `rate_hz` each way; the runtime row spins `spin_ns` before each
+/// deadline and runs `stage` on a straight path each tick.
+pub fn measure(rate_hz: f64, ticks: u64, spin_ns: u64, stage: &mut ControlStage) -> [TimerRow; 3] {
     let period_ns = (1e9 / rate_hz).round() as u64;
     let clock = MonotonicClock;
-
-    let mut late = Histogram::default();
-    let mut schedule = Schedule::starting_now(period_ns, spin_ns);
-    let (mut last_due, mut last_wake) = (schedule.deadline_ns(), 0);
-    for _ in 0..ticks {
-        last_due = schedule.deadline_ns();
-        late.record(schedule.wait());
-        last_wake = clock.now_ns();
-        schedule.advance();
-    }
-    let absolute = TimerRow {
-        method: "absolute",
+    let row = |method, late: &Histogram, overruns, drift_ns: f64| TimerRow {
+        method,
         rate_hz,
         ticks,
         late: late.summary(),
-        overruns: schedule.overruns(),
-        drift_us: (last_wake as f64 - last_due as f64) / 1000.0,
+        overruns,
+        drift_us: drift_ns / 1000.0,
     };
+
+    let mut late = Histogram::default();
+    let mut deadline = clock.now_ns();
+    let mut last = (0, 0);
+    for _ in 0..ticks {
+        late.record(clock.sleep_until(deadline, 0));
+        last = (deadline, clock.now_ns());
+        deadline += period_ns;
+    }
+    let bare = row("bare", &late, 0, last.1 as f64 - last.0 as f64);
+
+    let mut late = Histogram::default();
+    let mut schedule = Schedule::starting_now(period_ns, spin_ns);
+    let _ = stage.start_episode(0, &[[0.0, 0.0], [1e6, 0.0]]);
+    let mut x = 0.0;
+    for _ in 0..ticks {
+        let due = schedule.deadline_ns();
+        late.record(schedule.wait());
+        last = (due, clock.now_ns());
+        std::hint::black_box(stage.tick([x, 0.0, 0.0]));
+        x += 0.01;
+        schedule.advance();
+    }
+    let runtime = row(
+        "runtime",
+        &late,
+        schedule.overruns(),
+        last.1 as f64 - last.0 as f64,
+    );
 
     let mut late = Histogram::default();
     let t0 = clock.now_ns();
@@ -58,34 +81,36 @@ pub fn measure(rate_hz: f64, ticks: u64, spin_ns: u64) -> [TimerRow; 2] {
         last_wake = clock.now_ns();
         late.record(last_wake.saturating_sub(asked));
     }
-    let relative = TimerRow {
-        method: "relative",
-        rate_hz,
-        ticks,
-        late: late.summary(),
-        overruns: 0,
-        drift_us: (last_wake as f64 - (t0 + ticks * period_ns) as f64) / 1000.0,
-    };
-    [absolute, relative]
+    let relative = row(
+        "relative",
+        &late,
+        0,
+        last_wake as f64 - (t0 + ticks * period_ns) as f64,
+    );
+    [bare, runtime, relative]
 }
 
 #[cfg(test)]
 mod tests {
+    #![allow(clippy::unwrap_used)]
+
     use super::*;
 
     #[test]
-    fn both_methods_time_every_tick_and_the_schedule_does_not_drift_like_a_relative_sleep() {
-        let [absolute, relative] = measure(1000.0, 200, 0);
-        assert_eq!((absolute.late.count, relative.late.count), (200, 200));
+    fn every_way_times_every_tick_and_only_the_relative_sleep_drifts() {
+        let mut stage = ControlStage::new(&robovln_config::Config::default()).unwrap();
+        let [bare, runtime, relative] = measure(1000.0, 200, 0, &mut stage);
+        for r in [&bare, &runtime, &relative] {
+            assert_eq!(r.late.count, 200, "{r:?}");
+        }
         // Every relative sleep wakes late, and each lateness pushes every later tick back.
         assert!(
             relative.drift_us >= relative.late.p50_us * 90.0,
             "{relative:?}"
         );
-        // The schedule's drift is one wake's lateness, not a sum of them.
-        assert!(
-            absolute.drift_us <= absolute.late.max_us + 1.0,
-            "{absolute:?}"
-        );
+        // On absolute deadlines the drift is one wake's lateness, not a sum of them.
+        for r in [&bare, &runtime] {
+            assert!(r.drift_us <= r.late.max_us + 1.0, "{r:?}");
+        }
     }
 }

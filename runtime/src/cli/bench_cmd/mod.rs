@@ -9,6 +9,7 @@ use serde_json::json;
 
 use super::{CliError, ConfigSource, assets_cmd, output, scene_cmd};
 use crate::bench::{policy, render, timer};
+use crate::roles::control::ControlStage;
 use crate::rt_setup;
 use robovln_config::Config;
 
@@ -26,11 +27,13 @@ use sim_report::{measure_one, row_json, table};
 
 #[derive(Debug, Subcommand)]
 pub enum BenchCommand {
-    /// Wake lateness of the control loop's timer at 30 Hz and 1 kHz: the controller's
-    /// schedule (absolute deadlines, `timing.spin_us`, after the real-time set-up) against the
-    /// naive `sleep(period)`, whose lateness adds up into drift.
+    /// Wake lateness of the control loop's timer at 30 Hz and 1 kHz, after the real-time
+    /// set-up: the machine's floor (a bare absolute-deadline loop), the runtime's loop (its
+    /// schedule, `timing.spin_us`, a controller step per tick), and the naive `sleep(period)`,
+    /// whose lateness adds up into drift.
     ///
-    /// Reports p50, p99, p99.9 and max, overruns and drift, and names the machine.
+    /// Reports p50, p99, p99.9 and max, overruns, drift and the runtime's lateness as a ratio to
+    /// the floor, and names the machine.
     Loop {
         /// Seconds timed per rate (150 ticks at 30 Hz and 5,000 at 1 kHz by default).
         #[arg(long, default_value_t = 5, value_parser = clap::value_parser!(u64).range(1..=3600))]
@@ -192,11 +195,12 @@ fn timer(config: &Config, seconds: u64) -> Result<Measured, CliError> {
     // The controller's own start-up, so the timer is measured as the loop runs.
     let setup = rt_setup::apply(&config.timing).map_err(|e| CliError::BadInput(e.to_string()))?;
     let spin_ns = u64::from(config.timing.spin_us) * 1000;
+    let mut stage = ControlStage::new(config).map_err(|e| CliError::Runtime(e.to_string()))?;
     let mut rows = Vec::new();
     for rate_hz in [30.0, 1000.0] {
         let ticks = (rate_hz * seconds as f64) as u64;
         tracing::info!(rate_hz, ticks, "timing the loop's wake-ups");
-        rows.extend(timer::measure(rate_hz, ticks, spin_ns));
+        rows.extend(timer::measure(rate_hz, ticks, spin_ns, &mut stage));
     }
     let mut value = timer_json(&rows);
     value["realtime_setup"] = json!(setup);

@@ -31,9 +31,30 @@ fn summary_cells(s: &Summary) -> String {
     )
 }
 
+/// Per rate, the runtime loop's p50 and p99 lateness over the bare loop's.
+fn over_floor(rows: &[TimerRow]) -> Vec<(f64, f64, f64)> {
+    let mut out = Vec::new();
+    for bare in rows.iter().filter(|r| r.method == "bare") {
+        if let Some(rt) = rows
+            .iter()
+            .find(|r| r.method == "runtime" && r.rate_hz == bare.rate_hz)
+        {
+            out.push((
+                bare.rate_hz,
+                ratio(rt.late.p50_us, bare.late.p50_us),
+                ratio(rt.late.p99_us, bare.late.p99_us),
+            ));
+        }
+    }
+    out
+}
+
 pub(super) fn timer_json(rows: &[TimerRow]) -> Value {
     json!({
         "machine": machine(),
+        "runtime_over_floor": over_floor(rows).iter().map(|(hz, p50, p99)| json!({
+            "rate_hz": hz, "p50": r2(*p50), "p99": r2(*p99),
+        })).collect::<Vec<_>>(),
         "rows": rows.iter().map(|r| json!({
             "method": r.method,
             "rate_hz": r.rate_hz,
@@ -72,10 +93,17 @@ pub(super) fn timer_table(rows: &[TimerRow]) -> String {
             r.drift_us
         );
     }
+    s.push('\n');
+    for (hz, p50, p99) in over_floor(rows) {
+        let _ = writeln!(
+            s,
+            "{hz} Hz: the runtime wakes {p50:.2}× the floor's lateness at p50, {p99:.2}× at p99"
+        );
+    }
     s.push_str(
-        "\nabsolute: the controller's schedule (clock_nanosleep to absolute deadlines, \
-         timing.spin_us of spin, after the real-time set-up);\nrelative: sleep(period) after \
-         each wake, the baseline, whose lateness adds up into drift.\n",
+        "\nbare: clock_nanosleep to absolute deadlines and nothing else, this machine's floor;\n\
+         runtime: the controller's schedule (timing.spin_us of spin) with a controller step per \
+         tick;\nrelative: sleep(period) after each wake, whose lateness adds up into drift.\n",
     );
     s
 }
