@@ -4,7 +4,7 @@
 use std::collections::BTreeMap;
 use std::path::Path;
 
-use mcap::read::{LinearReader, MessageStream};
+use mcap::read::{LinearReader, MessageStream, Options};
 use mcap::records::Record;
 use robovln_config::Config;
 use serde_json::Value;
@@ -19,15 +19,49 @@ pub enum ReplayError {
     BadInput(String),
 }
 
-/// A record's decoded JSON messages, per channel, in file order.
+/// What a record holds.
+#[derive(Debug, Clone, Default)]
+pub struct RecordContents {
+    /// Decoded JSON messages, per channel, in file order.
+    pub channels: BTreeMap<String, Vec<Value>>,
+    /// The file was never finished (its recorder was killed): what it holds ends with the last
+    /// chunk written out, and the tail after it is lost.
+    pub unfinished: bool,
+}
+
+/// A record's decoded JSON messages, per channel, in file order. An unfinished record (its
+/// recorder was killed) is read up to its last complete chunk, with a warning.
 pub fn read_channels(path: &Path) -> Result<BTreeMap<String, Vec<Value>>, ReplayError> {
-    let bytes = std::fs::read(path)
-        .map_err(|e| ReplayError::BadInput(format!("{}: cannot read: {e}", path.display())))?;
-    let mut channels: BTreeMap<String, Vec<Value>> = BTreeMap::new();
-    let stream = MessageStream::new(&bytes)
-        .map_err(|e| ReplayError::BadInput(format!("{}: not an MCAP file: {e}", path.display())))?;
+    read_record(path).map(|r| r.channels)
+}
+
+/// [`read_channels`], saying whether the record was finished.
+pub fn read_record(path: &Path) -> Result<RecordContents, ReplayError> {
+    let (bytes, finished) = load(path)?;
+    let mut contents = RecordContents {
+        unfinished: !finished,
+        ..RecordContents::default()
+    };
+    // An unfinished file has no closing magic to require.
+    let stream = if finished {
+        MessageStream::new(&bytes)
+    } else {
+        MessageStream::new_with_options(&bytes, Options::IgnoreEndMagic.into())
+    }
+    .map_err(|e| ReplayError::BadInput(format!("{}: not an MCAP file: {e}", path.display())))?;
     for m in stream {
-        let m = m.map_err(|e| ReplayError::BadInput(format!("{}: {e}", path.display())))?;
+        let m = match m {
+            Ok(m) => m,
+            Err(e) if !finished => {
+                tracing::warn!(
+                    "{}: unfinished record (was the recorder killed?): read up to its last \
+                     complete chunk; the rest is lost ({e})",
+                    path.display()
+                );
+                break;
+            }
+            Err(e) => return Err(ReplayError::BadInput(format!("{}: {e}", path.display()))),
+        };
         let value: Value = serde_json::from_slice(&m.data).map_err(|e| {
             ReplayError::BadInput(format!(
                 "{}: a message on {} is not JSON: {e}",
@@ -35,20 +69,32 @@ pub fn read_channels(path: &Path) -> Result<BTreeMap<String, Vec<Value>>, Replay
                 m.channel.topic
             ))
         })?;
-        channels
+        contents
+            .channels
             .entry(m.channel.topic.clone())
             .or_default()
             .push(value);
     }
-    Ok(channels)
+    Ok(contents)
+}
+
+/// The file's bytes, and whether it was finished (it ends with the MCAP magic).
+fn load(path: &Path) -> Result<(Vec<u8>, bool), ReplayError> {
+    let bytes = std::fs::read(path)
+        .map_err(|e| ReplayError::BadInput(format!("{}: cannot read: {e}", path.display())))?;
+    let finished = bytes.len() > 2 * mcap::MAGIC.len() && bytes.ends_with(mcap::MAGIC);
+    Ok((bytes, finished))
 }
 
 /// The config a record was made with, from its metadata.
 pub fn recorded_config(path: &Path) -> Result<Config, ReplayError> {
-    let bytes = std::fs::read(path)
-        .map_err(|e| ReplayError::BadInput(format!("{}: cannot read: {e}", path.display())))?;
-    let reader = LinearReader::new(&bytes)
-        .map_err(|e| ReplayError::BadInput(format!("{}: not an MCAP file: {e}", path.display())))?;
+    let (bytes, finished) = load(path)?;
+    let reader = if finished {
+        LinearReader::new(&bytes)
+    } else {
+        LinearReader::new_with_options(&bytes, Options::IgnoreEndMagic.into())
+    }
+    .map_err(|e| ReplayError::BadInput(format!("{}: not an MCAP file: {e}", path.display())))?;
     for record in reader {
         let record =
             record.map_err(|e| ReplayError::BadInput(format!("{}: {e}", path.display())))?;
@@ -74,6 +120,8 @@ pub struct ReplayReport {
     pub commands: u64,
     /// The first that differed: (episode, tick, recorded `[v, ω, stop]`, replayed).
     pub first_difference: Option<(u64, u64, [f64; 3], [f64; 3])>,
+    /// The record was unfinished: the commands up to its last complete chunk were replayed.
+    pub unfinished: bool,
 }
 
 /// Feeds the recorded observations (with the expert paths of their episodes) to a fresh
@@ -89,7 +137,10 @@ pub fn replay(path: &Path) -> Result<ReplayReport, ReplayError> {
             path.display()
         )));
     }
-    let channels = read_channels(path)?;
+    let RecordContents {
+        channels,
+        unfinished,
+    } = read_record(path)?;
     let empty = Vec::new();
     let paths: BTreeMap<u64, Vec<[f64; 2]>> = channels
         .get("/path/reference")
@@ -105,8 +156,14 @@ pub fn replay(path: &Path) -> Result<ReplayReport, ReplayError> {
             Some((id, points))
         })
         .collect();
-    let observations = channels.get("/observation").unwrap_or(&empty);
-    let commands = channels.get("/cmd").unwrap_or(&empty);
+    let mut observations = channels.get("/observation").unwrap_or(&empty).as_slice();
+    let mut commands = channels.get("/cmd").unwrap_or(&empty).as_slice();
+    if unfinished {
+        // The lost tail can cut between a tick's observation and its command.
+        let n = observations.len().min(commands.len());
+        observations = &observations[..n];
+        commands = &commands[..n];
+    }
     if observations.len() != commands.len() {
         return Err(ReplayError::BadInput(format!(
             "{}: {} observations but {} commands recorded",
@@ -121,6 +178,7 @@ pub fn replay(path: &Path) -> Result<ReplayReport, ReplayError> {
     let mut report = ReplayReport {
         commands: 0,
         first_difference: None,
+        unfinished,
     };
     for (o, c) in observations.iter().zip(commands) {
         let id = o["episode_id"]

@@ -1,6 +1,7 @@
 //! The runtime in real time: the roles as separate processes under one domain, each on its own
 //! clock. Killing the reasoner makes the controller stop the robot on its own; killing the
-//! controller too leaves the sim's watchdog to stop it; the record survives both.
+//! controller too leaves the sim's watchdog to stop it; killing the recorder last leaves a
+//! record that reads back up to its last chunk.
 
 #![allow(clippy::unwrap_used)] // a test that cannot unwrap has failed
 
@@ -10,7 +11,7 @@ use std::process::{Child, Command, Stdio};
 use std::sync::mpsc;
 use std::time::{Duration, Instant};
 
-use robovln_runtime::replay::read_channels;
+use robovln_runtime::replay::{read_channels, read_record};
 use robovln_tests::{robovln, robovln_bin, small_benchmark};
 use serde_json::Value;
 
@@ -137,19 +138,24 @@ fn killed_peers_end_in_a_stopped_robot_and_a_readable_record() {
     );
     controller.child.kill().unwrap();
     let _ = controller.child.wait();
+    // The recorder last, once it has closed a chunk past the controller's death.
+    std::thread::sleep(Duration::from_millis(1500));
+    recorder.child.kill().unwrap();
+    let _ = recorder.child.wait();
 
     let sim_status = wait_exit(&mut sim, Duration::from_secs(30));
-    let recorder_status = wait_exit(&mut recorder, Duration::from_secs(30));
     log.extend(rx.try_iter());
     let log = log.join("\n");
     assert!(sim_status.success(), "the sim finishes its episode:\n{log}");
-    assert!(
-        recorder_status.success(),
-        "the recorder finishes its file:\n{log}"
-    );
 
-    // The record reads back, with the controller's ticks up to its death.
-    let channels = read_channels(&run_dir.join("run.mcap")).unwrap();
+    // The record written up to the kill reads back, with the controller's ticks up to its
+    // death.
+    let record = read_record(&run_dir.join("run.mcap")).unwrap();
+    assert!(
+        record.unfinished,
+        "the recorder was killed before finishing its file"
+    );
+    let channels = record.channels;
     let cmds = &channels["/cmd"];
     let goals = &channels["/subgoal"];
     assert!(

@@ -17,6 +17,9 @@ pub struct RecordConfig {
     pub image_every: u32,
     /// Size of an MCAP chunk; a killed recorder loses at most the chunk it was filling [bytes].
     pub chunk_bytes: u64,
+    /// A chunk is also closed and written out at least this often, so a killed recorder loses
+    /// at most this much of the run, whatever the chunk size [ms].
+    pub flush_ms: u32,
     /// Compression of MCAP chunks [choice].
     pub compression: Compression,
     /// Draw a top-down map of every episode (scene, reference and driven paths, goal radius) [bool].
@@ -42,6 +45,7 @@ impl Default for RecordConfig {
             file: "run.mcap".into(),
             image_every: 10,
             chunk_bytes: 1 << 20,
+            flush_ms: 1000,
             compression: Compression::Zstd,
             maps: true,
         }
@@ -57,6 +61,7 @@ impl RecordConfig {
             format_args!("{name:?}"),
             "must be a plain file name inside the run directory",
         )?;
-        within_int("record.chunk_bytes", self.chunk_bytes, 4096, 1 << 30)
+        within_int("record.chunk_bytes", self.chunk_bytes, 4096, 1 << 30)?;
+        within_int("record.flush_ms", self.flush_ms, 1, u32::MAX)
     }
 }

@@ -27,9 +27,14 @@ pub fn run(args: ReplayArgs) -> Result<(), CliError> {
     let r = replay(&args.record)?;
     match r.first_difference {
         None => output::stdout(&format!(
-            "{}: {} commands replayed, every one bit-identical\n",
+            "{}: {} commands replayed, every one bit-identical{}\n",
             args.record.display(),
-            r.commands
+            r.commands,
+            if r.unfinished {
+                " (an unfinished record: up to its last complete chunk)"
+            } else {
+                ""
+            }
         )),
         Some((episode, tick, recorded, replayed)) => Err(CliError::Runtime(format!(
             "{}: episode {episode} tick {tick}: recorded [v, ω, stop] = {recorded:?}, replayed \

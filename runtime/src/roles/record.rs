@@ -1,8 +1,9 @@
 //! The recorder role: subscribes to the run's services, as a bag recorder does, and writes an
 //! MCAP that opens in Foxglove. The controller does no I/O: its per-tick records reach the
-//! recorder through a ring in shared memory. Chunked, so a killed recorder loses at most the
-//! chunk it was filling. In lockstep the sim waits for the recorder every `record.image_every`
-//! ticks, so nothing is dropped and two runs record the same messages.
+//! recorder through a ring in shared memory. Chunked, and a chunk closed at least every
+//! `record.flush_ms`, so a killed recorder loses at most the chunk it was filling. In lockstep
+//! the sim waits for the recorder every `record.image_every` ticks, so nothing is dropped and
+//! two runs record the same messages.
 
 use std::collections::{BTreeMap, VecDeque};
 use std::fs::File;
@@ -18,6 +19,7 @@ use robovln_config::{Compression, Config, Mode};
 use serde_json::{Value, json};
 
 use super::{RoleContext, RoleError, WAIT_SLICE_MS, topic, write_summary};
+use crate::clock::{Clock, MonotonicClock};
 use crate::ipc::Domain;
 use crate::msg::{
     CommandSource, Diagnostics, EpisodeEnd, EpisodeStart, Observation, RecorderAck, TickRecord,
@@ -104,6 +106,13 @@ impl Mcap {
         })
     }
 
+    /// Closes the chunk being filled and writes it out.
+    fn flush(&mut self) -> Result<(), RoleError> {
+        self.writer
+            .flush()
+            .map_err(|e| RoleError::Runtime(format!("{}: {e}", self.path.display())))
+    }
+
     fn write(&mut self, topic: &'static str, time_ns: u64, value: &Value) -> Result<(), RoleError> {
         let Some((id, seq)) = self.channels.get_mut(topic) else {
             return Err(RoleError::Runtime(format!("no channel {topic}")));
@@ -181,6 +190,9 @@ pub fn run(ctx: &RoleContext) -> Result<RecorderStats, RoleError> {
         None
     };
     let mut last_diagnostics = 0u64;
+    let clock = MonotonicClock;
+    let flush_every_ns = u64::from(cfg.record.flush_ms) * 1_000_000;
+    let mut next_flush_ns = clock.now_ns() + flush_every_ns;
     let mut mcap = Mcap::create(&record_file(ctx), cfg)?;
 
     let image_every = u64::from(cfg.record.image_every);
@@ -288,6 +300,14 @@ pub fn run(ctx: &RoleContext) -> Result<RecorderStats, RoleError> {
         if let Err(e) = step() {
             result = Err(e);
             break;
+        }
+        let now = clock.now_ns();
+        if now >= next_flush_ns {
+            next_flush_ns = now + flush_every_ns;
+            if let Err(e) = mcap.flush() {
+                result = Err(e);
+                break;
+            }
         }
     }
     stats.dropped_ticks = ring.dropped();
