@@ -10,6 +10,7 @@ pub mod bench;
 pub mod cli;
 pub mod clock;
 pub mod dataset;
+pub mod demos;
 pub mod ipc;
 pub mod latency;
 pub mod msg;

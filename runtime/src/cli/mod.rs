@@ -2,6 +2,7 @@
 
 mod assets_cmd;
 mod bench_cmd;
+mod collect_cmd;
 mod config_cmd;
 mod dataset_cmd;
 mod error;
@@ -72,6 +73,10 @@ enum Command {
     /// the VLN-CE layout.
     #[command(subcommand)]
     Dataset(dataset_cmd::DatasetCommand),
+    /// Drive the expert through every train and val_seen episode, render each step, and
+    /// write the demonstrations for training (RGB-D, oracle sub-goal, expert (v, ω), stop,
+    /// pose) in chunks, with a manifest recording the dataset's hash.
+    Collect(collect_cmd::CollectArgs),
     /// Check policy weights against a reference sequence.
     #[command(subcommand)]
     Policy(policy_cmd::PolicyCommand),
@@ -105,6 +110,7 @@ pub fn main() -> ExitCode {
         Some(Command::Policy(cmd)) => policy_cmd::run(cmd),
         Some(Command::Config(cmd)) => config_cmd::run(cmd),
         Some(Command::Dataset(cmd)) => dataset_cmd::run(cmd),
+        Some(Command::Collect(args)) => collect_cmd::run(args),
         Some(Command::Scene(cmd)) => scene_cmd::run(cmd),
     };
     match result {

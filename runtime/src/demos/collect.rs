@@ -1,0 +1,230 @@
+//! `robovln collect`: drives the expert through every episode of the chosen splits, renders
+//! the observation at every step, and writes the demonstrations in chunks of whole episodes.
+
+use std::path::{Path, PathBuf};
+
+use indicatif::{ProgressBar, ProgressStyle};
+use robovln_config::Config;
+use robovln_policy::rt::controller::ReferencePath;
+use robovln_sim::episode::generate::EpisodeSpec;
+use robovln_sim::nav::GeodesicField;
+use robovln_sim::robot::{Robot, RobotSpec};
+use robovln_sim::scene;
+use robovln_sim::sensor::{self, Camera, Frame};
+
+use super::{Chunk, EPISODES_PER_CHUNK, FORMAT, Manifest, SplitDemos, dataset_sha256};
+use crate::clock::{Clock, MonotonicClock};
+use crate::dataset::check::load_split;
+use crate::dataset::expert::{ExpertSpec, drive};
+use crate::dataset::{DatasetError, Split, scenes_dir};
+
+/// What to collect.
+#[derive(Debug, Clone)]
+pub struct CollectPlan {
+    /// The dataset directory.
+    pub data: PathBuf,
+    /// The demos directory to write.
+    pub out: PathBuf,
+    /// Splits, in order.
+    pub splits: Vec<Split>,
+    /// At most this many episodes per split; `None` takes them all.
+    pub limit: Option<usize>,
+}
+
+/// Collects the demonstrations of `plan` and writes their manifest last.
+pub fn collect(cfg: &Config, plan: &CollectPlan) -> Result<Manifest, DatasetError> {
+    let clock = MonotonicClock;
+    let began = clock.now_ns();
+    let sha = dataset_sha256(&plan.data, &plan.splits)?;
+    std::fs::create_dir_all(&plan.out).map_err(|e| {
+        DatasetError::Runtime(format!("{}: cannot create: {e}", plan.out.display()))
+    })?;
+    // A manifest left from an earlier collection would describe chunks about to be replaced.
+    let _ = std::fs::remove_file(plan.out.join("manifest.json"));
+    let loaded: Vec<_> = plan
+        .splits
+        .iter()
+        .map(|&s| load_split(&plan.data, s).map(|l| (s, l)))
+        .collect::<Result<_, _>>()?;
+    let total: usize = loaded
+        .iter()
+        .map(|(_, l)| {
+            plan.limit.map_or(l.episodes.episodes.len(), |n| {
+                n.min(l.episodes.episodes.len())
+            })
+        })
+        .sum();
+    let bar = ProgressBar::new(total as u64).with_style(
+        ProgressStyle::with_template(
+            "{msg:>10} [{elapsed_precise}] {wide_bar} {pos}/{len} episodes (eta {eta})",
+        )
+        .unwrap_or_else(|_| ProgressStyle::default_bar()),
+    );
+    let camera = Camera::from_config(cfg);
+    let (w, h) = (camera.width as usize, camera.height as usize);
+    let robot_spec = RobotSpec::from_config(cfg);
+    let episode_spec = EpisodeSpec::from_config(cfg);
+    let expert = ExpertSpec::from_config(cfg);
+    let mut splits = Vec::new();
+    for (split, l) in &loaded {
+        bar.set_message(split.name());
+        let take = plan.limit.map_or(l.episodes.episodes.len(), |n| {
+            n.min(l.episodes.episodes.len())
+        });
+        let mut demos = SplitDemos {
+            split: split.name().to_owned(),
+            episodes: 0,
+            steps: 0,
+            chunks: Vec::new(),
+        };
+        let mut chunk = Chunk::new(w, h);
+        let mut world: Option<(String, World)> = None;
+        for e in &l.episodes.episodes[..take] {
+            if world.as_ref().is_none_or(|(id, _)| *id != e.scene_id) {
+                drop(world.take());
+                world = Some((
+                    e.scene_id.clone(),
+                    World::load(cfg, &plan.data, &e.scene_id, &robot_spec)?,
+                ));
+            }
+            let Some((_, wd)) = world.as_mut() else {
+                return Err(DatasetError::Runtime("no scene loaded".into()));
+            };
+            let bad = |what: &str| {
+                DatasetError::BadInput(format!(
+                    "{}: episode {}: {what}",
+                    l.file.display(),
+                    e.episode_id
+                ))
+            };
+            let field = GeodesicField::toward(&wd.grid, &e.goal_xy())
+                .ok_or_else(|| bad("the goal lies off the navigable area"))?;
+            let points = episode_spec
+                .expert_points(&wd.grid, &e.start_xy(), &e.goal_xy())
+                .ok_or_else(|| bad("no path from the start to the goal"))?;
+            let path = ReferencePath::new(&points).map_err(|er| bad(&er.to_string()))?;
+            let track = drive(
+                &wd.robot,
+                &wd.grid,
+                &field,
+                &expert,
+                &path,
+                e.start_xy(),
+                e.start_yaw(),
+            );
+            let steps = track.actions.len();
+            let (mut rgb, mut depth) = (vec![0u8; w * h * 3], vec![0f32; w * h]);
+            for t in 0..steps {
+                let (p, yaw) = (track.locations[t], track.headings[t]);
+                let view = camera.view(wd.floor_z, p.x, p.y, yaw);
+                let mut frame = Frame::new(&camera, &mut rgb, &mut depth)
+                    .map_err(|er| DatasetError::Runtime(er.to_string()))?;
+                wd.renderer
+                    .render(&view, &mut frame)
+                    .map_err(|er| DatasetError::Runtime(er.to_string()))?;
+                chunk.rgb.extend_from_slice(&rgb);
+                chunk.depth_mm.extend(
+                    depth
+                        .iter()
+                        .map(|d| (d * 1000.0).round().clamp(0.0, 65535.0) as u16),
+                );
+                chunk.subgoal.push(track.labels[t] as u8);
+                chunk
+                    .action
+                    .push([track.actions[t][0] as f32, track.actions[t][1] as f32]);
+                chunk.stop.push(u8::from(track.arrived && t + 1 == steps));
+                chunk.pose.push([p.x as f32, p.y as f32, yaw as f32]);
+            }
+            chunk.episode_id.push(e.episode_id);
+            chunk.offset.push(chunk.steps() as u64);
+            demos.episodes += 1;
+            demos.steps += steps as u64;
+            bar.inc(1);
+            if chunk.episode_id.len() == EPISODES_PER_CHUNK {
+                demos.chunks.push(write_chunk(
+                    &plan.out,
+                    split.name(),
+                    demos.chunks.len(),
+                    &chunk,
+                )?);
+                chunk = Chunk::new(w, h);
+            }
+        }
+        if !chunk.episode_id.is_empty() {
+            demos.chunks.push(write_chunk(
+                &plan.out,
+                split.name(),
+                demos.chunks.len(),
+                &chunk,
+            )?);
+        }
+        splits.push(demos);
+    }
+    bar.finish_and_clear();
+    let manifest = Manifest {
+        format: FORMAT.to_owned(),
+        dataset: plan.data.clone(),
+        dataset_sha256: sha,
+        width: camera.width,
+        height: camera.height,
+        rate_hz: cfg.timing.rate_hz,
+        splits,
+        seconds: (clock.now_ns() - began) as f64 / 1e9,
+    };
+    let file = plan.out.join("manifest.json");
+    let text = serde_json::to_string_pretty(&manifest)
+        .map_err(|e| DatasetError::Runtime(format!("cannot encode the manifest: {e}")))?;
+    std::fs::write(&file, text + "\n")
+        .map_err(|e| DatasetError::Runtime(format!("{}: cannot write: {e}", file.display())))?;
+    Ok(manifest)
+}
+
+/// A scene made ready for its episodes: navigability, the body and a renderer.
+struct World {
+    floor_z: f64,
+    grid: robovln_sim::nav::NavGrid,
+    robot: Robot,
+    renderer: Box<dyn sensor::Renderer>,
+}
+
+impl World {
+    fn load(
+        cfg: &Config,
+        data: &Path,
+        scene_id: &str,
+        spec: &RobotSpec,
+    ) -> Result<Self, DatasetError> {
+        let bad = |e: robovln_sim::SimError| DatasetError::BadInput(e.to_string());
+        let scene = scene::load(&scenes_dir(data).join(scene_id)).map_err(bad)?;
+        let grid = spec.nav_grid(&scene, cfg.scene.nav_cell_m).map_err(bad)?;
+        let robot = Robot::new(spec.clone(), &scene);
+        let renderer =
+            sensor::open(&scene, cfg).map_err(|e| DatasetError::Runtime(e.to_string()))?;
+        Ok(Self {
+            floor_z: scene.floor_z,
+            grid,
+            robot,
+            renderer,
+        })
+    }
+}
+
+/// Writes a chunk through a temporary file, so a crash never leaves half a chunk under its
+/// name. Returns the name.
+fn write_chunk(
+    out: &Path,
+    split: &str,
+    index: usize,
+    chunk: &Chunk,
+) -> Result<String, DatasetError> {
+    let name = format!("{split}-{index:04}.safetensors");
+    let file = out.join(&name);
+    let tmp = out.join(format!(".{name}.partial"));
+    let bytes = chunk
+        .to_bytes()
+        .map_err(|e| DatasetError::Runtime(format!("{}: {e}", file.display())))?;
+    std::fs::write(&tmp, bytes)
+        .and_then(|()| std::fs::rename(&tmp, &file))
+        .map_err(|e| DatasetError::Runtime(format!("{}: cannot write: {e}", file.display())))?;
+    Ok(name)
+}
