@@ -12,7 +12,7 @@ use robovln_sim::robot::{Robot, RobotSpec};
 use robovln_sim::scene;
 use robovln_sim::sensor::{self, Camera, Frame};
 
-use super::{Chunk, EPISODES_PER_CHUNK, FORMAT, Manifest, SplitDemos, dataset_sha256};
+use super::{Chunk, EPISODES_PER_CHUNK, FORMAT, Manifest, SplitDemos, dataset_sha256, write_chunk};
 use crate::clock::{Clock, MonotonicClock};
 use crate::dataset::check::load_split;
 use crate::dataset::expert::{ExpertSpec, drive};
@@ -207,24 +207,4 @@ impl World {
             renderer,
         })
     }
-}
-
-/// Writes a chunk through a temporary file, so a crash never leaves half a chunk under its
-/// name. Returns the name.
-fn write_chunk(
-    out: &Path,
-    split: &str,
-    index: usize,
-    chunk: &Chunk,
-) -> Result<String, DatasetError> {
-    let name = format!("{split}-{index:04}.safetensors");
-    let file = out.join(&name);
-    let tmp = out.join(format!(".{name}.partial"));
-    let bytes = chunk
-        .to_bytes()
-        .map_err(|e| DatasetError::Runtime(format!("{}: {e}", file.display())))?;
-    std::fs::write(&tmp, bytes)
-        .and_then(|()| std::fs::rename(&tmp, &file))
-        .map_err(|e| DatasetError::Runtime(format!("{}: cannot write: {e}", file.display())))?;
-    Ok(name)
 }

@@ -2,7 +2,8 @@
 //! and val_seen episode driven by the expert and rendered along the way.
 //!
 //! A demos directory holds `manifest.json` and chunks of whole episodes,
-//! `{split}-{k:04}.safetensors`, each with per-step tensors: `rgb` (u8, `[T, H, W, 3]`),
+//! `{split}-{k:04}.safetensors.zst` (safetensors, zstd-compressed: rendered indoor frames
+//! shrink about 30×), each with per-step tensors: `rgb` (u8, `[T, H, W, 3]`),
 //! `depth_mm` (u16 millimetres, `[T, H, W]`), `subgoal` (u8, the oracle's label with the stop
 //! phase from the expert's stop on), `action` (f32 `[v, ω]`, `[T, 2]`), `stop` (u8, 1 on the
 //! step the expert declares done), `pose` (f32 `[x, y, yaw]`, `[T, 3]`), and per episode
@@ -264,11 +265,35 @@ pub fn open(demos: &Path, data: &Path) -> Result<Manifest, DatasetError> {
     Ok(m)
 }
 
+/// zstd level of the chunks: fast, and rendered frames compress well at any level.
+const ZSTD_LEVEL: i32 = 3;
+
 /// Reads one chunk of a demos directory.
 pub fn read_chunk(demos: &Path, name: &str) -> Result<Chunk, DatasetError> {
     let file = demos.join(name);
-    let bytes = std::fs::read(&file)
-        .map_err(|e| DatasetError::BadInput(format!("{}: cannot read: {e}", file.display())))?;
-    Chunk::from_bytes(&bytes)
-        .map_err(|e| DatasetError::BadInput(format!("{}: {e}", file.display())))
+    let bad = |what: String| DatasetError::BadInput(format!("{}: {what}", file.display()));
+    let packed = std::fs::read(&file).map_err(|e| bad(format!("cannot read: {e}")))?;
+    let bytes = zstd::decode_all(packed.as_slice()).map_err(|e| bad(format!("not zstd: {e}")))?;
+    Chunk::from_bytes(&bytes).map_err(bad)
+}
+
+/// Writes a chunk of `split` through a temporary file, so a crash never leaves half a chunk
+/// under its name. Returns the name.
+pub fn write_chunk(
+    demos: &Path,
+    split: &str,
+    index: usize,
+    chunk: &Chunk,
+) -> Result<String, DatasetError> {
+    let name = format!("{split}-{index:04}.safetensors.zst");
+    let file = demos.join(&name);
+    let tmp = demos.join(format!(".{name}.partial"));
+    let fail = |what: String| DatasetError::Runtime(format!("{}: {what}", file.display()));
+    let bytes = chunk.to_bytes().map_err(fail)?;
+    let packed = zstd::encode_all(bytes.as_slice(), ZSTD_LEVEL)
+        .map_err(|e| fail(format!("cannot compress: {e}")))?;
+    std::fs::write(&tmp, packed)
+        .and_then(|()| std::fs::rename(&tmp, &file))
+        .map_err(|e| fail(format!("cannot write: {e}")))?;
+    Ok(name)
 }
