@@ -11,6 +11,7 @@ pub mod check;
 pub mod expert;
 pub mod figure;
 pub mod stats;
+pub mod world;
 
 use std::path::{Path, PathBuf};
 

@@ -1,22 +1,21 @@
 //! `robovln collect`: drives the expert through every episode of the chosen splits, renders
 //! the observation at every step, and writes the demonstrations in chunks of whole episodes.
 
-use std::path::{Path, PathBuf};
+use std::path::PathBuf;
 
 use indicatif::{ProgressBar, ProgressStyle};
 use robovln_config::Config;
 use robovln_policy::rt::controller::ReferencePath;
 use robovln_sim::episode::generate::EpisodeSpec;
 use robovln_sim::nav::GeodesicField;
-use robovln_sim::robot::{Robot, RobotSpec};
-use robovln_sim::scene;
-use robovln_sim::sensor::{self, Camera, Frame};
+use robovln_sim::sensor::{Camera, Frame};
 
 use super::{Chunk, EPISODES_PER_CHUNK, FORMAT, Manifest, SplitDemos, dataset_sha256, write_chunk};
 use crate::clock::{Clock, MonotonicClock};
 use crate::dataset::check::load_split;
 use crate::dataset::expert::{ExpertSpec, drive};
-use crate::dataset::{DatasetError, Split, scenes_dir};
+use crate::dataset::world::World;
+use crate::dataset::{DatasetError, Split};
 
 /// What to collect.
 #[derive(Debug, Clone)]
@@ -62,7 +61,6 @@ pub fn collect(cfg: &Config, plan: &CollectPlan) -> Result<Manifest, DatasetErro
     );
     let camera = Camera::from_config(cfg);
     let (w, h) = (camera.width as usize, camera.height as usize);
-    let robot_spec = RobotSpec::from_config(cfg);
     let episode_spec = EpisodeSpec::from_config(cfg);
     let expert = ExpertSpec::from_config(cfg);
     let mut splits = Vec::new();
@@ -84,7 +82,7 @@ pub fn collect(cfg: &Config, plan: &CollectPlan) -> Result<Manifest, DatasetErro
                 drop(world.take());
                 world = Some((
                     e.scene_id.clone(),
-                    World::load(cfg, &plan.data, &e.scene_id, &robot_spec)?,
+                    World::load(cfg, &plan.data, &e.scene_id)?,
                 ));
             }
             let Some((_, wd)) = world.as_mut() else {
@@ -116,7 +114,7 @@ pub fn collect(cfg: &Config, plan: &CollectPlan) -> Result<Manifest, DatasetErro
             let (mut rgb, mut depth) = (vec![0u8; w * h * 3], vec![0f32; w * h]);
             for t in 0..steps {
                 let (p, yaw) = (track.locations[t], track.headings[t]);
-                let view = camera.view(wd.floor_z, p.x, p.y, yaw);
+                let view = camera.view(wd.scene.floor_z, p.x, p.y, yaw);
                 let mut frame = Frame::new(&camera, &mut rgb, &mut depth)
                     .map_err(|er| DatasetError::Runtime(er.to_string()))?;
                 wd.renderer
@@ -177,34 +175,4 @@ pub fn collect(cfg: &Config, plan: &CollectPlan) -> Result<Manifest, DatasetErro
     std::fs::write(&file, text + "\n")
         .map_err(|e| DatasetError::Runtime(format!("{}: cannot write: {e}", file.display())))?;
     Ok(manifest)
-}
-
-/// A scene made ready for its episodes: navigability, the body and a renderer.
-struct World {
-    floor_z: f64,
-    grid: robovln_sim::nav::NavGrid,
-    robot: Robot,
-    renderer: Box<dyn sensor::Renderer>,
-}
-
-impl World {
-    fn load(
-        cfg: &Config,
-        data: &Path,
-        scene_id: &str,
-        spec: &RobotSpec,
-    ) -> Result<Self, DatasetError> {
-        let bad = |e: robovln_sim::SimError| DatasetError::BadInput(e.to_string());
-        let scene = scene::load(&scenes_dir(data).join(scene_id)).map_err(bad)?;
-        let grid = spec.nav_grid(&scene, cfg.scene.nav_cell_m).map_err(bad)?;
-        let robot = Robot::new(spec.clone(), &scene);
-        let renderer =
-            sensor::open(&scene, cfg).map_err(|e| DatasetError::Runtime(e.to_string()))?;
-        Ok(Self {
-            floor_z: scene.floor_z,
-            grid,
-            robot,
-            renderer,
-        })
-    }
 }

@@ -8,53 +8,23 @@ pub use pacing::WatchdogStats;
 use std::mem::MaybeUninit;
 
 use nalgebra::Point2;
-use robovln_config::{Config, Mode};
+use robovln_config::Mode;
 use robovln_sim::episode::generate::EpisodeSpec;
 use robovln_sim::metrics::{self, DrivenTrajectory, EpisodeMetrics, MetricSpec};
-use robovln_sim::nav::{GeodesicField, NavGrid};
+use robovln_sim::nav::GeodesicField;
 use robovln_sim::oracle::{HighLevelAction, Oracle, OracleSpec};
-use robovln_sim::robot::{Robot, RobotSpec, RobotState};
-use robovln_sim::sensor::{self, Camera, Frame, Renderer};
-use robovln_sim::{Scene, scene};
+use robovln_sim::robot::RobotState;
+use robovln_sim::sensor::{Camera, Frame, Renderer};
 use serde_json::json;
 
 use self::pacing::Pacing;
 use super::{RoleContext, RoleError, topic, write_summary};
 use crate::clock::{Clock, MonotonicClock};
+use crate::dataset::Split;
 use crate::dataset::check::load_split;
-use crate::dataset::{Split, scenes_dir};
+use crate::dataset::world::World;
 use crate::ipc::{Domain, Sender, wait_until};
 use crate::msg::{self, Command, EpisodeEnd, EpisodeStart, Observation, RecorderAck};
-
-/// A scene made ready once for all its episodes.
-struct World {
-    scene: Scene,
-    grid: NavGrid,
-    robot: Robot,
-    renderer: Box<dyn Renderer>,
-}
-
-impl std::fmt::Debug for World {
-    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
-        f.debug_struct("World")
-            .field("scene", &self.scene.name)
-            .finish()
-    }
-}
-
-fn world(cfg: &Config, dir: &std::path::Path, scene_id: &str) -> Result<World, RoleError> {
-    let scene = scene::load(&scenes_dir(dir).join(scene_id))?;
-    let spec = RobotSpec::from_config(cfg);
-    let grid = spec.nav_grid(&scene, cfg.scene.nav_cell_m)?;
-    let robot = Robot::new(spec, &scene);
-    let renderer = sensor::open(&scene, cfg).map_err(|e| RoleError::Runtime(e.to_string()))?;
-    Ok(World {
-        scene,
-        grid,
-        robot,
-        renderer,
-    })
-}
 
 /// What one episode gave.
 #[derive(Debug, Clone)]
@@ -135,7 +105,7 @@ pub fn run(ctx: &RoleContext) -> Result<Vec<EpisodeOutcome>, RoleError> {
         {
             // The old scene's renderer goes before the new one is made.
             drop(loaded_world.take());
-            loaded_world = Some((e.scene_id.clone(), world(cfg, &dir, &e.scene_id)?));
+            loaded_world = Some((e.scene_id.clone(), World::load(cfg, &dir, &e.scene_id)?));
         }
         let Some((_, w)) = loaded_world.as_mut() else {
             return Err(RoleError::Runtime("no scene loaded".into()));
