@@ -22,6 +22,20 @@ pub struct CandleLowLevel {
     device: Device,
 }
 
+/// The sizes and limits a low-level model is built with.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct LowLevelDims {
+    /// F_rgb, F_depth, E, H, stacked layers.
+    pub rgb: usize,
+    pub depth: usize,
+    pub embedding: usize,
+    pub hidden: usize,
+    pub layers: usize,
+    /// Limits the tanh outputs are scaled to [m/s, rad/s].
+    pub v_max: f32,
+    pub w_max: f32,
+}
+
 /// Its state: `(h, c)` of every layer.
 pub type CandleState = Vec<LSTMState>;
 
@@ -52,14 +66,41 @@ impl CandleLowLevel {
             parse("depth_features")? as usize,
         );
         let embedding = vb.get_unchecked("subgoal_embedding.weight")?;
-        let e = embedding.dim(1)?;
-        let hidden = vb.get_unchecked("lstm.weight_hh_l0")?.dim(1)?;
+        let mut layers = 0;
+        while file
+            .tensors
+            .contains_key(&format!("lstm.weight_ih_l{layers}"))
+        {
+            layers += 1;
+        }
+        let dims = LowLevelDims {
+            rgb,
+            depth,
+            embedding: embedding.dim(1)?,
+            hidden: vb.get_unchecked("lstm.weight_hh_l0")?.dim(1)?,
+            layers,
+            v_max: parse("v_max")? as f32,
+            w_max: parse("w_max")? as f32,
+        };
+        Self::build(&dims, vb, device)
+    }
+
+    /// Builds the modules of `dims` from `vb`: the tensors of a file, or the variables of a
+    /// model being trained.
+    pub fn build(
+        dims: &LowLevelDims,
+        vb: VarBuilder<'_>,
+        device: &Device,
+    ) -> candle_core::Result<Self> {
+        let (e, hidden) = (dims.embedding, dims.hidden);
+        let embedding = vb.get((SUBGOALS, e), "subgoal_embedding.weight")?;
         let mut layers = Vec::new();
-        for k in 0.. {
-            if !file.tensors.contains_key(&format!("lstm.weight_ih_l{k}")) {
-                break;
-            }
-            let inputs = if k == 0 { rgb + depth + e } else { hidden };
+        for k in 0..dims.layers {
+            let inputs = if k == 0 {
+                dims.rgb + dims.depth + e
+            } else {
+                hidden
+            };
             let config = LSTMConfig {
                 layer_idx: k,
                 ..Default::default()
@@ -77,12 +118,43 @@ impl CandleLowLevel {
             action_head: head("action_head", 2)?,
             stop_head: head("stop_head", 1)?,
             layers,
-            rgb,
-            depth,
-            v_max: parse("v_max")? as f32,
-            w_max: parse("w_max")? as f32,
+            rgb: dims.rgb,
+            depth: dims.depth,
+            v_max: dims.v_max,
+            w_max: dims.w_max,
             device: device.clone(),
         })
+    }
+
+    /// A whole sequence at once, from zero state, for training: `features` `[B, T, F_rgb +
+    /// F_depth]`, `subgoals` `[B, T]` (u32 rows of the embedding), `previous` `[B, T, 2]` the
+    /// previous (v, ω) already normalised. Returns the normalised (v, ω) `[B, T, 2]` (after
+    /// tanh) and the stop logits `[B, T, 1]`.
+    pub fn forward_sequence(
+        &self,
+        features: &Tensor,
+        subgoals: &Tensor,
+        previous: &Tensor,
+    ) -> candle_core::Result<(Tensor, Tensor)> {
+        let (b, t, _) = features.dims3()?;
+        let emb = self
+            .embedding
+            .index_select(&subgoals.flatten_all()?, 0)?
+            .reshape((b, t, ()))?;
+        let mut x = Tensor::cat(&[features, &emb], 2)?;
+        for layer in &self.layers {
+            let states = layer.seq(&x)?;
+            x = layer.states_to_tensor(&states)?;
+        }
+        let head_in = Tensor::cat(&[&x, previous], 2)?;
+        let action = self.action_head.forward(&head_in)?.tanh()?;
+        let stop = self.stop_head.forward(&head_in)?;
+        Ok((action, stop))
+    }
+
+    /// The speed limits the tanh outputs are scaled to [m/s, rad/s].
+    pub fn limits(&self) -> [f32; 2] {
+        [self.v_max, self.w_max]
     }
 
     /// A zero state at batch 1.

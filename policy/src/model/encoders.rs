@@ -1,0 +1,79 @@
+//! The small visual encoders of the `small` profile: a CNN each for RGB and depth, from a
+//! 64² frame to a 4×4 grid of features (for the high level's cross-attention) and a global
+//! feature vector (for the low level).
+
+use candle_core::{Module, Result, Tensor};
+use candle_nn::{Conv2d, Conv2dConfig, Linear, VarBuilder, conv2d, linear};
+
+/// Channels of the grid cells.
+pub const GRID_CHANNELS: usize = 32;
+/// Cells per side of the grid.
+pub const GRID_SIDE: usize = 4;
+
+/// One modality's CNN.
+#[derive(Debug, Clone)]
+pub struct SmallCnn {
+    convs: [Conv2d; 3],
+    global: Linear,
+}
+
+/// What a CNN gives for a batch of frames.
+#[derive(Debug, Clone)]
+pub struct Encoded {
+    /// `[N, GRID_CHANNELS, GRID_SIDE, GRID_SIDE]`.
+    pub grid: Tensor,
+    /// `[N, features]`.
+    pub global: Tensor,
+}
+
+impl SmallCnn {
+    /// A CNN over `channels`-channel 64² frames giving `features` global features.
+    pub fn new(channels: usize, features: usize, vb: VarBuilder<'_>) -> Result<Self> {
+        let cfg = |padding| Conv2dConfig {
+            padding,
+            stride: 2,
+            ..Default::default()
+        };
+        Ok(Self {
+            convs: [
+                conv2d(channels, 16, 5, cfg(2), vb.pp("conv0"))?,
+                conv2d(16, 32, 3, cfg(1), vb.pp("conv1"))?,
+                conv2d(32, GRID_CHANNELS, 3, cfg(1), vb.pp("conv2"))?,
+            ],
+            global: linear(
+                GRID_CHANNELS * GRID_SIDE * GRID_SIDE,
+                features,
+                vb.pp("global"),
+            )?,
+        })
+    }
+
+    /// Encodes `[N, channels, 64, 64]` frames.
+    pub fn forward(&self, frames: &Tensor) -> Result<Encoded> {
+        let mut x = frames.clone();
+        for c in &self.convs {
+            x = c.forward(&x)?.relu()?;
+        }
+        // 64 → 32 → 16 → 8, pooled to the 4×4 grid.
+        let grid = x.avg_pool2d(2)?;
+        let global = self.global.forward(&grid.flatten_from(1)?)?.relu()?;
+        Ok(Encoded { grid, global })
+    }
+}
+
+/// RGB and depth encoders.
+#[derive(Debug, Clone)]
+pub struct VisualEncoder {
+    pub rgb: SmallCnn,
+    pub depth: SmallCnn,
+}
+
+impl VisualEncoder {
+    /// Encoders giving `rgb_features` and `depth_features` global features.
+    pub fn new(rgb_features: usize, depth_features: usize, vb: VarBuilder<'_>) -> Result<Self> {
+        Ok(Self {
+            rgb: SmallCnn::new(3, rgb_features, vb.pp("rgb_encoder"))?,
+            depth: SmallCnn::new(1, depth_features, vb.pp("depth_encoder"))?,
+        })
+    }
+}
