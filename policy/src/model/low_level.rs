@@ -126,30 +126,38 @@ impl CandleLowLevel {
         })
     }
 
-    /// A whole sequence at once, from zero state, for training: `features` `[B, T, F_rgb +
-    /// F_depth]`, `subgoals` `[B, T]` (u32 rows of the embedding), `previous` `[B, T, 2]` the
-    /// previous (v, ω) already normalised. Returns the normalised (v, ω) `[B, T, 2]` (after
-    /// tanh) and the stop logits `[B, T, 1]`.
+    /// A whole sequence at once, for training: `features` `[B, T, F_rgb + F_depth]`,
+    /// `subgoals` `[B, T]` (u32 rows of the embedding), `previous` `[B, T, 2]` the previous
+    /// (v, ω) already normalised, from `init` (zero when `None`). Returns the normalised (v, ω)
+    /// `[B, T, 2]` (after tanh), the stop logits `[B, T, 1]` and the final state.
     pub fn forward_sequence(
         &self,
         features: &Tensor,
         subgoals: &Tensor,
         previous: &Tensor,
-    ) -> candle_core::Result<(Tensor, Tensor)> {
+        init: Option<&CandleState>,
+    ) -> candle_core::Result<(Tensor, Tensor, CandleState)> {
         let (b, t, _) = features.dims3()?;
         let emb = self
             .embedding
             .index_select(&subgoals.flatten_all()?, 0)?
             .reshape((b, t, ()))?;
         let mut x = Tensor::cat(&[features, &emb], 2)?;
-        for layer in &self.layers {
-            let states = layer.seq(&x)?;
+        let mut last = Vec::with_capacity(self.layers.len());
+        for (k, layer) in self.layers.iter().enumerate() {
+            let states = match init.and_then(|s| s.get(k)) {
+                Some(s) => layer.seq_init(&x, s)?,
+                None => layer.seq(&x)?,
+            };
             x = layer.states_to_tensor(&states)?;
+            if let Some(s) = states.last() {
+                last.push(s.clone());
+            }
         }
         let head_in = Tensor::cat(&[&x, previous], 2)?;
         let action = self.action_head.forward(&head_in)?.tanh()?;
         let stop = self.stop_head.forward(&head_in)?;
-        Ok((action, stop))
+        Ok((action, stop, last))
     }
 
     /// The speed limits the tanh outputs are scaled to [m/s, rad/s].

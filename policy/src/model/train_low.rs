@@ -11,7 +11,7 @@ use rand::{RngExt, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 
 use super::encoders::VisualEncoder;
-use super::low_level::{CandleLowLevel, LowLevelDims};
+use super::low_level::{CandleLowLevel, CandleState, LowLevelDims};
 use crate::rt::weights::TensorFile;
 
 /// Depth is fed in units of this many metres, so inputs stay near [0, 1].
@@ -36,6 +36,20 @@ pub struct Batch {
     pub stop: Vec<f32>,
 }
 
+/// How the trainer learns.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct TrainSettings {
+    /// AdamW learning rate and decoupled weight decay.
+    pub learning_rate: f64,
+    pub weight_decay: f64,
+    /// Weight of the stop term beside the (v, ω) regression.
+    pub stop_loss_weight: f64,
+}
+
+/// The LSTM state carried from one window of an episode to the next (truncated
+/// backpropagation through time: values carried, gradients cut).
+pub type Carried = Option<CandleState>;
+
 /// The encoders and the low level, with their optimiser.
 pub struct LowLevelTrainer {
     dims: LowLevelDims,
@@ -43,6 +57,7 @@ pub struct LowLevelTrainer {
     encoder: VisualEncoder,
     low: CandleLowLevel,
     optimiser: AdamW,
+    settings: TrainSettings,
     device: Device,
 }
 
@@ -55,8 +70,12 @@ impl std::fmt::Debug for LowLevelTrainer {
 }
 
 impl LowLevelTrainer {
-    /// Fresh parameters drawn from `seed`, and AdamW at `learning_rate`.
-    pub fn new(dims: LowLevelDims, seed: u64, learning_rate: f64) -> candle_core::Result<Self> {
+    /// Fresh parameters drawn from `seed`, and AdamW as `settings` say.
+    pub fn new(
+        dims: LowLevelDims,
+        seed: u64,
+        settings: TrainSettings,
+    ) -> candle_core::Result<Self> {
         let device = Device::Cpu;
         let varmap = VarMap::new();
         let vb = VarBuilder::from_varmap(&varmap, DType::F32, &device);
@@ -66,7 +85,8 @@ impl LowLevelTrainer {
         let optimiser = AdamW::new(
             varmap.all_vars(),
             ParamsAdamW {
-                lr: learning_rate,
+                lr: settings.learning_rate,
+                weight_decay: settings.weight_decay,
                 ..ParamsAdamW::default()
             },
         )?;
@@ -76,12 +96,14 @@ impl LowLevelTrainer {
             encoder,
             low,
             optimiser,
+            settings,
             device,
         })
     }
 
-    /// The loss of `batch`: MSE on the normalised (v, ω) plus BCE on stop.
-    pub fn loss(&self, batch: &Batch) -> candle_core::Result<Tensor> {
+    /// The loss of `batch`, a window following `carried`: MSE on the normalised (v, ω) plus
+    /// the weighted BCE on stop. `carried` becomes the state after the window, detached.
+    pub fn loss(&self, batch: &Batch, carried: &mut Carried) -> candle_core::Result<Tensor> {
         let (b, t, h, w) = (batch.sequences, batch.steps, batch.height, batch.width);
         let n = b * t;
         let rgb = Tensor::from_slice(&batch.rgb, (n, h, w, 3), &self.device)?
@@ -121,25 +143,66 @@ impl LowLevelTrainer {
         let target = Tensor::from_vec(target, (b, t, 2), &self.device)?;
         let previous = Tensor::from_vec(previous, (b, t, 2), &self.device)?;
         let subgoals = Tensor::from_slice(&batch.subgoal, (b, t), &self.device)?;
-        let (action, stop) = self.low.forward_sequence(&features, &subgoals, &previous)?;
+        let (action, stop, last) =
+            self.low
+                .forward_sequence(&features, &subgoals, &previous, carried.as_ref())?;
+        *carried = Some(
+            last.iter()
+                .map(|s| -> candle_core::Result<_> {
+                    Ok(candle_nn::rnn::LSTMState::new(
+                        s.h().detach(),
+                        s.c().detach(),
+                    ))
+                })
+                .collect::<candle_core::Result<_>>()?,
+        );
         let stop_target = Tensor::from_slice(&batch.stop, (b, t, 1), &self.device)?;
         let mse = candle_nn::loss::mse(&action, &target)?;
         let bce = candle_nn::loss::binary_cross_entropy_with_logit(&stop, &stop_target)?;
-        mse + bce
+        mse + bce.affine(self.settings.stop_loss_weight, 0.0)?
     }
 
-    /// One optimiser step on `batch`; returns its loss before the step.
-    pub fn step(&mut self, batch: &Batch) -> candle_core::Result<f32> {
-        let loss = self.loss(batch)?;
+    /// One optimiser step on `batch`, a window following `carried`; returns its loss before
+    /// the step.
+    pub fn step(&mut self, batch: &Batch, carried: &mut Carried) -> candle_core::Result<f32> {
+        let loss = self.loss(batch, carried)?;
         self.optimiser.backward_step(&loss)?;
         loss.to_scalar::<f32>()
+    }
+
+    /// The loss of `batch` without learning from it.
+    pub fn evaluate(&self, batch: &Batch, carried: &mut Carried) -> candle_core::Result<f32> {
+        self.loss(batch, carried)?.to_scalar::<f32>()
+    }
+
+    /// Every parameter, encoders included, as a safetensors checkpoint.
+    pub fn save(&self, path: &std::path::Path) -> candle_core::Result<()> {
+        self.varmap.save(path)
+    }
+
+    /// Takes the parameters of a checkpoint [`LowLevelTrainer::save`] wrote. The optimiser's
+    /// moments start afresh.
+    pub fn load(&mut self, path: &std::path::Path) -> candle_core::Result<()> {
+        self.varmap.load(path)
+    }
+
+    /// The encoders' parameters.
+    pub fn export_encoders(&self) -> candle_core::Result<TensorFile> {
+        let mut file = TensorFile::default();
+        for (name, var) in sorted(&self.varmap) {
+            if is_encoder(&name) {
+                let t = var.as_tensor();
+                file.insert(&name, t.dims(), t.flatten_all()?.to_vec1::<f32>()?);
+            }
+        }
+        Ok(file)
     }
 
     /// The low level in `rt`'s layout, with its metadata.
     pub fn export_low_level(&self, profile: &str) -> candle_core::Result<TensorFile> {
         let mut file = TensorFile::default();
         for (name, var) in sorted(&self.varmap) {
-            if name.starts_with("rgb_encoder.") || name.starts_with("depth_encoder.") {
+            if is_encoder(&name) {
                 continue;
             }
             let t = var.as_tensor();
@@ -157,6 +220,10 @@ impl LowLevelTrainer {
         }
         Ok(file)
     }
+}
+
+fn is_encoder(name: &str) -> bool {
+    name.starts_with("rgb_encoder.") || name.starts_with("depth_encoder.")
 }
 
 fn sorted(varmap: &VarMap) -> Vec<(String, Var)> {
@@ -201,6 +268,12 @@ mod tests {
         w_max: 1.0,
     };
 
+    const SETTINGS: TrainSettings = TrainSettings {
+        learning_rate: 3e-3,
+        weight_decay: 0.01,
+        stop_loss_weight: 1.0,
+    };
+
     /// Frames that tell the sub-goal: brighter for turning, so a policy can learn it.
     fn batch(seed: u64) -> Batch {
         let (b, t, h, w) = (2, 6, 64, 64);
@@ -239,9 +312,9 @@ mod tests {
     fn the_loss_falls_and_one_seed_gives_one_run() {
         let data = batch(1);
         let run = || {
-            let mut trainer = LowLevelTrainer::new(DIMS, 7, 3e-3).unwrap();
+            let mut trainer = LowLevelTrainer::new(DIMS, 7, SETTINGS).unwrap();
             (0..15)
-                .map(|_| trainer.step(&data).unwrap())
+                .map(|_| trainer.step(&data, &mut None).unwrap())
                 .collect::<Vec<_>>()
         };
         let losses = run();
@@ -251,9 +324,9 @@ mod tests {
 
     #[test]
     fn the_exported_low_level_runs_in_rt_as_it_trained() {
-        let mut trainer = LowLevelTrainer::new(DIMS, 3, 3e-3).unwrap();
+        let mut trainer = LowLevelTrainer::new(DIMS, 3, SETTINGS).unwrap();
         let data = batch(2);
-        trainer.step(&data).unwrap();
+        trainer.step(&data, &mut None).unwrap();
         let file = trainer.export_low_level("test").unwrap();
         let rt = LowLevelPolicy::from_tensors(&file).unwrap();
         let candle = CandleLowLevel::from_tensors(&file, &Device::Cpu).unwrap();
@@ -267,12 +340,13 @@ mod tests {
         let goals: Vec<u32> = (0..t).map(|k| (k % 4) as u32).collect();
         let prev: Vec<[f32; 2]> = (0..t).map(|k| [0.1 * k as f32, -0.2]).collect();
         let norm: Vec<f32> = prev.iter().flat_map(|p| [p[0] / 0.5, p[1] / 1.0]).collect();
-        let (action, stop) = trainer
+        let (action, stop, _) = trainer
             .low
             .forward_sequence(
                 &Tensor::from_slice(&feats, (1, t, DIMS.rgb + DIMS.depth), &Device::Cpu).unwrap(),
                 &Tensor::from_slice(&goals, (1, t), &Device::Cpu).unwrap(),
                 &Tensor::from_slice(&norm, (1, t, 2), &Device::Cpu).unwrap(),
+                None,
             )
             .unwrap();
         let action = action.flatten_all().unwrap().to_vec1::<f32>().unwrap();
@@ -302,6 +376,61 @@ mod tests {
                     trained[i]
                 );
             }
+        }
+    }
+}
+
+#[cfg(test)]
+mod carry_tests {
+    #![allow(clippy::unwrap_used)]
+
+    use super::*;
+
+    #[test]
+    fn two_windows_with_the_carried_state_are_one_sequence() {
+        let dims = LowLevelDims {
+            rgb: 3,
+            depth: 2,
+            embedding: 2,
+            hidden: 4,
+            layers: 2,
+            v_max: 0.5,
+            w_max: 1.0,
+        };
+        let settings = TrainSettings {
+            learning_rate: 1e-3,
+            weight_decay: 0.0,
+            stop_loss_weight: 1.0,
+        };
+        let trainer = LowLevelTrainer::new(dims, 5, settings).unwrap();
+        let d = Device::Cpu;
+        let feats: Vec<f32> = (0..6 * 5).map(|i| (i as f32 * 0.37).sin()).collect();
+        let goals: Vec<u32> = vec![0, 1, 2, 3, 0, 1];
+        let prev: Vec<f32> = (0..12).map(|i| (i as f32 * 0.11).cos()).collect();
+        let run = |from: usize, to: usize, init: Option<&CandleState>| {
+            let t = to - from;
+            trainer
+                .low
+                .forward_sequence(
+                    &Tensor::from_slice(&feats[from * 5..to * 5], (1, t, 5), &d).unwrap(),
+                    &Tensor::from_slice(&goals[from..to], (1, t), &d).unwrap(),
+                    &Tensor::from_slice(&prev[from * 2..to * 2], (1, t, 2), &d).unwrap(),
+                    init,
+                )
+                .unwrap()
+        };
+        let whole = run(0, 6, None)
+            .0
+            .flatten_all()
+            .unwrap()
+            .to_vec1::<f32>()
+            .unwrap();
+        let (first, _, state) = run(0, 3, None);
+        let (second, _, _) = run(3, 6, Some(&state));
+        let mut split = first.flatten_all().unwrap().to_vec1::<f32>().unwrap();
+        split.extend(second.flatten_all().unwrap().to_vec1::<f32>().unwrap());
+        for (a, b) in whole.iter().zip(&split) {
+            assert!((a - b).abs() < 1e-6, "{whole:?} vs {split:?}");
         }
     }
 }
