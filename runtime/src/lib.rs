@@ -21,3 +21,5 @@ pub mod rt_setup;
 pub mod run;
 pub mod schedule;
 pub mod signals;
+#[cfg(feature = "model")]
+pub mod train;

@@ -12,6 +12,8 @@ mod replay_cmd;
 mod run_cmd;
 mod scene_cmd;
 mod source;
+#[cfg(feature = "model")]
+mod train_cmd;
 
 use std::process::ExitCode;
 
@@ -77,6 +79,10 @@ enum Command {
     /// write the demonstrations for training (RGB-D, oracle sub-goal, expert (v, ω), stop,
     /// pose) in chunks, with a manifest recording the dataset's hash.
     Collect(collect_cmd::CollectArgs),
+    /// Train an agent on collected demonstrations by imitation, with a checkpoint every epoch,
+    /// early stopping on val_seen, a loss curve, and the best weights exported.
+    #[cfg(feature = "model")]
+    Train(train_cmd::TrainArgs),
     /// Check policy weights against a reference sequence.
     #[command(subcommand)]
     Policy(policy_cmd::PolicyCommand),
@@ -111,6 +117,8 @@ pub fn main() -> ExitCode {
         Some(Command::Config(cmd)) => config_cmd::run(cmd),
         Some(Command::Dataset(cmd)) => dataset_cmd::run(cmd),
         Some(Command::Collect(args)) => collect_cmd::run(args),
+        #[cfg(feature = "model")]
+        Some(Command::Train(args)) => train_cmd::run(args),
         Some(Command::Scene(cmd)) => scene_cmd::run(cmd),
     };
     match result {
