@@ -15,6 +15,7 @@ pub mod ipc;
 pub mod latency;
 pub mod msg;
 pub mod plot;
+pub mod progress;
 pub mod replay;
 pub mod roles;
 pub mod rt_setup;

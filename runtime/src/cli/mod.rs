@@ -92,6 +92,17 @@ enum Command {
 }
 
 /// Runs the command line and turns every outcome into an exit status: nothing panics at a user.
+/// Sets how many threads candle computes on, unless the environment already says. Call it from
+/// the main thread before candle or anything else that reads the environment has started.
+fn candle_threads(n: u32) {
+    for var in ["RAYON_NUM_THREADS", "CANDLE_NUM_THREADS"] {
+        if std::env::var_os(var).is_none() {
+            // SAFETY: the main thread sets this before any other thread exists to read it.
+            unsafe { std::env::set_var(var, n.to_string()) };
+        }
+    }
+}
+
 pub fn main() -> ExitCode {
     init_logging();
     let cli = match Cli::try_parse() {

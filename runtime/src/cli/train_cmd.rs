@@ -41,13 +41,7 @@ pub fn run(args: TrainArgs) -> Result<(), CliError> {
     }
     let cfg = args.source.load(overrides)?;
     // Deterministic for a seed on one thread (train.threads = 1).
-    for var in ["RAYON_NUM_THREADS", "CANDLE_NUM_THREADS"] {
-        if std::env::var_os(var).is_none() {
-            // SAFETY: the main thread sets this before candle or anything else that reads the
-            // environment has started another thread.
-            unsafe { std::env::set_var(var, cfg.train.threads.to_string()) };
-        }
-    }
+    super::candle_threads(cfg.train.threads);
     let plan = TrainPlan {
         data: args.data.unwrap_or_else(|| cfg.dataset.dir.clone()),
         demos: args.demos.unwrap_or_else(|| cfg.train.demos_dir.clone()),

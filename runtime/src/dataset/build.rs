@@ -7,7 +7,7 @@
 use std::path::{Path, PathBuf};
 use std::time::Instant;
 
-use indicatif::{ProgressBar, ProgressStyle};
+use indicatif::ProgressBar;
 use nalgebra::{Point2, Point3};
 use rand::{RngExt, SeedableRng};
 use rand_chacha::ChaCha8Rng;
@@ -91,13 +91,7 @@ pub fn build(cfg: &Config, plan: &BuildPlan) -> Result<BuildStats, DatasetError>
         .iter()
         .flat_map(|j| j.wanted.iter().map(|w| u64::from(w.1)))
         .sum();
-    let bar = ProgressBar::new(wanted).with_style(
-        ProgressStyle::with_template(
-            "{msg:>10} [{elapsed_precise}] {wide_bar} {pos}/{len} episodes (eta {eta})",
-        )
-        .unwrap_or_else(|_| ProgressStyle::default_bar()),
-    );
-    bar.set_message("building");
+    let bar = crate::progress::bar(wanted, "episodes", "building");
     let pool = rayon::ThreadPoolBuilder::new()
         .num_threads(plan.threads)
         .build()

@@ -3,7 +3,6 @@
 
 use std::path::PathBuf;
 
-use indicatif::{ProgressBar, ProgressStyle};
 use robovln_config::Config;
 use robovln_policy::rt::controller::ReferencePath;
 use robovln_sim::episode::generate::EpisodeSpec;
@@ -53,12 +52,7 @@ pub fn collect(cfg: &Config, plan: &CollectPlan) -> Result<Manifest, DatasetErro
             })
         })
         .sum();
-    let bar = ProgressBar::new(total as u64).with_style(
-        ProgressStyle::with_template(
-            "{msg:>10} [{elapsed_precise}] {wide_bar} {pos}/{len} episodes (eta {eta})",
-        )
-        .unwrap_or_else(|_| ProgressStyle::default_bar()),
-    );
+    let bar = crate::progress::bar(total as u64, "episodes", "collecting");
     let camera = Camera::from_config(cfg);
     let (w, h) = (camera.width as usize, camera.height as usize);
     let episode_spec = EpisodeSpec::from_config(cfg);

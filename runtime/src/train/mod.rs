@@ -9,7 +9,6 @@ mod curve;
 
 use std::path::{Path, PathBuf};
 
-use indicatif::{ProgressBar, ProgressStyle};
 use rand::SeedableRng;
 use rand::seq::SliceRandom;
 use rand_chacha::ChaCha8Rng;
@@ -155,7 +154,7 @@ pub fn train(cfg: &Config, plan: &TrainPlan) -> Result<TrainLog, DatasetError> {
             break;
         }
         let began = clock.now_ns();
-        let bar = progress(train_split.steps, &format!("epoch {epoch}"));
+        let bar = crate::progress::bar(train_split.steps, "steps", &format!("epoch {epoch}"));
         let mut order = train_split.chunks.clone();
         let mut rng = ChaCha8Rng::seed_from_u64(t.seed ^ u64::from(epoch).wrapping_mul(0x9e37));
         order.shuffle(&mut rng);
@@ -235,17 +234,6 @@ fn resume(file: &Path, manifest: &Manifest, seed: u64) -> Result<Option<TrainLog
         // Finished: early stopping ended it.
         _ => Some(log),
     })
-}
-
-fn progress(len: u64, what: &str) -> ProgressBar {
-    ProgressBar::new(len)
-        .with_style(
-            ProgressStyle::with_template(
-                "{msg:>10} [{elapsed_precise}] {wide_bar} {pos}/{len} steps ({per_sec}, eta {eta})",
-            )
-            .unwrap_or_else(|_| ProgressStyle::default_bar()),
-        )
-        .with_message(what.to_owned())
 }
 
 /// Episode `e` of `chunk` in windows of at most `window` steps.

@@ -18,7 +18,7 @@ mod render_report;
 mod runtime_report;
 mod sim_report;
 
-use policy_report::{one_thread_for_candle, policy_json, policy_table};
+use policy_report::{policy_json, policy_table};
 use render_report::{render_json, render_table};
 use runtime_report::{
     closed_loop, ipc_json, ipc_table, loop_json, loop_table, timer_json, timer_table,
@@ -220,7 +220,8 @@ fn ipc(config: &Config, samples: u64) -> Result<Measured, CliError> {
 
 fn policy_bench(steps: u64) -> Result<Measured, CliError> {
     let steps = usize::try_from(steps).unwrap_or(usize::MAX);
-    one_thread_for_candle();
+    // Candle's matrix products on one thread, as the comparison is at one thread.
+    super::candle_threads(1);
     let mut reports = Vec::new();
     for p in &policy::PROFILES {
         tracing::info!(profile = p.name, steps, "timing a low-level step");

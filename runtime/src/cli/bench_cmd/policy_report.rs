@@ -7,17 +7,6 @@ use serde_json::json;
 use super::{r2, ratio};
 use crate::bench::policy::PolicyReport;
 
-/// Pins candle's matrix products to one thread, as the comparison is at one thread.
-pub(super) fn one_thread_for_candle() {
-    for var in ["RAYON_NUM_THREADS", "CANDLE_NUM_THREADS"] {
-        if std::env::var_os(var).is_none() {
-            // SAFETY: called from the main thread before candle or anything else that reads
-            // the environment has started another thread.
-            unsafe { std::env::set_var(var, "1") };
-        }
-    }
-}
-
 pub(super) fn policy_json(reports: &[PolicyReport]) -> serde_json::Value {
     let rows: Vec<_> = reports
         .iter()
