@@ -1,5 +1,5 @@
-//! `robovln collect`: expert demonstrations, repeatable byte for byte, that re-drive the
-//! dataset's ground truth exactly and refuse to pair with another dataset.
+//! `robovln collect`: expert demonstrations, the same bytes on any number of threads, that
+//! re-drive the dataset's ground truth exactly and refuse to pair with another dataset.
 
 #![allow(clippy::unwrap_used)] // a test that cannot unwrap has failed
 
@@ -33,8 +33,9 @@ fn collect(out: &Path, extra: &[&str]) -> std::process::Output {
 fn demos_repeat_byte_for_byte_and_re_drive_the_ground_truth() {
     let tmp = tempfile::tempdir().unwrap();
     let (a, b) = (tmp.path().join("a"), tmp.path().join("b"));
-    for dir in [&a, &b] {
-        let o = collect(dir, &[]);
+    // On two threads and on one.
+    for (dir, threads) in [(&a, "run.threads=2"), (&b, "run.threads=1")] {
+        let o = collect(dir, &["--set", threads]);
         assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
     }
     let manifest = demos::open(&a, small_benchmark()).unwrap();
@@ -46,7 +47,7 @@ fn demos_repeat_byte_for_byte_and_re_drive_the_ground_truth() {
             assert_eq!(
                 std::fs::read(a.join(chunk)).unwrap(),
                 std::fs::read(b.join(chunk)).unwrap(),
-                "{chunk} differs between two collections"
+                "{chunk} differs between one thread and two"
             );
         }
     }

@@ -1,10 +1,14 @@
 //! `robovln collect`: drives the expert through every episode of the chosen splits, renders
 //! the observation at every step, and writes the demonstrations in chunks of whole episodes.
 
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
+
+use indicatif::ProgressBar;
+use rayon::prelude::*;
 
 use robovln_config::Config;
 use robovln_policy::rt::controller::ReferencePath;
+use robovln_sim::episode::Episode;
 use robovln_sim::episode::generate::EpisodeSpec;
 use robovln_sim::nav::GeodesicField;
 use robovln_sim::sensor::{Camera, Frame};
@@ -29,7 +33,82 @@ pub struct CollectPlan {
     pub limit: Option<usize>,
 }
 
-/// Collects the demonstrations of `plan` and writes their manifest last.
+/// Drives and renders `episodes` (of the split file `file`) into one chunk.
+fn collect_chunk(
+    cfg: &Config,
+    data: &Path,
+    file: &Path,
+    episodes: &[Episode],
+    bar: &ProgressBar,
+) -> Result<Chunk, DatasetError> {
+    let camera = Camera::from_config(cfg);
+    let (w, h) = (camera.width as usize, camera.height as usize);
+    let episode_spec = EpisodeSpec::from_config(cfg);
+    let expert = ExpertSpec::from_config(cfg);
+    let mut chunk = Chunk::new(w, h);
+    let mut world: Option<(String, World)> = None;
+    let (mut rgb, mut depth) = (vec![0u8; w * h * 3], vec![0f32; w * h]);
+    for e in episodes {
+        if world.as_ref().is_none_or(|(id, _)| *id != e.scene_id) {
+            drop(world.take());
+            world = Some((e.scene_id.clone(), World::load(cfg, data, &e.scene_id)?));
+        }
+        let Some((_, wd)) = world.as_mut() else {
+            return Err(DatasetError::Runtime("no scene loaded".into()));
+        };
+        let bad = |what: &str| {
+            DatasetError::BadInput(format!(
+                "{}: episode {}: {what}",
+                file.display(),
+                e.episode_id
+            ))
+        };
+        let field = GeodesicField::toward(&wd.grid, &e.goal_xy())
+            .ok_or_else(|| bad("the goal lies off the navigable area"))?;
+        let points = episode_spec
+            .expert_points(&wd.grid, &e.start_xy(), &e.goal_xy())
+            .ok_or_else(|| bad("no path from the start to the goal"))?;
+        let path = ReferencePath::new(&points).map_err(|er| bad(&er.to_string()))?;
+        let track = drive(
+            &wd.robot,
+            &wd.grid,
+            &field,
+            &expert,
+            &path,
+            e.start_xy(),
+            e.start_yaw(),
+        );
+        let steps = track.actions.len();
+        for t in 0..steps {
+            let (p, yaw) = (track.locations[t], track.headings[t]);
+            let view = camera.view(wd.scene.floor_z, p.x, p.y, yaw);
+            let mut frame = Frame::new(&camera, &mut rgb, &mut depth)
+                .map_err(|er| DatasetError::Runtime(er.to_string()))?;
+            wd.renderer
+                .render(&view, &mut frame)
+                .map_err(|er| DatasetError::Runtime(er.to_string()))?;
+            chunk.rgb.extend_from_slice(&rgb);
+            chunk.depth_mm.extend(
+                depth
+                    .iter()
+                    .map(|d| (d * 1000.0).round().clamp(0.0, 65535.0) as u16),
+            );
+            chunk.subgoal.push(track.labels[t] as u8);
+            chunk
+                .action
+                .push([track.actions[t][0] as f32, track.actions[t][1] as f32]);
+            chunk.stop.push(u8::from(track.arrived && t + 1 == steps));
+            chunk.pose.push([p.x as f32, p.y as f32, yaw as f32]);
+        }
+        chunk.episode_id.push(e.episode_id);
+        chunk.offset.push(chunk.steps() as u64);
+        bar.inc(1);
+    }
+    Ok(chunk)
+}
+
+/// Collects the demonstrations of `plan`, a chunk per thread at a time (`run.threads`), and
+/// writes their manifest last.
 pub fn collect(cfg: &Config, plan: &CollectPlan) -> Result<Manifest, DatasetError> {
     let clock = MonotonicClock;
     let began = clock.now_ns();
@@ -54,101 +133,43 @@ pub fn collect(cfg: &Config, plan: &CollectPlan) -> Result<Manifest, DatasetErro
         .sum();
     let bar = crate::progress::bar(total as u64, "episodes", "collecting");
     let camera = Camera::from_config(cfg);
-    let (w, h) = (camera.width as usize, camera.height as usize);
-    let episode_spec = EpisodeSpec::from_config(cfg);
-    let expert = ExpertSpec::from_config(cfg);
+    let threads = crate::run::threads(cfg);
+    let pool = rayon::ThreadPoolBuilder::new()
+        .num_threads(threads)
+        .build()
+        .map_err(|e| DatasetError::Runtime(format!("cannot start {threads} threads: {e}")))?;
     let mut splits = Vec::new();
     for (split, l) in &loaded {
         bar.set_message(split.name());
         let take = plan.limit.map_or(l.episodes.episodes.len(), |n| {
             n.min(l.episodes.episodes.len())
         });
+        // Each chunk is made and written on its own, so the files are the same on any number
+        // of threads.
+        let groups: Vec<&[Episode]> = l.episodes.episodes[..take]
+            .chunks(EPISODES_PER_CHUNK)
+            .collect();
+        let written: Vec<Result<(String, u64), DatasetError>> = pool.install(|| {
+            groups
+                .par_iter()
+                .enumerate()
+                .map(|(index, group)| {
+                    let chunk = collect_chunk(cfg, &plan.data, &l.file, group, &bar)?;
+                    let name = write_chunk(&plan.out, split.name(), index, &chunk)?;
+                    Ok((name, chunk.steps() as u64))
+                })
+                .collect()
+        });
         let mut demos = SplitDemos {
             split: split.name().to_owned(),
-            episodes: 0,
+            episodes: take as u64,
             steps: 0,
             chunks: Vec::new(),
         };
-        let mut chunk = Chunk::new(w, h);
-        let mut world: Option<(String, World)> = None;
-        for e in &l.episodes.episodes[..take] {
-            if world.as_ref().is_none_or(|(id, _)| *id != e.scene_id) {
-                drop(world.take());
-                world = Some((
-                    e.scene_id.clone(),
-                    World::load(cfg, &plan.data, &e.scene_id)?,
-                ));
-            }
-            let Some((_, wd)) = world.as_mut() else {
-                return Err(DatasetError::Runtime("no scene loaded".into()));
-            };
-            let bad = |what: &str| {
-                DatasetError::BadInput(format!(
-                    "{}: episode {}: {what}",
-                    l.file.display(),
-                    e.episode_id
-                ))
-            };
-            let field = GeodesicField::toward(&wd.grid, &e.goal_xy())
-                .ok_or_else(|| bad("the goal lies off the navigable area"))?;
-            let points = episode_spec
-                .expert_points(&wd.grid, &e.start_xy(), &e.goal_xy())
-                .ok_or_else(|| bad("no path from the start to the goal"))?;
-            let path = ReferencePath::new(&points).map_err(|er| bad(&er.to_string()))?;
-            let track = drive(
-                &wd.robot,
-                &wd.grid,
-                &field,
-                &expert,
-                &path,
-                e.start_xy(),
-                e.start_yaw(),
-            );
-            let steps = track.actions.len();
-            let (mut rgb, mut depth) = (vec![0u8; w * h * 3], vec![0f32; w * h]);
-            for t in 0..steps {
-                let (p, yaw) = (track.locations[t], track.headings[t]);
-                let view = camera.view(wd.scene.floor_z, p.x, p.y, yaw);
-                let mut frame = Frame::new(&camera, &mut rgb, &mut depth)
-                    .map_err(|er| DatasetError::Runtime(er.to_string()))?;
-                wd.renderer
-                    .render(&view, &mut frame)
-                    .map_err(|er| DatasetError::Runtime(er.to_string()))?;
-                chunk.rgb.extend_from_slice(&rgb);
-                chunk.depth_mm.extend(
-                    depth
-                        .iter()
-                        .map(|d| (d * 1000.0).round().clamp(0.0, 65535.0) as u16),
-                );
-                chunk.subgoal.push(track.labels[t] as u8);
-                chunk
-                    .action
-                    .push([track.actions[t][0] as f32, track.actions[t][1] as f32]);
-                chunk.stop.push(u8::from(track.arrived && t + 1 == steps));
-                chunk.pose.push([p.x as f32, p.y as f32, yaw as f32]);
-            }
-            chunk.episode_id.push(e.episode_id);
-            chunk.offset.push(chunk.steps() as u64);
-            demos.episodes += 1;
-            demos.steps += steps as u64;
-            bar.inc(1);
-            if chunk.episode_id.len() == EPISODES_PER_CHUNK {
-                demos.chunks.push(write_chunk(
-                    &plan.out,
-                    split.name(),
-                    demos.chunks.len(),
-                    &chunk,
-                )?);
-                chunk = Chunk::new(w, h);
-            }
-        }
-        if !chunk.episode_id.is_empty() {
-            demos.chunks.push(write_chunk(
-                &plan.out,
-                split.name(),
-                demos.chunks.len(),
-                &chunk,
-            )?);
+        for w in written {
+            let (name, steps) = w?;
+            demos.chunks.push(name);
+            demos.steps += steps;
         }
         splits.push(demos);
     }
