@@ -218,8 +218,9 @@ fn at_least_periods(key: &str, value_ms: f64, period_ms: f64, periods: u32) -> R
 }
 
 impl BudgetConfig {
-    fn validate(&self) -> Rule {
-        let pairs = [
+    /// Each stage's `(name, warn µs, fail µs)`, in the loop's order.
+    pub fn stages(&self) -> [(&'static str, u32, u32); 6] {
+        [
             ("wake", self.wake_warn_us, self.wake_fail_us),
             ("input", self.input_warn_us, self.input_fail_us),
             ("policy", self.policy_warn_us, self.policy_fail_us),
@@ -230,8 +231,11 @@ impl BudgetConfig {
                 self.obs_to_cmd_warn_us,
                 self.obs_to_cmd_fail_us,
             ),
-        ];
-        for (stage, warn, fail) in pairs {
+        ]
+    }
+
+    fn validate(&self) -> Rule {
+        for (stage, warn, fail) in self.stages() {
             ensure(
                 fail == 0 || warn <= fail,
                 &format!("timing.budget.{stage}_fail_us"),

@@ -175,17 +175,8 @@ pub fn write(
 
 /// Each stage's p99 against its warn and fail budgets from `[timing.budget]`.
 fn budgets(cfg: &Config, latency: &Value) -> Value {
-    let b = &cfg.timing.budget;
-    let limits = [
-        ("wake", b.wake_warn_us, b.wake_fail_us),
-        ("input", b.input_warn_us, b.input_fail_us),
-        ("policy", b.policy_warn_us, b.policy_fail_us),
-        ("safety", b.safety_warn_us, b.safety_fail_us),
-        ("publish", b.publish_warn_us, b.publish_fail_us),
-        ("obs_to_cmd", b.obs_to_cmd_warn_us, b.obs_to_cmd_fail_us),
-    ];
     let mut out = serde_json::Map::new();
-    for (stage, warn, fail) in limits {
+    for (stage, warn, fail) in cfg.timing.budget.stages() {
         let p99 = latency[stage]["p99_us"].as_f64().unwrap_or(0.0);
         let status = if fail > 0 && p99 > f64::from(fail) {
             "fail"
