@@ -1,5 +1,6 @@
 //! `robovln train`: a few steps on collected demonstrations make the loss fall, export weights
-//! the runtime's `rt` low level loads, and a run cut short resumes; bad input exits 2.
+//! the runtime's `rt` low level loads, and a run cut short resumes; `robovln run --agent hcm`
+//! drives with the exported weights; bad input exits 2.
 
 #![allow(clippy::unwrap_used)] // a test that cannot unwrap has failed
 
@@ -71,7 +72,7 @@ fn an_epoch_lowers_the_loss_exports_rt_weights_and_a_second_resumes() {
     for f in [
         "checkpoint.safetensors",
         "low_level.safetensors",
-        "encoders.safetensors",
+        "high_level.safetensors",
         "loss.png",
     ] {
         assert!(out.join(f).is_file(), "{f}");
@@ -129,6 +130,89 @@ fn agents_not_built_and_demos_of_another_dataset_exit_2() {
     let err = String::from_utf8_lossy(&o.stderr);
     assert!(
         err.contains("another dataset") && err.contains("manifest.json"),
+        "{err}"
+    );
+}
+
+/// Weights of a two-step smoke training, made once per test binary.
+fn smoke_weights() -> &'static Path {
+    static DIR: OnceLock<(tempfile::TempDir, PathBuf)> = OnceLock::new();
+    &DIR.get_or_init(|| {
+        let tmp = tempfile::tempdir().unwrap();
+        let out = tmp.path().join("w");
+        log_of(&train(&out, &["--agent", "hcm", "--max-steps", "2"]));
+        (tmp, out)
+    })
+    .1
+}
+
+fn run_hcm(out: &Path, weights: &Path, extra: &[&str]) -> std::process::Output {
+    let data = format!("dataset.dir={}", small_benchmark().display());
+    let weights = format!("agent.weights_dir={}", weights.display());
+    let mut args = vec![
+        "run",
+        "--agent",
+        "hcm",
+        "--split",
+        "val_seen",
+        "--episodes",
+        "1",
+        "--out",
+        out.to_str().unwrap(),
+        "--set",
+        &data,
+        "--set",
+        &weights,
+        "--json",
+    ];
+    args.extend_from_slice(extra);
+    robovln(&args)
+}
+
+#[test]
+fn the_trained_agent_drives_without_allocating_in_the_loop() {
+    let tmp = tempfile::tempdir().unwrap();
+    // Never declaring done, the untrained agent drives the whole step limit.
+    let o = run_hcm(
+        &tmp.path().join("run"),
+        smoke_weights(),
+        &[
+            "--set",
+            "agent.stop_probability=1",
+            "--set",
+            "eval.max_steps=80",
+            "--set",
+            "timing.strict_alloc=true",
+        ],
+    );
+    let m = log_of(&o);
+    assert_eq!(m["agent"], "hcm");
+    assert_eq!(m["ticks"], 80, "{m}");
+    assert_eq!(m["allocations_after_warmup"], 0);
+    assert_eq!(m["allocations_counted"], true);
+    assert_eq!(m["task"]["mean"]["steps"], 80.0);
+}
+
+#[test]
+fn missing_weights_and_another_profile_exit_2_naming_the_file() {
+    let tmp = tempfile::tempdir().unwrap();
+    let o = run_hcm(&tmp.path().join("a"), &tmp.path().join("none"), &[]);
+    assert_eq!(o.status.code(), Some(2));
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(
+        err.contains("high_level.safetensors") && err.contains("robovln train"),
+        "{err}"
+    );
+
+    let o = run_hcm(
+        &tmp.path().join("b"),
+        smoke_weights(),
+        &["--set", "agent.profile=paper"],
+    );
+    assert_eq!(o.status.code(), Some(2));
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(
+        err.contains("safetensors") && err.contains("profile"),
         "{err}"
     );
 }

@@ -51,6 +51,9 @@ pub struct AgentConfig {
     pub depth_feature_dim: u32,
     /// Embedding of the high-level sub-goal the low level consumes [features].
     pub subgoal_embedding_dim: u32,
+    /// The learned low level declares the episode done when its stop probability reaches
+    /// this; 1 never stops early, so episodes run to `eval.max_steps` [probability].
+    pub stop_probability: f64,
 }
 
 /// The agents robovln can run.
@@ -122,7 +125,7 @@ impl Default for AgentConfig {
             visual_grid: 4,
             d_model: 128,
             heads: 4,
-            ff_dim: 512,
+            ff_dim: 256,
             dropout: 0.25,
             high_hidden: 256,
             low_hidden: 256,
@@ -130,6 +133,7 @@ impl Default for AgentConfig {
             rgb_feature_dim: 128,
             depth_feature_dim: 64,
             subgoal_embedding_dim: 32,
+            stop_probability: 0.5,
         }
     }
 }
@@ -166,6 +170,12 @@ impl AgentConfig {
         within_int("agent.low_layers", self.low_layers, 1, 8)?;
         within_int("agent.rgb_feature_dim", self.rgb_feature_dim, 1, 8192)?;
         within_int("agent.depth_feature_dim", self.depth_feature_dim, 1, 8192)?;
+        ensure(
+            self.stop_probability > 0.0 && self.stop_probability <= 1.0,
+            "agent.stop_probability",
+            self.stop_probability,
+            "must be above 0 and at most 1",
+        )?;
         within_int(
             "agent.subgoal_embedding_dim",
             self.subgoal_embedding_dim,

@@ -23,12 +23,21 @@ pub struct TrainConfig {
     pub patience: u32,
     /// Truncated backpropagation through time, in chunks of this many steps [steps].
     pub tbptt_steps: u32,
-    /// Episodes per optimiser step (the reference code used one) [episodes].
+    /// Episodes trained side by side per optimiser step, each window of each in its own lane
+    /// (the reference code used one; eight train about twice as many steps a second on two
+    /// cores) [episodes].
     pub batch_episodes: u32,
     /// Weight of the stop term beside the (v, ω) regression [weight].
     pub stop_loss_weight: f64,
     /// Weight of the Progress Monitor's auxiliary progress loss [weight].
     pub progress_loss_weight: f64,
+    /// Chunks of demonstrations (16 episodes each) an epoch trains on, taken in turn from
+    /// shuffled passes over the train split; 0 is one whole pass. Shorter epochs validate,
+    /// checkpoint and export more often [chunks].
+    pub epoch_chunks: u32,
+    /// Chunks of val_seen demonstrations the validation loss is taken over, the first ones in
+    /// file order; 0 is all of them [chunks].
+    pub val_chunks: u32,
     /// Threads for training; training is deterministic for a seed on one thread [threads].
     pub threads: u32,
 }
@@ -43,9 +52,11 @@ impl Default for TrainConfig {
             max_epochs: 30,
             patience: 3,
             tbptt_steps: 100,
-            batch_episodes: 1,
+            batch_episodes: 8,
             stop_loss_weight: 1.0,
             progress_loss_weight: 0.5,
+            epoch_chunks: 0,
+            val_chunks: 0,
             threads: 1,
         }
     }

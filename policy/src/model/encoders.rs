@@ -1,6 +1,11 @@
 //! The small visual encoders of the `small` profile: a CNN each for RGB and depth, from a
 //! 64² frame to a 4×4 grid of features (for the high level's cross-attention) and a global
 //! feature vector (for the low level).
+//!
+//! The frame is averaged down to 32² before the first convolution. On 64² the CNN cost 6 ms
+//! per frame to train on two cores (candle's CPU convolution backward is about 6× its
+//! forward), which put one epoch of the default benchmark at three hours; at 32² it costs
+//! 0.9 ms, and a 4×4 grid cannot use the detail it loses.
 
 use candle_core::{Module, Result, Tensor};
 use candle_nn::{Conv2d, Conv2dConfig, Linear, VarBuilder, conv2d, linear};
@@ -50,12 +55,12 @@ impl SmallCnn {
 
     /// Encodes `[N, channels, 64, 64]` frames.
     pub fn forward(&self, frames: &Tensor) -> Result<Encoded> {
-        let mut x = frames.clone();
+        let mut x = frames.avg_pool2d(2)?;
         for c in &self.convs {
             x = c.forward(&x)?.relu()?;
         }
-        // 64 → 32 → 16 → 8, pooled to the 4×4 grid.
-        let grid = x.avg_pool2d(2)?;
+        // 32 → 16 → 8 → the 4×4 grid.
+        let grid = x;
         let global = self.global.forward(&grid.flatten_from(1)?)?.relu()?;
         Ok(Encoded { grid, global })
     }

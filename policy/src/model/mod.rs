@@ -1,7 +1,13 @@
-//! The learned models in candle: the low-level policy with `rt`'s layout (which checks and
-//! benchmarks `rt` against candle), the small visual encoders, and the low level's training.
-//! The HCM high level and the baselines arrive with the rest of their issue.
+//! The learned models in candle: the HCM agent (visual encoders, cross-modal high level, the
+//! low level with `rt`'s layout, which also checks and benchmarks `rt` against candle) and its
+//! training. The flat baselines arrive with the rest of their issue.
 
+pub mod attention;
 pub mod encoders;
+pub mod hcm;
+pub mod high_level;
 pub mod low_level;
-pub mod train_low;
+pub mod trainer;
+
+/// The vocabulary's unknown-word index (`<UNK>`, after `<PAD>` at 0).
+pub const UNKNOWN_TOKEN: u32 = 1;

@@ -91,13 +91,13 @@ fn flags(role: &RoleArgs) -> Vec<Override> {
 /// Refuses what the roles cannot run before any of them starts, so a bad flag costs no
 /// start-up and exits 2.
 fn runnable(cfg: &Config) -> Result<(), CliError> {
-    if cfg.agent.kind != AgentKind::Expert {
-        return Err(CliError::BadInput(format!(
-            "agent.kind = {:?}: only the expert agent runs today; the learned agents arrive \
-             with training (use --agent expert)",
-            cfg.agent.kind
-        )));
+    if cfg.agent.kind == AgentKind::Expert {
+        return Ok(());
     }
+    // The agent's weights load here as they will in the roles, so a missing or mismatched
+    // file is reported before anything starts.
+    crate::roles::reason::check(cfg).map_err(|e| CliError::BadInput(e.to_string()))?;
+    crate::roles::control::load_low_level(cfg).map_err(|e| CliError::BadInput(e.to_string()))?;
     Ok(())
 }
 

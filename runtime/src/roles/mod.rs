@@ -23,6 +23,11 @@ use robovln_config::Config;
 use crate::ipc::{IpcError, LatestReader, Received, Receiver};
 use crate::msg::{EpisodeEnd, Observation};
 
+/// In an agent's weights directory (`agent.weights_dir`): the high level with its encoders,
+/// which the reasoner runs, and the low level in `rt`'s layout, which the controller runs.
+pub const HIGH_LEVEL_FILE: &str = "high_level.safetensors";
+pub const LOW_LEVEL_FILE: &str = "low_level.safetensors";
+
 /// How often a waiting role looks up from its wait: for the run's end, or to be cancelled [ms].
 pub const WAIT_SLICE_MS: u64 = 100;
 

@@ -1,57 +1,173 @@
 //! The reasoner role: the high-level agent. For `--agent expert` it passes the sim's oracle
 //! label through as the sub-goal, so the three-process path is the same one a learned agent
-//! takes.
+//! takes. For `--agent hcm` it runs the trained high level with its encoders on each
+//! observation it answers, and sends the sub-goal with the global visual features the
+//! controller's low level reads.
 
-use robovln_config::AgentKind;
+use robovln_config::{AgentKind, Config};
 
-use super::{RoleContext, RoleError, next_observation, topic};
+use super::{RoleContext, RoleError, await_answer, next_observation, topic};
 use crate::clock::{Clock, MonotonicClock};
 use crate::ipc::Domain;
-use crate::msg::{self, EpisodeEnd, Observation, SubGoal};
+use crate::msg::{self, EpisodeEnd, EpisodeStart, Observation, SubGoal};
+
+/// What decides the sub-goals.
+enum HighLevel {
+    Oracle,
+    #[cfg(feature = "model")]
+    Hcm(Box<robovln_policy::model::hcm::HcmReasoner>),
+}
+
+/// A sub-goal with nothing but its label and probabilities filled in.
+fn subgoal(o: &Observation, label: usize, probabilities: [f32; 4]) -> SubGoal {
+    SubGoal {
+        version: msg::VERSION,
+        subgoal: label as u32,
+        episode_id: o.episode_id,
+        tick: o.tick,
+        stamp_ns: 0,
+        probabilities,
+        has_direct: 0,
+        feature_len: 0,
+        direct: [0.0; 3],
+        features: [0.0; msg::MAX_FEATURES],
+    }
+}
+
+impl HighLevel {
+    fn load(cfg: &Config) -> Result<Self, RoleError> {
+        match cfg.agent.kind {
+            AgentKind::Expert => Ok(Self::Oracle),
+            #[cfg(feature = "model")]
+            AgentKind::Hcm => Ok(Self::Hcm(Box::new(load_hcm(cfg)?))),
+            #[cfg(not(feature = "model"))]
+            AgentKind::Hcm => Err(RoleError::BadInput(
+                "agent.kind = hcm: this robovln was built without the `model` feature; run the \
+                 reasoner from a full build"
+                    .into(),
+            )),
+            other => Err(RoleError::BadInput(format!(
+                "agent.kind = {other:?}: the expert and hcm agents run today; the flat \
+                 baselines come with their training"
+            ))),
+        }
+    }
+
+    #[cfg_attr(not(feature = "model"), allow(unused_variables))]
+    fn start_episode(&mut self, start: &EpisodeStart) -> Result<(), RoleError> {
+        match self {
+            Self::Oracle => Ok(()),
+            #[cfg(feature = "model")]
+            Self::Hcm(h) => {
+                let n = (start.token_len as usize).min(msg::MAX_TOKENS);
+                h.start_episode(&start.tokens[..n])
+                    .map_err(|e| RoleError::Runtime(format!("high level: {e}")))
+            }
+        }
+    }
+
+    fn decide(&mut self, o: &Observation) -> Result<SubGoal, RoleError> {
+        match self {
+            Self::Oracle => {
+                let label = usize::from(o.oracle.min(3));
+                let mut p = [0.0f32; 4];
+                p[label] = 1.0;
+                Ok(subgoal(o, label, p))
+            }
+            #[cfg(feature = "model")]
+            Self::Hcm(h) => {
+                let (w, hh) = (o.width as usize, o.height as usize);
+                let d = h
+                    .observe(&o.rgb[..w * hh * 3], &o.depth[..w * hh], hh, w)
+                    .map_err(|e| RoleError::Runtime(format!("high level: {e}")))?;
+                let mut g = subgoal(o, d.subgoal, d.probabilities);
+                let n = d.features.len().min(msg::MAX_FEATURES);
+                g.features[..n].copy_from_slice(&d.features[..n]);
+                g.feature_len = n as u32;
+                Ok(g)
+            }
+        }
+    }
+}
+
+/// The HCM high level from `agent.weights_dir`, checked against the config.
+#[cfg(feature = "model")]
+fn load_hcm(cfg: &Config) -> Result<robovln_policy::model::hcm::HcmReasoner, RoleError> {
+    let file = cfg.agent.weights_dir.join(super::HIGH_LEVEL_FILE);
+    let bad = |why: String| RoleError::BadInput(format!("{}: {why}", file.display()));
+    let tensors = robovln_policy::rt::weights::TensorFile::read(&file)
+        .map_err(|e| bad(format!("{e} (train one with `robovln train --agent hcm`)")))?;
+    let meta = |k: &str| tensors.metadata.get(k).cloned().unwrap_or_default();
+    let profile = format!("{:?}", cfg.agent.profile).to_lowercase();
+    if meta("agent") != "hcm" {
+        return Err(bad(format!(
+            "weights of the {:?} agent, not hcm",
+            meta("agent")
+        )));
+    }
+    if meta("profile") != profile {
+        return Err(bad(format!(
+            "weights of the {:?} profile; agent.profile is {profile:?}",
+            meta("profile")
+        )));
+    }
+    let reasoner = robovln_policy::model::hcm::HcmReasoner::from_file(&tensors)
+        .map_err(|e| bad(e.to_string()))?;
+    let dims = reasoner.dims();
+    let a = &cfg.agent;
+    if dims.rgb + dims.depth > msg::MAX_FEATURES
+        || dims.rgb != a.rgb_feature_dim as usize
+        || dims.depth != a.depth_feature_dim as usize
+    {
+        return Err(bad(format!(
+            "gives {} RGB and {} depth features; agent.rgb_feature_dim and \
+             agent.depth_feature_dim say {} and {} (at most {} in all)",
+            dims.rgb,
+            dims.depth,
+            a.rgb_feature_dim,
+            a.depth_feature_dim,
+            msg::MAX_FEATURES
+        )));
+    }
+    Ok(reasoner)
+}
+
+/// Loads the high level `cfg` names, as the role will, and drops it: a check before a run.
+pub fn check(cfg: &Config) -> Result<(), RoleError> {
+    HighLevel::load(cfg).map(drop)
+}
 
 /// Runs the reasoner until the sim's last episode ends. Returns the sub-goals sent.
 pub fn run(ctx: &RoleContext) -> Result<u64, RoleError> {
     let cfg = &ctx.cfg;
-    if cfg.agent.kind != AgentKind::Expert {
-        return Err(RoleError::BadInput(format!(
-            "agent.kind = {:?}: only the expert agent runs today; the learned agents arrive with \
-             training (use --agent expert)",
-            cfg.agent.kind
-        )));
-    }
+    let mut high = HighLevel::load(cfg)?;
     let domain = Domain::join(&ctx.domain, &cfg.ipc, "reasoner")?;
     let subgoal_tx = domain.sender::<SubGoal>(topic::SUBGOAL)?;
     let end_rx = domain.receiver::<EpisodeEnd>(topic::EPISODE_END)?;
-    // The expert needs no instruction, but the sim starts once every peer listens to episode
-    // starts, and a learned high level reads them.
-    let _start_rx = domain.receiver::<msg::EpisodeStart>(topic::EPISODE_START)?;
+    // The sim starts once every peer listens to episode starts.
+    let start_rx = domain.receiver::<EpisodeStart>(topic::EPISODE_START)?;
     // Subscribed last: the sim starts once every role is subscribed here.
     let obs_rx = domain.receiver::<Observation>(topic::OBSERVATION)?;
 
     let period = u64::from(cfg.agent.reasoner_period.max(1));
     let clock = MonotonicClock;
     let mut last: Option<(u64, u64)> = None;
+    let mut episode: Option<u64> = None;
     let mut sent = 0u64;
     while let Some(obs) = next_observation(ctx, &obs_rx, &end_rx, last)? {
         let o = obs.payload();
         last = Some((o.episode_id, o.tick));
+        if episode != Some(o.episode_id) {
+            let start = await_answer(ctx, &start_rx, |s| s.episode_id == o.episode_id)?;
+            high.start_episode(start.payload())?;
+            episode = Some(o.episode_id);
+        }
         if !o.tick.is_multiple_of(period) {
             continue;
         }
-        let mut probabilities = [0.0f32; 4];
-        probabilities[usize::from(o.oracle.min(3))] = 1.0;
-        subgoal_tx.send(SubGoal {
-            version: msg::VERSION,
-            subgoal: u32::from(o.oracle),
-            episode_id: o.episode_id,
-            tick: o.tick,
-            stamp_ns: clock.now_ns(),
-            probabilities,
-            has_direct: 0,
-            feature_len: 0,
-            direct: [0.0; 3],
-            features: [0.0; msg::MAX_FEATURES],
-        })?;
+        let mut g = high.decide(o)?;
+        g.stamp_ns = clock.now_ns();
+        subgoal_tx.send(g)?;
         sent += 1;
     }
     Ok(sent)

@@ -2,10 +2,11 @@
 //! checkpoint every epoch (and resumption from the last one), early stopping on the val_seen
 //! loss, a loss curve, and the best weights exported for the runtime.
 //!
-//! Built so far: the HCM low level with its visual encoders, trained by teacher forcing on the
-//! oracle's sub-goals. The high level and the flat baselines come next.
+//! Built so far: the HCM agent, its encoders, high level and low level trained together by
+//! teacher forcing. The flat baselines and the ablations come next.
 
 mod curve;
+mod lanes;
 
 use std::path::{Path, PathBuf};
 
@@ -13,13 +14,18 @@ use rand::SeedableRng;
 use rand::seq::SliceRandom;
 use rand_chacha::ChaCha8Rng;
 use robovln_config::{AgentKind, Config};
+use robovln_policy::model::hcm::{Carried, HcmDims};
+use robovln_policy::model::high_level::HighLevelDims;
 use robovln_policy::model::low_level::LowLevelDims;
-use robovln_policy::model::train_low::{Batch, Carried, LowLevelTrainer, TrainSettings};
+use robovln_policy::model::trainer::{Losses, TrainSettings, Trainer};
 use serde::{Deserialize, Serialize};
 
 use crate::clock::{Clock, MonotonicClock};
 use crate::dataset::DatasetError;
-use crate::demos::{self, Chunk, Manifest};
+use crate::dataset::Split;
+use crate::demos::{self, Manifest};
+use crate::roles::{HIGH_LEVEL_FILE, LOW_LEVEL_FILE};
+use lanes::{Lanes, Tokens, split_tokens};
 
 /// The frame size the small encoders take [pixels].
 const FRAME_PX: u32 = 64;
@@ -41,12 +47,52 @@ pub struct TrainPlan {
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct EpochLog {
     pub epoch: u32,
-    /// Mean loss per window.
+    /// Mean loss per demonstration step, and its sub-goal, action and stop parts.
     pub train_loss: f64,
     pub val_seen_loss: f64,
+    pub val_seen_parts: LossParts,
     /// Demonstration steps trained on, and their rate.
     pub steps: u64,
     pub steps_per_second: f64,
+}
+
+/// The parts of a loss, averaged over steps.
+#[derive(Debug, Clone, Copy, PartialEq, Default, Serialize, Deserialize)]
+pub struct LossParts {
+    pub subgoal: f64,
+    pub action: f64,
+    pub stop: f64,
+}
+
+/// Sums of losses weighted by the steps they cover.
+#[derive(Debug, Clone, Copy, Default)]
+struct LossSum {
+    total: f64,
+    parts: LossParts,
+    steps: f64,
+}
+
+impl LossSum {
+    fn add(&mut self, l: &Losses, steps: f64) {
+        self.total += f64::from(l.total) * steps;
+        self.parts.subgoal += f64::from(l.subgoal) * steps;
+        self.parts.action += f64::from(l.action) * steps;
+        self.parts.stop += f64::from(l.stop) * steps;
+        self.steps += steps;
+    }
+
+    fn mean(&self) -> (f64, LossParts) {
+        let n = self.steps.max(1.0);
+        let p = self.parts;
+        (
+            self.total / n,
+            LossParts {
+                subgoal: p.subgoal / n,
+                action: p.action / n,
+                stop: p.stop / n,
+            },
+        )
+    }
 }
 
 /// `train.json`: the run so far, enough to resume it.
@@ -71,15 +117,9 @@ fn fail(what: impl std::fmt::Display) -> DatasetError {
 pub fn train(cfg: &Config, plan: &TrainPlan) -> Result<TrainLog, DatasetError> {
     if cfg.agent.kind != AgentKind::Hcm {
         return Err(DatasetError::BadInput(format!(
-            "agent.kind = {:?}: only the HCM agent trains today (its low level and encoders); \
-             the flat baselines and ablations come next",
+            "agent.kind = {:?}: only the HCM agent trains today; the flat baselines and \
+             ablations come next",
             cfg.agent.kind
-        )));
-    }
-    if cfg.train.batch_episodes != 1 {
-        return Err(DatasetError::BadInput(format!(
-            "train.batch_episodes = {}: only 1 episode per step is built",
-            cfg.train.batch_episodes
         )));
     }
     let manifest = demos::open(&plan.demos, &plan.data)?;
@@ -102,23 +142,18 @@ pub fn train(cfg: &Config, plan: &TrainPlan) -> Result<TrainLog, DatasetError> {
     std::fs::create_dir_all(&plan.out)
         .map_err(|e| fail(format!("{}: cannot create: {e}", plan.out.display())))?;
 
-    let a = &cfg.agent;
-    let dims = LowLevelDims {
-        rgb: a.rgb_feature_dim as usize,
-        depth: a.depth_feature_dim as usize,
-        embedding: a.subgoal_embedding_dim as usize,
-        hidden: a.low_hidden as usize,
-        layers: a.low_layers as usize,
-        v_max: cfg.robot.max_linear_mps as f32,
-        w_max: cfg.robot.max_angular_radps as f32,
-    };
+    let max_tokens = cfg.agent.max_instruction_tokens as usize;
+    let (train_tokens, vocabulary) = split_tokens(&plan.data, Split::Train, max_tokens)?;
+    let (val_tokens, _) = split_tokens(&plan.data, Split::ValSeen, max_tokens)?;
+    let dims = hcm_dims(cfg, vocabulary);
     let t = &cfg.train;
     let settings = TrainSettings {
         learning_rate: t.learning_rate,
         weight_decay: t.weight_decay,
         stop_loss_weight: t.stop_loss_weight,
+        dropout: cfg.agent.dropout as f32,
     };
-    let mut trainer = LowLevelTrainer::new(dims, t.seed, settings).map_err(fail)?;
+    let mut trainer = Trainer::new(dims, t.seed, settings).map_err(fail)?;
     let log_file = plan.out.join("train.json");
     let checkpoint = plan.out.join("checkpoint.safetensors");
     let mut log = match resume(&log_file, &manifest, t.seed)? {
@@ -135,7 +170,7 @@ pub fn train(cfg: &Config, plan: &TrainPlan) -> Result<TrainLog, DatasetError> {
         }
         _ => TrainLog {
             agent: "hcm".into(),
-            stage: "low level and encoders".into(),
+            stage: "encoders, high level and low level".into(),
             dataset_sha256: manifest.dataset_sha256.clone(),
             seed: t.seed,
             epochs: Vec::new(),
@@ -154,43 +189,66 @@ pub fn train(cfg: &Config, plan: &TrainPlan) -> Result<TrainLog, DatasetError> {
             break;
         }
         let began = clock.now_ns();
-        let bar = crate::progress::bar(train_split.steps, "steps", &format!("epoch {epoch}"));
-        let mut order = train_split.chunks.clone();
+        let order = epoch_chunks(&train_split.chunks, t.epoch_chunks as usize, t.seed, epoch);
+        let share = order.len() as f64 / train_split.chunks.len().max(1) as f64;
+        let bar = crate::progress::bar(
+            (train_split.steps as f64 * share) as u64,
+            "steps",
+            &format!("epoch {epoch}"),
+        );
         let mut rng = ChaCha8Rng::seed_from_u64(t.seed ^ u64::from(epoch).wrapping_mul(0x9e37));
-        order.shuffle(&mut rng);
-        let (mut sum, mut windows, mut steps) = (0.0f64, 0u64, 0u64);
-        'epoch: for name in &order {
-            let chunk = demos::read_chunk(&plan.demos, name)?;
-            let mut episodes: Vec<usize> = (0..chunk.episode_id.len()).collect();
-            episodes.shuffle(&mut rng);
-            for e in episodes {
-                let mut carried: Carried = None;
-                for batch in windows_of(&chunk, e, window) {
-                    sum += f64::from(trainer.step(&batch, &mut carried).map_err(fail)?);
-                    windows += 1;
-                    steps += batch.steps as u64;
-                    optimiser_steps += 1;
-                    bar.inc(batch.steps as u64);
-                    if plan.max_steps.is_some_and(|m| optimiser_steps >= m) {
-                        log.stopped = "max_steps".into();
-                        break 'epoch;
-                    }
-                }
+        let mut shuffle = |v: &mut Vec<usize>| v.shuffle(&mut rng);
+        let lanes = t.batch_episodes as usize;
+        let mut stream = Lanes::new(
+            &plan.demos,
+            &order,
+            lanes,
+            window,
+            &train_tokens,
+            &mut shuffle,
+        );
+        let mut sum = LossSum::default();
+        let mut carried = Carried::default();
+        while let Some(batch) = stream.next_batch()? {
+            let steps = batch.valid.iter().sum::<f32>();
+            sum.add(
+                &trainer.step(&batch, &mut carried).map_err(fail)?,
+                f64::from(steps),
+            );
+            optimiser_steps += 1;
+            bar.inc(steps as u64);
+            if plan.max_steps.is_some_and(|m| optimiser_steps >= m) {
+                log.stopped = "max_steps".into();
+                break;
             }
         }
         bar.finish_and_clear();
         let seconds = (clock.now_ns() - began) as f64 / 1e9;
-        let val = validate(&trainer, &plan.demos, &val_split.chunks, window)?;
+        let (val, val_parts) = validate(
+            &mut trainer,
+            &plan.demos,
+            val_split,
+            t.val_chunks as usize,
+            lanes,
+            window,
+            &val_tokens,
+        )?;
+        let steps = sum.steps as u64;
         let entry = EpochLog {
             epoch,
-            train_loss: sum / windows.max(1) as f64,
+            train_loss: sum.mean().0,
             val_seen_loss: val,
+            val_seen_parts: val_parts,
             steps,
             steps_per_second: steps as f64 / seconds.max(1e-9),
         };
         tracing::info!(
-            "epoch {epoch}: train loss {:.4}, val_seen loss {val:.4}, {:.0} steps/s",
+            "epoch {epoch}: train loss {:.4}, val_seen loss {val:.4} (sub-goal {:.4}, action \
+             {:.4}, stop {:.4}), {:.0} steps/s",
             entry.train_loss,
+            val_parts.subgoal,
+            val_parts.action,
+            val_parts.stop,
             entry.steps_per_second
         );
         log.epochs.push(entry);
@@ -236,66 +294,107 @@ fn resume(file: &Path, manifest: &Manifest, seed: u64) -> Result<Option<TrainLog
     })
 }
 
-/// Episode `e` of `chunk` in windows of at most `window` steps.
-fn windows_of(chunk: &Chunk, e: usize, window: usize) -> Vec<Batch> {
-    let (from, to) = (chunk.offset[e] as usize, chunk.offset[e + 1] as usize);
-    let (w, h) = (chunk.width, chunk.height);
-    let px = w * h;
-    (from..to)
-        .step_by(window.max(1))
-        .map(|a| {
-            let b = (a + window).min(to);
-            Batch {
-                sequences: 1,
-                steps: b - a,
-                height: h,
-                width: w,
-                rgb: chunk.rgb[a * px * 3..b * px * 3].to_vec(),
-                depth_mm: chunk.depth_mm[a * px..b * px].to_vec(),
-                subgoal: chunk.subgoal[a..b].iter().map(|&g| u32::from(g)).collect(),
-                action: chunk.action[a..b].to_vec(),
-                stop: chunk.stop[a..b].iter().map(|&s| f32::from(s)).collect(),
-            }
-        })
-        .collect()
+/// The sizes of the agent `cfg` describes, over a vocabulary of `vocabulary` words.
+pub fn hcm_dims(cfg: &Config, vocabulary: usize) -> HcmDims {
+    let a = &cfg.agent;
+    HcmDims {
+        high: HighLevelDims {
+            vocabulary,
+            d_model: a.d_model as usize,
+            heads: a.heads as usize,
+            ff: a.ff_dim as usize,
+            hidden: a.high_hidden as usize,
+            rgb: a.rgb_feature_dim as usize,
+            depth: a.depth_feature_dim as usize,
+            embedding: a.subgoal_embedding_dim as usize,
+            vision: true,
+        },
+        low: LowLevelDims {
+            rgb: a.rgb_feature_dim as usize,
+            depth: a.depth_feature_dim as usize,
+            embedding: a.subgoal_embedding_dim as usize,
+            hidden: a.low_hidden as usize,
+            layers: a.low_layers as usize,
+            v_max: cfg.robot.max_linear_mps as f32,
+            w_max: cfg.robot.max_angular_radps as f32,
+        },
+    }
 }
 
-/// Mean loss per window over the val_seen demonstrations.
-fn validate(
-    trainer: &LowLevelTrainer,
-    dir: &Path,
-    chunks: &[String],
-    window: usize,
-) -> Result<f64, DatasetError> {
-    let (mut sum, mut n) = (0.0f64, 0u64);
-    for name in chunks {
-        let chunk = demos::read_chunk(dir, name)?;
-        for e in 0..chunk.episode_id.len() {
-            let mut carried: Carried = None;
-            for batch in windows_of(&chunk, e, window) {
-                sum += f64::from(trainer.evaluate(&batch, &mut carried).map_err(fail)?);
-                n += 1;
-            }
+/// The chunks epoch `epoch` (from 1) trains on: `per_epoch` of them (all when 0) from an
+/// endless run of passes over `chunks`, each pass shuffled by its own seed, so any epoch's
+/// share is known without replaying the ones before it (as resuming needs).
+fn epoch_chunks(chunks: &[String], per_epoch: usize, seed: u64, epoch: u32) -> Vec<String> {
+    let total = chunks.len();
+    if total == 0 {
+        return Vec::new();
+    }
+    let per_epoch = if per_epoch == 0 { total } else { per_epoch };
+    let pass = |p: usize| -> Vec<String> {
+        let mut order = chunks.to_vec();
+        let mut rng = ChaCha8Rng::seed_from_u64(seed ^ (p as u64 + 1).wrapping_mul(0x9e37_79b9));
+        order.shuffle(&mut rng);
+        order
+    };
+    let first = (epoch as usize - 1) * per_epoch;
+    let mut out = Vec::with_capacity(per_epoch);
+    let mut current: Option<(usize, Vec<String>)> = None;
+    for k in first..first + per_epoch {
+        let p = k / total;
+        if current.as_ref().is_none_or(|(q, _)| *q != p) {
+            current = Some((p, pass(p)));
+        }
+        if let Some((_, order)) = &current {
+            out.push(order[k % total].clone());
         }
     }
-    Ok(sum / n.max(1) as f64)
+    out
 }
 
-/// The best weights so far: the low level in `rt`'s layout, and the encoders beside it.
+/// Mean loss per step over the val_seen demonstrations, in file order.
+fn validate(
+    trainer: &mut Trainer,
+    dir: &Path,
+    split: &demos::SplitDemos,
+    chunks: usize,
+    lanes: usize,
+    window: usize,
+    tokens: &Tokens,
+) -> Result<(f64, LossParts), DatasetError> {
+    let mut keep = |_: &mut Vec<usize>| {};
+    let n = match chunks {
+        0 => split.chunks.len(),
+        n => n.min(split.chunks.len()),
+    };
+    let mut stream = Lanes::new(dir, &split.chunks[..n], lanes, window, tokens, &mut keep);
+    let share = n as f64 / split.chunks.len().max(1) as f64;
+    let bar = crate::progress::bar((split.steps as f64 * share) as u64, "steps", "val_seen");
+    let mut sum = LossSum::default();
+    let mut carried = Carried::default();
+    while let Some(batch) = stream.next_batch()? {
+        let steps = batch.valid.iter().sum::<f32>();
+        sum.add(
+            &trainer.evaluate(&batch, &mut carried).map_err(fail)?,
+            f64::from(steps),
+        );
+        bar.inc(steps as u64);
+    }
+    bar.finish_and_clear();
+    Ok(sum.mean())
+}
+
+/// The best weights so far: the high level with its encoders for the reasoner, and the low
+/// level in `rt`'s layout for the controller.
 fn export(
-    trainer: &LowLevelTrainer,
+    trainer: &Trainer,
     out: &Path,
     agent: &robovln_config::AgentConfig,
 ) -> Result<(), DatasetError> {
     let profile = format!("{:?}", agent.profile).to_lowercase();
     let low = trainer.export_low_level(&profile).map_err(fail)?;
-    save_atomically(&out.join("low_level.safetensors"), |p| {
-        low.write(p).map_err(fail)
-    })?;
-    let encoders = trainer.export_encoders().map_err(fail)?;
-    save_atomically(&out.join("encoders.safetensors"), |p| {
-        encoders.write(p).map_err(fail)
-    })
+    save_atomically(&out.join(LOW_LEVEL_FILE), |p| low.write(p).map_err(fail))?;
+    let high = trainer.export_high_level("hcm", &profile).map_err(fail)?;
+    save_atomically(&out.join(HIGH_LEVEL_FILE), |p| high.write(p).map_err(fail))
 }
 
 /// Writes `path` through a temporary file beside it, so a crash never leaves half a file.
@@ -317,4 +416,30 @@ fn write_log(file: &Path, log: &TrainLog) -> Result<(), DatasetError> {
     save_atomically(file, |p| {
         std::fs::write(p, text + "\n").map_err(|e| fail(format!("{}: {e}", p.display())))
     })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::epoch_chunks;
+
+    #[test]
+    fn short_epochs_cover_each_chunk_once_a_pass_and_repeat_for_a_seed() {
+        let chunks: Vec<String> = (0..10).map(|k| format!("train-{k:04}")).collect();
+        let pass: Vec<String> = (1..=5)
+            .flat_map(|e| epoch_chunks(&chunks, 4, 7, e))
+            .collect();
+        assert_eq!(pass.len(), 20);
+        for p in [&pass[..10], &pass[10..]] {
+            let mut seen = p.to_vec();
+            seen.sort();
+            assert_eq!(seen, chunks, "each pass has every chunk once");
+        }
+        assert_ne!(pass[..10], pass[10..], "each pass has its own order");
+        assert_eq!(epoch_chunks(&chunks, 4, 7, 3), pass[8..12]);
+        assert_eq!(
+            epoch_chunks(&chunks, 0, 7, 1).len(),
+            10,
+            "0 is a whole pass"
+        );
+    }
 }

@@ -4,7 +4,7 @@
 use super::{Books, ControlStage, Goal, Ports, Seen, Times};
 use crate::alloc_count;
 use crate::clock::Clock;
-use crate::msg::{self, CommandSource};
+use crate::msg;
 use crate::roles::{RoleContext, RoleError, await_answer, next_observation};
 
 pub(super) fn run(
@@ -39,7 +39,7 @@ pub(super) fn run(
             goal = Some(Goal::of(g.payload()));
         }
         let input = books.clock.now_ns();
-        let raw = stage.policy(o.pose);
+        let raw = stage.policy(o.pose, goal.as_ref());
         let policy = books.clock.now_ns();
         let out = stage.safety(raw, true);
         let safety = books.clock.now_ns();
@@ -47,7 +47,7 @@ pub(super) fn run(
             &o,
             goal.as_ref(),
             &out,
-            CommandSource::Expert,
+            stage.source(),
             fresh_subgoal,
             o.sim_time_ns,
         );

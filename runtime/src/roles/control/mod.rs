@@ -9,7 +9,7 @@ mod lockstep;
 mod realtime;
 mod stage;
 
-pub use stage::{ControlStage, StageOutput};
+pub use stage::{ControlStage, StageOutput, load_low_level};
 
 use robovln_config::{AgentKind, Mode};
 use serde_json::json;
@@ -110,13 +110,15 @@ impl Seen {
     }
 }
 
-/// The sub-goal in use.
+/// The sub-goal in use, copied out of its sample.
 #[derive(Debug, Clone, Copy)]
-struct Goal {
+pub struct Goal {
     episode_id: u64,
     stamp_ns: u64,
     subgoal: u32,
     probabilities: [f32; 4],
+    feature_len: u32,
+    features: [f32; msg::MAX_FEATURES],
 }
 
 impl Goal {
@@ -126,6 +128,8 @@ impl Goal {
             stamp_ns: g.stamp_ns,
             subgoal: g.subgoal,
             probabilities: g.probabilities,
+            feature_len: g.feature_len,
+            features: g.features,
         }
     }
 }
@@ -290,9 +294,10 @@ const STALE: u8 = robovln_policy::rt::safety::flags::STALE;
 /// Runs the controller until the sim's last episode ends.
 pub fn run(ctx: &RoleContext) -> Result<LoopStats, RoleError> {
     let cfg = &ctx.cfg;
-    if cfg.agent.kind != AgentKind::Expert {
+    if !matches!(cfg.agent.kind, AgentKind::Expert | AgentKind::Hcm) {
         return Err(RoleError::BadInput(format!(
-            "agent.kind = {:?}: only the expert agent runs today (use --agent expert)",
+            "agent.kind = {:?}: the expert and hcm agents run today; the flat baselines come \
+             with their training",
             cfg.agent.kind
         )));
     }

@@ -99,14 +99,14 @@ pub(super) fn run(
         });
         let fresh = current.is_some() && goal_fresh;
         let raw = match current {
-            Some(o) if fresh => stage.policy(o.pose),
+            Some(o) if fresh => stage.policy(o.pose, goal.as_ref()),
             _ => AT_REST,
         };
         let policy = books.clock.now_ns();
         let out = stage.safety(raw, fresh);
         let safety = books.clock.now_ns();
         let source = if fresh {
-            CommandSource::Expert
+            stage.source()
         } else {
             CommandSource::Safety
         };

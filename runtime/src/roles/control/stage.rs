@@ -2,19 +2,56 @@
 //! policy and the safety stage. `robovln replay` runs the same code on recorded inputs.
 
 use nalgebra::Point2;
+use robovln_config::AgentKind;
 use robovln_policy::rt::controller::{
     ControlOutput, ControllerSpec, FeedbackController, PATH_CAPACITY, ReferencePath,
 };
+use robovln_policy::rt::low_level::{LowLevelPolicy, LowLevelState};
 use robovln_policy::rt::safety::{Interventions, Safety, SafetyLimits};
 
+use super::Goal;
+use crate::msg::CommandSource;
 use crate::roles::RoleError;
 
-/// The low-level policy (the feedback controller, for the expert) and the safety stage.
+/// The low-level policy (the feedback controller for the expert, the learned LSTM for HCM) and
+/// the safety stage.
 #[derive(Debug)]
 pub struct ControlStage {
     controller: FeedbackController,
+    learned: Option<(LowLevelPolicy, LowLevelState)>,
+    /// The last command sent, which the learned low level reads [m/s, rad/s].
+    previous: [f32; 2],
+    /// `agent.stop_probability`.
+    stop_probability: f32,
     safety: Safety,
     path: [Point2<f64>; PATH_CAPACITY],
+}
+
+/// The learned low level of `cfg`'s agent, from its weights directory, checked against the
+/// config: its profile and the feature sizes the reasoner sends.
+pub fn load_low_level(cfg: &robovln_config::Config) -> Result<LowLevelPolicy, RoleError> {
+    let file = cfg.agent.weights_dir.join(crate::roles::LOW_LEVEL_FILE);
+    let bad = |why: String| RoleError::BadInput(format!("{}: {why}", file.display()));
+    let policy = LowLevelPolicy::load(&file).map_err(|e| bad(e.to_string()))?;
+    let spec = policy.spec();
+    let profile = format!("{:?}", cfg.agent.profile).to_lowercase();
+    if spec.profile != profile {
+        return Err(bad(format!(
+            "weights of the {:?} profile; agent.profile is {profile:?}",
+            spec.profile
+        )));
+    }
+    let a = &cfg.agent;
+    if spec.rgb_features != a.rgb_feature_dim as usize
+        || spec.depth_features != a.depth_feature_dim as usize
+    {
+        return Err(bad(format!(
+            "takes {} RGB and {} depth features; agent.rgb_feature_dim and \
+             agent.depth_feature_dim say {} and {}",
+            spec.rgb_features, spec.depth_features, a.rgb_feature_dim, a.depth_feature_dim
+        )));
+    }
+    Ok(policy)
 }
 
 /// One tick's command.
@@ -33,14 +70,34 @@ impl ControlStage {
     /// Built once, before the first tick.
     pub fn new(cfg: &robovln_config::Config) -> Result<Self, RoleError> {
         let origin = [Point2::new(0.0, 0.0)];
+        let learned = match cfg.agent.kind {
+            AgentKind::Expert => None,
+            _ => {
+                let policy = load_low_level(cfg)?;
+                let state = policy.zero_state();
+                Some((policy, state))
+            }
+        };
         Ok(Self {
             controller: FeedbackController::new(
                 ControllerSpec::from_config(cfg),
                 ReferencePath::new(&origin).map_err(|e| RoleError::Runtime(e.to_string()))?,
             ),
+            learned,
+            previous: [0.0; 2],
+            stop_probability: cfg.agent.stop_probability as f32,
             safety: Safety::new(SafetyLimits::from_config(cfg)),
             path: [Point2::new(0.0, 0.0); PATH_CAPACITY],
         })
+    }
+
+    /// Where this stage's commands come from when its inputs are fresh.
+    pub fn source(&self) -> CommandSource {
+        if self.learned.is_some() {
+            CommandSource::Policy
+        } else {
+            CommandSource::Expert
+        }
     }
 
     /// Starts an episode on the expert's path, without allocating.
@@ -49,21 +106,51 @@ impl ControlStage {
         for (slot, p) in self.path.iter_mut().zip(&path[..n]) {
             *slot = Point2::new(p[0], p[1]);
         }
+        self.previous = [0.0; 2];
+        if let Some((_, state)) = &mut self.learned {
+            state.reset();
+        }
         self.controller
             .restart(&self.path[..n.max(1)])
             .map_err(|e| RoleError::BadInput(format!("episode {episode_id}: {e}")))
     }
 
-    /// The low-level policy's command for the robot at `pose` (`[x, y, yaw]`).
-    pub fn policy(&mut self, pose: [f64; 3]) -> ControlOutput {
-        self.controller
-            .step(&Point2::new(pose[0], pose[1]), pose[2])
+    /// The low-level policy's command for the robot at `pose` (`[x, y, yaw]`) under the
+    /// sub-goal `goal`. The learned low level reads the goal's features; with none yet, or with
+    /// features of the wrong size, it holds the robot still.
+    pub fn policy(&mut self, pose: [f64; 3], goal: Option<&Goal>) -> ControlOutput {
+        let Some((policy, state)) = &mut self.learned else {
+            return self
+                .controller
+                .step(&Point2::new(pose[0], pose[1]), pose[2]);
+        };
+        let still = ControlOutput {
+            linear: 0.0,
+            angular: 0.0,
+            done: false,
+        };
+        let Some(g) = goal else { return still };
+        let spec = policy.spec();
+        let n = (g.feature_len as usize).min(g.features.len());
+        if n != spec.rgb_features + spec.depth_features {
+            return still;
+        }
+        let (rgb, depth) = g.features[..n].split_at(spec.rgb_features);
+        match policy.step(state, rgb, depth, g.subgoal as usize, self.previous) {
+            Ok(out) => ControlOutput {
+                linear: f64::from(out.linear),
+                angular: f64::from(out.angular),
+                done: out.stop_prob >= self.stop_probability,
+            },
+            Err(_) => still,
+        }
     }
 
     /// The policy's command through the safety stage. `fresh` is false when the inputs behind
     /// it were stale: the command becomes a stop, and it declares nothing done.
     pub fn safety(&mut self, out: ControlOutput, fresh: bool) -> StageOutput {
         let safe = self.safety.filter(out.linear, out.angular, fresh);
+        self.previous = [safe.linear as f32, safe.angular as f32];
         StageOutput {
             linear: safe.linear,
             angular: safe.angular,
@@ -72,9 +159,9 @@ impl ControlStage {
         }
     }
 
-    /// Both, on fresh inputs: the command for the robot at `pose`.
+    /// Both, on fresh inputs: the expert's command for the robot at `pose`.
     pub fn tick(&mut self, pose: [f64; 3]) -> StageOutput {
-        let raw = self.policy(pose);
+        let raw = self.policy(pose, None);
         self.safety(raw, true)
     }
 

@@ -1,0 +1,346 @@
+//! The whole HCM agent in candle: the visual encoders, the high level and the low level, as
+//! they train together; and the high level with its encoders as the reasoner runs them.
+//!
+//! Parameter names: `rgb_encoder.*`, `depth_encoder.*` and `high.*` make the reasoner's file
+//! (`high_level.safetensors`); the low level's names are `rt`'s, at the root, and make
+//! `low_level.safetensors`.
+
+use std::collections::HashMap;
+
+use candle_core::{DType, Device, Result, Tensor};
+use candle_nn::VarBuilder;
+use candle_nn::rnn::LSTMState;
+
+use super::attention::Dropout;
+use super::encoders::{Encoded, VisualEncoder};
+use super::high_level::{CHOICES, HighLevel, HighLevelDims, Instruction};
+use super::low_level::{CandleLowLevel, CandleState, LowLevelDims};
+use crate::rt::low_level::NO_SUBGOAL;
+use crate::rt::weights::TensorFile;
+
+/// Depth is fed in units of this many metres, so inputs stay near [0, 1].
+pub const DEPTH_SCALE_M: f32 = 10.0;
+
+/// Sizes of the whole agent.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct HcmDims {
+    pub high: HighLevelDims,
+    pub low: LowLevelDims,
+}
+
+/// The agent's modules.
+#[derive(Debug)]
+pub struct Hcm {
+    pub dims: HcmDims,
+    pub encoder: VisualEncoder,
+    pub high: HighLevel,
+    pub low: CandleLowLevel,
+}
+
+/// RGB as `[N, 3, H, W]` in [0, 1] from `N` interleaved `H × W × 3` byte frames.
+pub fn rgb_tensor(bytes: &[u8], n: usize, h: usize, w: usize, device: &Device) -> Result<Tensor> {
+    Tensor::from_slice(bytes, (n, h, w, 3), device)?
+        .to_dtype(DType::F32)?
+        .affine(1.0 / 255.0, 0.0)?
+        .permute((0, 3, 1, 2))?
+        .contiguous()
+}
+
+/// Depth as `[N, 1, H, W]` in units of [`DEPTH_SCALE_M`] from metres.
+pub fn depth_tensor(
+    metres: &[f32],
+    n: usize,
+    h: usize,
+    w: usize,
+    device: &Device,
+) -> Result<Tensor> {
+    Tensor::from_slice(metres, (n, 1, h, w), device)?.affine(1.0 / f64::from(DEPTH_SCALE_M), 0.0)
+}
+
+impl Hcm {
+    pub fn new(dims: HcmDims, vb: VarBuilder<'_>, device: &Device) -> Result<Self> {
+        Ok(Self {
+            dims,
+            encoder: VisualEncoder::new(dims.low.rgb, dims.low.depth, vb.clone())?,
+            high: HighLevel::new(dims.high, vb.pp("high"))?,
+            low: CandleLowLevel::build(&dims.low, vb, device)?,
+        })
+    }
+
+    /// Both encoders on `N` frames.
+    pub fn encode(&self, rgb: &Tensor, depth: &Tensor) -> Result<(Encoded, Encoded)> {
+        Ok((
+            self.encoder.rgb.forward(rgb)?,
+            self.encoder.depth.forward(depth)?,
+        ))
+    }
+}
+
+/// Whether a parameter belongs to the reasoner's file rather than the low level's.
+pub fn is_reasoner_parameter(name: &str) -> bool {
+    name.starts_with("rgb_encoder.")
+        || name.starts_with("depth_encoder.")
+        || name.starts_with("high.")
+}
+
+/// The metadata keys a high-level file records its sizes under.
+const META: [&str; 9] = [
+    "vocabulary",
+    "d_model",
+    "heads",
+    "ff",
+    "high_hidden",
+    "rgb_features",
+    "depth_features",
+    "previous_embedding",
+    "vision",
+];
+
+/// Writes `dims` into a file's metadata.
+pub fn write_high_metadata(file: &mut TensorFile, dims: &HighLevelDims) {
+    let values = [
+        dims.vocabulary,
+        dims.d_model,
+        dims.heads,
+        dims.ff,
+        dims.hidden,
+        dims.rgb,
+        dims.depth,
+        dims.embedding,
+        usize::from(dims.vision),
+    ];
+    for (k, v) in META.iter().zip(values) {
+        file.metadata.insert((*k).to_owned(), v.to_string());
+    }
+}
+
+/// The high level with its encoders, as the reasoner runs it, one observation at a time.
+#[derive(Debug)]
+pub struct HcmReasoner {
+    encoder: VisualEncoder,
+    high: HighLevel,
+    device: Device,
+    state: LSTMState,
+    text: Option<Instruction>,
+    previous: usize,
+}
+
+/// What the high level decides at one observation.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Decision {
+    /// The most probable sub-goal (0 forward, 1 left, 2 right, 3 stop phase).
+    pub subgoal: usize,
+    pub probabilities: [f32; CHOICES],
+    /// The global RGB then depth features, for the low level.
+    pub features: Vec<f32>,
+}
+
+impl HcmReasoner {
+    /// From the tensors and metadata of a `high_level.safetensors` file.
+    pub fn from_file(file: &TensorFile) -> Result<Self> {
+        let device = Device::Cpu;
+        let get = |k: &str| -> Result<usize> {
+            file.meta::<usize>(k)
+                .map_err(|e| candle_core::Error::Msg(e.to_string()))
+        };
+        let dims = HighLevelDims {
+            vocabulary: get(META[0])?,
+            d_model: get(META[1])?,
+            heads: get(META[2])?,
+            ff: get(META[3])?,
+            hidden: get(META[4])?,
+            rgb: get(META[5])?,
+            depth: get(META[6])?,
+            embedding: get(META[7])?,
+            vision: get(META[8])? != 0,
+        };
+        let mut map = HashMap::new();
+        for (name, t) in &file.tensors {
+            map.insert(
+                name.clone(),
+                Tensor::from_slice(&t.values, t.shape.as_slice(), &device)?,
+            );
+        }
+        let vb = VarBuilder::from_tensors(map, DType::F32, &device);
+        let encoder = VisualEncoder::new(dims.rgb, dims.depth, vb.clone())?;
+        let high = HighLevel::new(dims, vb.pp("high"))?;
+        let state = high.zero_state(1)?;
+        Ok(Self {
+            encoder,
+            high,
+            device,
+            state,
+            text: None,
+            previous: NO_SUBGOAL,
+        })
+    }
+
+    pub fn dims(&self) -> HighLevelDims {
+        self.high.dims()
+    }
+
+    /// A new episode with its instruction's tokens (padding 0 may follow them).
+    pub fn start_episode(&mut self, tokens: &[u32]) -> Result<()> {
+        let len = tokens.iter().rposition(|&t| t != 0).map_or(1, |i| i + 1);
+        let t = Tensor::from_slice(
+            &tokens[..len.min(tokens.len()).max(1)],
+            (1, len),
+            &self.device,
+        );
+        let t = match t {
+            Ok(t) => t,
+            Err(_) => Tensor::zeros((1, 1), DType::U32, &self.device)?,
+        };
+        self.text = Some(self.high.instruction(&t)?);
+        self.state = self.high.zero_state(1)?;
+        self.previous = NO_SUBGOAL;
+        Ok(())
+    }
+
+    /// The decision for one `h × w` frame: RGB bytes and depth in metres.
+    pub fn observe(&mut self, rgb: &[u8], depth_m: &[f32], h: usize, w: usize) -> Result<Decision> {
+        let Some(text) = &self.text else {
+            return Err(candle_core::Error::Msg(
+                "observe before start_episode".into(),
+            ));
+        };
+        let r = self
+            .encoder
+            .rgb
+            .forward(&rgb_tensor(rgb, 1, h, w, &self.device)?)?;
+        let d = self
+            .encoder
+            .depth
+            .forward(&depth_tensor(depth_m, 1, h, w, &self.device)?)?;
+        let logits = self
+            .high
+            .step(&mut self.state, text, &r, &d, self.previous)?;
+        let probabilities = softmax4(&logits);
+        let subgoal = argmax(&probabilities);
+        self.previous = subgoal;
+        let mut features = r.global.flatten_all()?.to_vec1::<f32>()?;
+        features.extend(d.global.flatten_all()?.to_vec1::<f32>()?);
+        Ok(Decision {
+            subgoal,
+            probabilities,
+            features,
+        })
+    }
+}
+
+/// The first index of the largest value.
+pub fn argmax(p: &[f32]) -> usize {
+    let mut best = 0;
+    for (i, v) in p.iter().enumerate() {
+        if *v > p[best] {
+            best = i;
+        }
+    }
+    best
+}
+
+fn softmax4(logits: &[f32]) -> [f32; CHOICES] {
+    let max = logits.iter().copied().fold(f32::NEG_INFINITY, f32::max);
+    let mut p = [0f32; CHOICES];
+    let mut sum = 0.0;
+    for (slot, l) in p.iter_mut().zip(logits) {
+        *slot = (l - max).exp();
+        sum += *slot;
+    }
+    for slot in &mut p {
+        *slot /= sum;
+    }
+    p
+}
+
+/// The state carried from one window to the next, per lane.
+#[derive(Debug, Clone, Default)]
+pub struct Carried {
+    pub high: Option<LSTMState>,
+    pub low: Option<CandleState>,
+}
+
+impl Carried {
+    /// The carried values with the gradients cut and the lanes `keep` marks 0 zeroed (those
+    /// starting a new episode).
+    pub fn for_next(&self, keep: &Tensor) -> Result<Self> {
+        let cut = |s: &LSTMState| -> Result<LSTMState> {
+            Ok(LSTMState::new(
+                s.h().detach().broadcast_mul(keep)?,
+                s.c().detach().broadcast_mul(keep)?,
+            ))
+        };
+        Ok(Self {
+            high: self.high.as_ref().map(cut).transpose()?,
+            low: self
+                .low
+                .as_ref()
+                .map(|layers| layers.iter().map(cut).collect::<Result<Vec<_>>>())
+                .transpose()?,
+        })
+    }
+}
+
+/// What a window gives: logits `[B, T, 4]`, normalised (v, ω) `[B, T, 2]` and stop logits
+/// `[B, T, 1]`.
+#[derive(Debug)]
+pub struct WindowOutputs {
+    pub logits: Tensor,
+    pub action: Tensor,
+    pub stop: Tensor,
+}
+
+/// Teacher-forced inputs of one window: what [`Hcm::forward_window`] reads.
+#[derive(Debug)]
+pub struct WindowInputs<'a> {
+    /// `[B·T, 3, H, W]` and `[B·T, 1, H, W]`.
+    pub rgb: &'a Tensor,
+    pub depth: &'a Tensor,
+    /// `[B, L]`.
+    pub tokens: &'a Tensor,
+    /// `[B, T]` the oracle's sub-goal and the one before it.
+    pub subgoal: &'a Tensor,
+    pub previous_subgoal: &'a Tensor,
+    /// `[B, T, 2]` the previous expert (v, ω), normalised.
+    pub previous_action: &'a Tensor,
+}
+
+impl Hcm {
+    /// One window of `B` lanes; `carried` (already reset per lane) in, the last state out.
+    pub fn forward_window(
+        &self,
+        x: &WindowInputs<'_>,
+        carried: &Carried,
+        dropout: &mut Dropout<'_>,
+    ) -> Result<(WindowOutputs, Carried)> {
+        let (b, t) = x.subgoal.dims2()?;
+        let (rgb, depth) = self.encode(x.rgb, x.depth)?;
+        let text = self.high.instruction(x.tokens)?;
+        let (logits, high_last) = self.high.forward_sequence(
+            &text,
+            &rgb,
+            &depth,
+            x.previous_subgoal,
+            carried.high.as_ref(),
+            dropout,
+        )?;
+        let features = Tensor::cat(&[&rgb.global, &depth.global], 1)?.reshape((b, t, ()))?;
+        let (action, stop, low_last) = self.low.forward_sequence(
+            &features,
+            x.subgoal,
+            x.previous_action,
+            carried.low.as_ref(),
+        )?;
+        Ok((
+            WindowOutputs {
+                logits,
+                action,
+                stop,
+            },
+            Carried {
+                high: Some(high_last),
+                low: Some(low_last),
+            },
+        ))
+    }
+}

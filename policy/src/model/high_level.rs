@@ -1,0 +1,220 @@
+//! The HCM high level: the instruction's tokens (learned word embeddings plus a sinusoidal
+//! position code) as queries, cross-attending to the RGB grid and, with separate weights, to
+//! the depth grid; the two contexts mean-pooled over the tokens, with the global RGB and
+//! depth features and the previous sub-goal, into an LSTM; logits over the four sub-goals.
+//!
+//! Without vision (the `hcm_novision` ablation) the LSTM sees the pooled instruction and the
+//! previous sub-goal only.
+
+use candle_core::{D, Result, Tensor};
+use candle_nn::rnn::{LSTM, LSTMConfig, LSTMState, RNN};
+use candle_nn::{Embedding, Linear, Module, VarBuilder, embedding, linear};
+
+use super::attention::{CrossAttentionBlock, Dropout, masked_mean, position_code};
+use super::encoders::{Encoded, GRID_CHANNELS, GRID_SIDE};
+use crate::rt::low_level::SUBGOALS;
+
+/// The four sub-goals the high level chooses among: forward, left, right, stop phase.
+pub const CHOICES: usize = 4;
+
+/// The sizes of a high level.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct HighLevelDims {
+    /// Words of the vocabulary, padding and unknown included.
+    pub vocabulary: usize,
+    pub d_model: usize,
+    pub heads: usize,
+    pub ff: usize,
+    /// LSTM width.
+    pub hidden: usize,
+    /// Global visual features (those the low level also takes).
+    pub rgb: usize,
+    pub depth: usize,
+    /// Embedding of the previous sub-goal.
+    pub embedding: usize,
+    /// The cross-modal attention and the global features are used (not the no-vision
+    /// ablation).
+    pub vision: bool,
+}
+
+/// The instruction encoded once per episode: `[B, L, d]` features and the `[B, L]` token
+/// mask.
+#[derive(Debug, Clone)]
+pub struct Instruction {
+    pub features: Tensor,
+    pub mask: Tensor,
+}
+
+/// The high level's modules.
+#[derive(Debug, Clone)]
+pub struct HighLevel {
+    dims: HighLevelDims,
+    words: Embedding,
+    rgb_cells: Linear,
+    depth_cells: Linear,
+    cell_code: Tensor,
+    rgb_block: CrossAttentionBlock,
+    depth_block: CrossAttentionBlock,
+    previous: Embedding,
+    lstm: LSTM,
+    head: Linear,
+}
+
+impl HighLevel {
+    pub fn new(dims: HighLevelDims, vb: VarBuilder<'_>) -> Result<Self> {
+        let d = dims.d_model;
+        let cells = GRID_SIDE * GRID_SIDE;
+        let inputs = if dims.vision {
+            2 * d + dims.rgb + dims.depth + dims.embedding
+        } else {
+            d + dims.embedding
+        };
+        Ok(Self {
+            dims,
+            words: embedding(dims.vocabulary, d, vb.pp("words"))?,
+            rgb_cells: linear(GRID_CHANNELS, d, vb.pp("rgb_cells"))?,
+            depth_cells: linear(GRID_CHANNELS, d, vb.pp("depth_cells"))?,
+            cell_code: vb.get((cells, d), "cell_code")?,
+            rgb_block: CrossAttentionBlock::new(d, dims.heads, dims.ff, vb.pp("rgb_attention"))?,
+            depth_block: CrossAttentionBlock::new(
+                d,
+                dims.heads,
+                dims.ff,
+                vb.pp("depth_attention"),
+            )?,
+            previous: embedding(SUBGOALS, dims.embedding, vb.pp("previous_subgoal"))?,
+            lstm: candle_nn::lstm(inputs, dims.hidden, LSTMConfig::default(), vb.pp("lstm"))?,
+            head: linear(dims.hidden, CHOICES, vb.pp("head"))?,
+        })
+    }
+
+    pub fn dims(&self) -> HighLevelDims {
+        self.dims
+    }
+
+    /// Encodes `tokens` `[B, L]` (0 is padding; indices past the vocabulary read as unknown).
+    pub fn instruction(&self, tokens: &Tensor) -> Result<Instruction> {
+        let (_, l) = tokens.dims2()?;
+        let unknown = super::UNKNOWN_TOKEN;
+        let limit = (self.dims.vocabulary as u32).saturating_sub(1);
+        let ids: Vec<u32> = tokens
+            .flatten_all()?
+            .to_vec1::<u32>()?
+            .into_iter()
+            .map(|t| if t > limit { unknown } else { t })
+            .collect();
+        let ids = Tensor::from_vec(ids, tokens.dims(), tokens.device())?;
+        let scale = (self.dims.d_model as f64).sqrt();
+        let features = (self.words.forward(&ids)? * scale)?.broadcast_add(&position_code(
+            l,
+            self.dims.d_model,
+            tokens.device(),
+        )?)?;
+        let mask = ids.ne(0u32)?.to_dtype(candle_core::DType::F32)?;
+        Ok(Instruction { features, mask })
+    }
+
+    /// Logits `[B, T, 4]` for `T` steps of `B` sequences, and the LSTM's last state.
+    /// `rgb` and `depth` hold the `B·T` frames' encodings in sequence-major order; `previous`
+    /// `[B, T]` holds the sub-goal before each step (row 4 for none).
+    pub fn forward_sequence(
+        &self,
+        text: &Instruction,
+        rgb: &Encoded,
+        depth: &Encoded,
+        previous: &Tensor,
+        init: Option<&LSTMState>,
+        dropout: &mut Dropout<'_>,
+    ) -> Result<(Tensor, LSTMState)> {
+        let (b, t) = previous.dims2()?;
+        let x = self.inputs(text, rgb, depth, previous, dropout)?;
+        let x = x.reshape((b, t, ()))?;
+        let states = match init {
+            Some(s) => self.lstm.seq_init(&x, s)?,
+            None => self.lstm.seq(&x)?,
+        };
+        let last = match states.last() {
+            Some(s) => s.clone(),
+            None => self.lstm.zero_state(b)?,
+        };
+        let h = self.lstm.states_to_tensor(&states)?;
+        Ok((self.head.forward(&h)?, last))
+    }
+
+    /// One step at batch 1 (inference): logits `[4]`.
+    pub fn step(
+        &self,
+        state: &mut LSTMState,
+        text: &Instruction,
+        rgb: &Encoded,
+        depth: &Encoded,
+        previous: usize,
+    ) -> Result<Vec<f32>> {
+        let prev = Tensor::from_slice(&[previous as u32], (1, 1), text.features.device())?;
+        let x = self.inputs(text, rgb, depth, &prev, &mut Dropout::off())?;
+        *state = self.lstm.step(&x, state)?;
+        self.head
+            .forward(state.h())?
+            .flatten_all()?
+            .to_vec1::<f32>()
+    }
+
+    /// A zero LSTM state for `batch` sequences.
+    pub fn zero_state(&self, batch: usize) -> Result<LSTMState> {
+        self.lstm.zero_state(batch)
+    }
+
+    /// The LSTM inputs `[B·T, inputs]`.
+    fn inputs(
+        &self,
+        text: &Instruction,
+        rgb: &Encoded,
+        depth: &Encoded,
+        previous: &Tensor,
+        dropout: &mut Dropout<'_>,
+    ) -> Result<Tensor> {
+        let (b, t) = previous.dims2()?;
+        let n = b * t;
+        let (_, l, _) = text.features.dims3()?;
+        let mask = text
+            .mask
+            .unsqueeze(1)?
+            .broadcast_as((b, t, l))?
+            .reshape((n, l))?;
+        let prev = self.previous.forward(&previous.flatten_all()?)?;
+        if !self.dims.vision {
+            let pooled = masked_mean(&text.features, &text.mask)?;
+            let d = pooled.dim(1)?;
+            let pooled = pooled
+                .unsqueeze(1)?
+                .broadcast_as((b, t, d))?
+                .reshape((n, d))?;
+            return Tensor::cat(&[pooled, prev], D::Minus1);
+        }
+        let keys = |grid: &Tensor, cells: &Linear| -> Result<Tensor> {
+            // [N, C, S, S] → [N, S·S, C] → [N, S·S, d], each cell with its place's code.
+            // Contiguous first: candle's batched matmul misreads a transposed batch past the
+            // first item.
+            let g = grid.flatten_from(2)?.transpose(1, 2)?.contiguous()?;
+            cells.forward(&g)?.broadcast_add(&self.cell_code)
+        };
+        let rgb_context =
+            self.rgb_block
+                .forward(&text.features, &keys(&rgb.grid, &self.rgb_cells)?, dropout)?;
+        let depth_context = self.depth_block.forward(
+            &text.features,
+            &keys(&depth.grid, &self.depth_cells)?,
+            dropout,
+        )?;
+        Tensor::cat(
+            &[
+                masked_mean(&rgb_context, &mask)?,
+                masked_mean(&depth_context, &mask)?,
+                rgb.global.clone(),
+                depth.global.clone(),
+                prev,
+            ],
+            D::Minus1,
+        )
+    }
+}

@@ -1,0 +1,598 @@
+//! Training the HCM agent (encoders, high level, low level together) by teacher forcing on
+//! expert demonstrations: cross-entropy on the oracle's sub-goals, MSE on the normalised
+//! (v, ω) plus weighted binary cross-entropy on stop, AdamW. Windows of several episodes
+//! ("lanes") train side by side, each lane's LSTM states carried from its previous window
+//! with the gradients cut (truncated backpropagation through time).
+//! Every parameter and every dropout mask is drawn from one seeded generator, so a run is
+//! repeatable on one thread. The low level exports to `rt`'s safetensors layout; the high
+//! level and encoders to the reasoner's file.
+
+use std::collections::BTreeMap;
+
+use candle_core::{D, DType, Device, Tensor, Var};
+use candle_nn::{AdamW, Optimizer, ParamsAdamW, VarBuilder, VarMap};
+use rand::{RngExt, SeedableRng};
+use rand_chacha::ChaCha8Rng;
+
+use super::attention::Dropout;
+use super::hcm::{
+    Carried, Hcm, HcmDims, WindowInputs, is_reasoner_parameter, rgb_tensor, write_high_metadata,
+};
+use crate::rt::weights::TensorFile;
+
+/// A window of `B` lanes of `T` steps of `H × W` frames. Lanes whose episode ends early are
+/// padded, and `valid` marks the real steps.
+#[derive(Debug, Clone)]
+pub struct Batch {
+    pub lanes: usize,
+    pub steps: usize,
+    pub height: usize,
+    pub width: usize,
+    /// `[B·T·H·W·3]` bytes.
+    pub rgb: Vec<u8>,
+    /// `[B·T·H·W]` millimetres.
+    pub depth_mm: Vec<u16>,
+    /// `[B·L]` instruction tokens, 0-padded, and `L`.
+    pub tokens: Vec<u32>,
+    pub token_len: usize,
+    /// `[B·T]` the oracle's sub-goal and the one before it (4 before the first step).
+    pub subgoal: Vec<u32>,
+    pub previous_subgoal: Vec<u32>,
+    /// `[B·T]` the expert (v, ω) and the one before it (zero before the first step)
+    /// [m/s, rad/s].
+    pub action: Vec<[f32; 2]>,
+    pub previous_action: Vec<[f32; 2]>,
+    /// `[B·T]` 1 on the declared stop.
+    pub stop: Vec<f32>,
+    /// `[B·T]` 1 on a real step, 0 on padding.
+    pub valid: Vec<f32>,
+    /// `[B]` the lane starts an episode here: its carried state is zeroed.
+    pub starts: Vec<bool>,
+}
+
+/// How the trainer learns.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct TrainSettings {
+    /// AdamW learning rate and decoupled weight decay.
+    pub learning_rate: f64,
+    pub weight_decay: f64,
+    /// Weight of the stop term beside the (v, ω) regression.
+    pub stop_loss_weight: f64,
+    /// Dropout in the high level's cross-modal blocks.
+    pub dropout: f32,
+}
+
+/// The parts of a window's loss.
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct Losses {
+    pub subgoal: f32,
+    pub action: f32,
+    pub stop: f32,
+    pub total: f32,
+}
+
+/// The agent and its optimiser.
+pub struct Trainer {
+    dims: HcmDims,
+    varmap: VarMap,
+    model: Hcm,
+    optimiser: AdamW,
+    settings: TrainSettings,
+    rng: ChaCha8Rng,
+    device: Device,
+}
+
+impl std::fmt::Debug for Trainer {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("Trainer").field("dims", &self.dims).finish()
+    }
+}
+
+impl Trainer {
+    /// Fresh parameters drawn from `seed`, and AdamW as `settings` say.
+    pub fn new(dims: HcmDims, seed: u64, settings: TrainSettings) -> candle_core::Result<Self> {
+        let device = Device::Cpu;
+        let varmap = VarMap::new();
+        let vb = VarBuilder::from_varmap(&varmap, DType::F32, &device);
+        let model = Hcm::new(dims, vb, &device)?;
+        let mut rng = ChaCha8Rng::seed_from_u64(seed);
+        seeded_init(&varmap, &mut rng)?;
+        let optimiser = AdamW::new(
+            varmap.all_vars(),
+            ParamsAdamW {
+                lr: settings.learning_rate,
+                weight_decay: settings.weight_decay,
+                ..ParamsAdamW::default()
+            },
+        )?;
+        Ok(Self {
+            dims,
+            varmap,
+            model,
+            optimiser,
+            settings,
+            rng,
+            device,
+        })
+    }
+
+    pub fn model(&self) -> &Hcm {
+        &self.model
+    }
+
+    /// The loss of `batch` following `carried`, which becomes the state after it.
+    fn loss(
+        &mut self,
+        batch: &Batch,
+        carried: &mut Carried,
+        learn: bool,
+    ) -> candle_core::Result<(Tensor, Losses)> {
+        let (b, t, h, w) = (batch.lanes, batch.steps, batch.height, batch.width);
+        let n = b * t;
+        let d = &self.device;
+        let rgb = rgb_tensor(&batch.rgb, n, h, w, d)?;
+        let depth: Vec<f32> = batch
+            .depth_mm
+            .iter()
+            .map(|&mm| f32::from(mm) / 1000.0 / super::hcm::DEPTH_SCALE_M)
+            .collect();
+        let depth = Tensor::from_vec(depth, (n, 1, h, w), d)?;
+        let [v_max, w_max] = self.model.low.limits();
+        let norm = |a: &[[f32; 2]]| -> Vec<f32> {
+            a.iter()
+                .flat_map(|a| [a[0] / v_max, a[1] / w_max])
+                .collect()
+        };
+        let tokens = Tensor::from_slice(&batch.tokens, (b, batch.token_len), d)?;
+        let subgoal = Tensor::from_slice(&batch.subgoal, (b, t), d)?;
+        let previous_subgoal = Tensor::from_slice(&batch.previous_subgoal, (b, t), d)?;
+        let previous_action = Tensor::from_vec(norm(&batch.previous_action), (b, t, 2), d)?;
+        let keep: Vec<f32> = batch.starts.iter().map(|&s| f32::from(!s)).collect();
+        let keep = Tensor::from_vec(keep, (b, 1), d)?;
+        let start = carried.for_next(&keep)?;
+        let mut dropout = Dropout {
+            rate: self.settings.dropout,
+            rng: learn.then_some(&mut self.rng),
+        };
+        let inputs = WindowInputs {
+            rgb: &rgb,
+            depth: &depth,
+            tokens: &tokens,
+            subgoal: &subgoal,
+            previous_subgoal: &previous_subgoal,
+            previous_action: &previous_action,
+        };
+        let (out, last) = self.model.forward_window(&inputs, &start, &mut dropout)?;
+        *carried = last;
+
+        let valid = Tensor::from_slice(&batch.valid, (b, t, 1), d)?;
+        let count = batch.valid.iter().sum::<f32>().max(1.0) as f64;
+        let masked_mean = |x: &Tensor| -> candle_core::Result<Tensor> {
+            x.broadcast_mul(&valid)?.sum_all()? / count
+        };
+        // Cross-entropy on the oracle's sub-goal.
+        let log_p = candle_nn::ops::log_softmax(&out.logits, D::Minus1)?;
+        let picked = log_p.gather(&subgoal.unsqueeze(2)?, 2)?;
+        let subgoal_loss = masked_mean(&picked.neg()?)?;
+        // MSE on the normalised (v, ω), averaged over both.
+        let target = Tensor::from_vec(norm(&batch.action), (b, t, 2), d)?;
+        let action_loss = (masked_mean(&(&out.action - &target)?.sqr()?)? / 2.0)?;
+        // BCE with logits, in its stable form: max(z, 0) − z·y + log(1 + e^−|z|).
+        let y = Tensor::from_slice(&batch.stop, (b, t, 1), d)?;
+        let z = &out.stop;
+        let bce = ((z.relu()? - (z * &y)?)? + (z.abs()?.neg()?.exp()? + 1.0)?.log()?)?;
+        let stop_loss = masked_mean(&bce)?;
+        let total = ((&subgoal_loss + &action_loss)?
+            + stop_loss.affine(self.settings.stop_loss_weight, 0.0)?)?;
+        let losses = Losses {
+            subgoal: subgoal_loss.to_scalar::<f32>()?,
+            action: action_loss.to_scalar::<f32>()?,
+            stop: stop_loss.to_scalar::<f32>()?,
+            total: total.to_scalar::<f32>()?,
+        };
+        Ok((total, losses))
+    }
+
+    /// One optimiser step on `batch` following `carried`; returns its losses before the step.
+    pub fn step(&mut self, batch: &Batch, carried: &mut Carried) -> candle_core::Result<Losses> {
+        let (loss, parts) = self.loss(batch, carried, true)?;
+        self.optimiser.backward_step(&loss)?;
+        Ok(parts)
+    }
+
+    /// The losses of `batch` without learning from it (and without dropout).
+    pub fn evaluate(
+        &mut self,
+        batch: &Batch,
+        carried: &mut Carried,
+    ) -> candle_core::Result<Losses> {
+        Ok(self.loss(batch, carried, false)?.1)
+    }
+
+    /// Every parameter as a safetensors checkpoint.
+    pub fn save(&self, path: &std::path::Path) -> candle_core::Result<()> {
+        self.varmap.save(path)
+    }
+
+    /// Takes the parameters of a checkpoint [`Trainer::save`] wrote. The optimiser's moments
+    /// start afresh.
+    pub fn load(&mut self, path: &std::path::Path) -> candle_core::Result<()> {
+        self.varmap.load(path)
+    }
+
+    /// The encoders and the high level, as the reasoner loads them.
+    pub fn export_high_level(&self, agent: &str, profile: &str) -> candle_core::Result<TensorFile> {
+        let mut file = self.export(is_reasoner_parameter)?;
+        write_high_metadata(&mut file, &self.dims.high);
+        file.metadata.insert("agent".into(), agent.to_owned());
+        file.metadata.insert("profile".into(), profile.to_owned());
+        Ok(file)
+    }
+
+    /// The low level in `rt`'s layout, with its metadata.
+    pub fn export_low_level(&self, profile: &str) -> candle_core::Result<TensorFile> {
+        let mut file = self.export(|name| !is_reasoner_parameter(name))?;
+        let d = &self.dims.low;
+        for (k, v) in [
+            ("profile", profile.to_owned()),
+            ("v_max", d.v_max.to_string()),
+            ("w_max", d.w_max.to_string()),
+            ("rgb_features", d.rgb.to_string()),
+            ("depth_features", d.depth.to_string()),
+        ] {
+            file.metadata.insert(k.to_owned(), v);
+        }
+        Ok(file)
+    }
+
+    fn export(&self, keep: impl Fn(&str) -> bool) -> candle_core::Result<TensorFile> {
+        let mut file = TensorFile::default();
+        for (name, var) in sorted(&self.varmap) {
+            if keep(&name) {
+                let t = var.as_tensor();
+                file.insert(&name, t.dims(), t.flatten_all()?.to_vec1::<f32>()?);
+            }
+        }
+        Ok(file)
+    }
+}
+
+fn sorted(varmap: &VarMap) -> Vec<(String, Var)> {
+    let data = varmap.data().lock().map(|m| m.clone()).unwrap_or_default();
+    let map: BTreeMap<String, Var> = data.into_iter().collect();
+    map.into_iter().collect()
+}
+
+/// Draws every parameter, in name order, uniformly within ±1/√fan-in (PyTorch's default for
+/// linear and LSTM layers); LayerNorm weights start at one and their biases at zero.
+fn seeded_init(varmap: &VarMap, rng: &mut ChaCha8Rng) -> candle_core::Result<()> {
+    for (name, var) in sorted(varmap) {
+        let dims = var.dims().to_vec();
+        let values: Vec<f32> = if name.contains(".norm_") {
+            let one = f32::from(name.ends_with(".weight"));
+            vec![one; var.elem_count()]
+        } else {
+            let fan_in: usize = match dims.len() {
+                0 | 1 => dims.first().copied().unwrap_or(1),
+                _ => dims[1..].iter().product(),
+            };
+            let bound = 1.0 / (fan_in.max(1) as f32).sqrt();
+            (0..var.elem_count())
+                .map(|_| rng.random_range(-bound..bound))
+                .collect()
+        };
+        var.set(&Tensor::from_vec(values, dims.as_slice(), var.device())?)?;
+    }
+    Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    #![allow(clippy::unwrap_used)]
+
+    use super::*;
+    use crate::model::high_level::HighLevelDims;
+    use crate::model::low_level::{CandleLowLevel, CandleState, LowLevelDims};
+    use crate::rt::low_level::LowLevelPolicy;
+
+    pub(crate) const DIMS: HcmDims = HcmDims {
+        high: HighLevelDims {
+            vocabulary: 10,
+            d_model: 8,
+            heads: 2,
+            ff: 16,
+            hidden: 12,
+            rgb: 16,
+            depth: 8,
+            embedding: 4,
+            vision: true,
+        },
+        low: LowLevelDims {
+            rgb: 16,
+            depth: 8,
+            embedding: 4,
+            hidden: 12,
+            layers: 1,
+            v_max: 0.5,
+            w_max: 1.0,
+        },
+    };
+
+    const SETTINGS: TrainSettings = TrainSettings {
+        learning_rate: 3e-3,
+        weight_decay: 0.01,
+        stop_loss_weight: 1.0,
+        dropout: 0.1,
+    };
+
+    /// Frames that tell the sub-goal: brighter for turning, so a policy can learn it. Lane 1
+    /// ends two steps early and is padded.
+    pub(crate) fn batch(seed: u64) -> Batch {
+        let (b, t, h, w) = (2, 6, 64, 64);
+        let mut rng = ChaCha8Rng::seed_from_u64(seed);
+        let subgoal: Vec<u32> = (0..b * t).map(|_| rng.random_range(0..4)).collect();
+        let mut rgb = Vec::with_capacity(b * t * h * w * 3);
+        for &g in &subgoal {
+            rgb.extend((0..h * w * 3).map(|_| (g as u8) * 60 + rng.random_range(0..20u8)));
+        }
+        let action: Vec<[f32; 2]> = subgoal
+            .iter()
+            .map(|&g| match g {
+                0 => [0.4, 0.0],
+                1 => [0.1, 0.8],
+                2 => [0.1, -0.8],
+                _ => [0.0, 0.0],
+            })
+            .collect();
+        let shift = |k: usize| !k.is_multiple_of(t);
+        let previous_subgoal = (0..b * t)
+            .map(|k| if shift(k) { subgoal[k - 1] } else { 4 })
+            .collect();
+        let previous_action = (0..b * t)
+            .map(|k| if shift(k) { action[k - 1] } else { [0.0; 2] })
+            .collect();
+        let valid = (0..b * t)
+            .map(|k| f32::from(k < t || k % t < t - 2))
+            .collect();
+        Batch {
+            lanes: b,
+            steps: t,
+            height: h,
+            width: w,
+            rgb,
+            depth_mm: (0..b * t * h * w)
+                .map(|_| rng.random_range(0..5000))
+                .collect(),
+            tokens: vec![2, 3, 4, 0, 5, 6, 7, 8],
+            token_len: 4,
+            subgoal,
+            previous_subgoal,
+            action,
+            previous_action,
+            stop: (0..b * t).map(|i| f32::from(i % t == t - 1)).collect(),
+            valid,
+            starts: vec![true, true],
+        }
+    }
+
+    #[test]
+    fn the_loss_falls_and_one_seed_gives_one_run() {
+        let data = batch(1);
+        let run = || {
+            let mut trainer = Trainer::new(DIMS, 7, SETTINGS).unwrap();
+            (0..15)
+                .map(|_| trainer.step(&data, &mut Carried::default()).unwrap())
+                .collect::<Vec<_>>()
+        };
+        let losses = run();
+        assert!(losses[14].total < 0.8 * losses[0].total, "{losses:?}");
+        assert!(losses[14].subgoal < losses[0].subgoal, "{losses:?}");
+        assert_eq!(losses, run(), "the same seed trains the same way");
+    }
+
+    #[test]
+    fn padded_steps_do_not_count() {
+        let mut trainer = Trainer::new(DIMS, 2, SETTINGS).unwrap();
+        let a = batch(3);
+        let mut b = a.clone();
+        // Change what the padded steps of lane 1 ask for: the loss must not move.
+        let t = b.steps;
+        for k in [2 * t - 2, 2 * t - 1] {
+            b.action[k] = [0.5, -1.0];
+            b.subgoal[k] = 3 - b.subgoal[k];
+            b.stop[k] = 1.0 - b.stop[k];
+        }
+        let la = trainer.evaluate(&a, &mut Carried::default()).unwrap();
+        let lb = trainer.evaluate(&b, &mut Carried::default()).unwrap();
+        assert_eq!(la, lb);
+    }
+
+    #[test]
+    fn the_exported_low_level_runs_in_rt_as_it_trained() {
+        let mut trainer = Trainer::new(DIMS, 3, SETTINGS).unwrap();
+        let data = batch(2);
+        trainer.step(&data, &mut Carried::default()).unwrap();
+        let file = trainer.export_low_level("test").unwrap();
+        let rt = LowLevelPolicy::from_tensors(&file).unwrap();
+        let candle = CandleLowLevel::from_tensors(&file, &Device::Cpu).unwrap();
+        let low = &DIMS.low;
+
+        // A sequence through the training path, then step by step through rt and candle.
+        let t = 5;
+        let mut rng = ChaCha8Rng::seed_from_u64(9);
+        let feats: Vec<f32> = (0..t * (low.rgb + low.depth))
+            .map(|_| rng.random_range(0.0..1.0))
+            .collect();
+        let goals: Vec<u32> = (0..t).map(|k| (k % 4) as u32).collect();
+        let prev: Vec<[f32; 2]> = (0..t).map(|k| [0.1 * k as f32, -0.2]).collect();
+        let norm: Vec<f32> = prev.iter().flat_map(|p| [p[0] / 0.5, p[1] / 1.0]).collect();
+        let (action, stop, _) = trainer
+            .model
+            .low
+            .forward_sequence(
+                &Tensor::from_slice(&feats, (1, t, low.rgb + low.depth), &Device::Cpu).unwrap(),
+                &Tensor::from_slice(&goals, (1, t), &Device::Cpu).unwrap(),
+                &Tensor::from_slice(&norm, (1, t, 2), &Device::Cpu).unwrap(),
+                None,
+            )
+            .unwrap();
+        let action = action.flatten_all().unwrap().to_vec1::<f32>().unwrap();
+        let stop = candle_nn::ops::sigmoid(&stop)
+            .unwrap()
+            .flatten_all()
+            .unwrap()
+            .to_vec1::<f32>()
+            .unwrap();
+        let (mut rs, mut cs): (_, CandleState) = (rt.zero_state(), candle.zero_state().unwrap());
+        let f = low.rgb + low.depth;
+        for k in 0..t {
+            let x = &feats[k * f..(k + 1) * f];
+            let (rgb, depth) = x.split_at(low.rgb);
+            let g = goals[k] as usize;
+            let r = rt.step(&mut rs, rgb, depth, g, prev[k]).unwrap();
+            let c = candle.step(&mut cs, rgb, depth, g, prev[k]).unwrap();
+            let trained = [action[2 * k] * 0.5, action[2 * k + 1], stop[k]];
+            for (i, (a, b)) in [r.linear, r.angular, r.stop_prob].iter().zip(c).enumerate() {
+                assert!(
+                    (a - b).abs() <= 1e-5,
+                    "step {k} output {i}: rt {a}, candle {b}"
+                );
+                assert!(
+                    (a - trained[i]).abs() <= 1e-5,
+                    "step {k} output {i}: rt {a}, trained {}",
+                    trained[i]
+                );
+            }
+        }
+    }
+
+    #[test]
+    fn the_reasoner_decides_as_the_high_level_trained() {
+        use crate::model::hcm::HcmReasoner;
+        let mut trainer = Trainer::new(DIMS, 4, SETTINGS).unwrap();
+        let mut data = batch(5);
+        trainer.step(&data, &mut Carried::default()).unwrap();
+        // One lane, the whole window, no padding.
+        data.lanes = 1;
+        let t = data.steps;
+        let px = data.height * data.width;
+        data.rgb.truncate(t * px * 3);
+        data.depth_mm.truncate(t * px);
+        data.tokens.truncate(4);
+        for v in [&mut data.subgoal, &mut data.previous_subgoal] {
+            v.truncate(t);
+        }
+        data.action.truncate(t);
+        data.previous_action.truncate(t);
+        data.stop.truncate(t);
+        data.valid.truncate(t);
+        data.starts.truncate(1);
+        // The reasoner feeds back its own choice; teach it the one it will make.
+        let file = trainer.export_high_level("hcm", "test").unwrap();
+        let mut reasoner = HcmReasoner::from_file(&file).unwrap();
+        reasoner.start_episode(&[2, 3, 4, 0]).unwrap();
+        let mut chosen = Vec::new();
+        for k in 0..t {
+            let depth: Vec<f32> = data.depth_mm[k * px..(k + 1) * px]
+                .iter()
+                .map(|&mm| f32::from(mm) / 1000.0)
+                .collect();
+            let rgb = &data.rgb[k * px * 3..(k + 1) * px * 3];
+            let decision = reasoner.observe(rgb, &depth, 64, 64).unwrap();
+            assert_eq!(decision.features.len(), DIMS.low.rgb + DIMS.low.depth);
+            chosen.push(decision);
+        }
+        for k in 0..t {
+            data.previous_subgoal[k] = if k == 0 {
+                4
+            } else {
+                chosen[k - 1].subgoal as u32
+            };
+        }
+        let d = Device::Cpu;
+        let m = trainer.model();
+        let rgb = rgb_tensor(&data.rgb, t, 64, 64, &d).unwrap();
+        let depth: Vec<f32> = data
+            .depth_mm
+            .iter()
+            .map(|&mm| f32::from(mm) / 1000.0 / crate::model::hcm::DEPTH_SCALE_M)
+            .collect();
+        let depth = Tensor::from_vec(depth, (t, 1, 64, 64), &d).unwrap();
+        let (r, dd) = m.encode(&rgb, &depth).unwrap();
+        let text = m
+            .high
+            .instruction(&Tensor::from_slice(&data.tokens, (1, 4), &d).unwrap())
+            .unwrap();
+        let prev = Tensor::from_slice(&data.previous_subgoal, (1, t), &d).unwrap();
+        let (logits, _) = m
+            .high
+            .forward_sequence(&text, &r, &dd, &prev, None, &mut Dropout::off())
+            .unwrap();
+        let p = candle_nn::ops::softmax_last_dim(&logits)
+            .unwrap()
+            .flatten_all()
+            .unwrap()
+            .to_vec1::<f32>()
+            .unwrap();
+        let globals = Tensor::cat(&[&r.global, &dd.global], 1)
+            .unwrap()
+            .to_vec2::<f32>()
+            .unwrap();
+        for (k, decision) in chosen.iter().enumerate() {
+            for i in 0..4 {
+                assert!(
+                    (p[4 * k + i] - decision.probabilities[i]).abs() < 1e-5,
+                    "step {k}: {:?} vs {:?}",
+                    &p[4 * k..4 * k + 4],
+                    decision.probabilities
+                );
+            }
+            for (a, b) in globals[k].iter().zip(&decision.features) {
+                assert!((a - b).abs() < 1e-5);
+            }
+        }
+    }
+
+    #[test]
+    fn two_windows_with_the_carried_state_are_one_sequence() {
+        let mut trainer = Trainer::new(DIMS, 5, SETTINGS).unwrap();
+        let mut whole = batch(6);
+        whole.valid = vec![1.0; whole.valid.len()];
+        let halves = |from: usize, to: usize, starts: bool| {
+            let (t, px) = (whole.steps, whole.height * whole.width);
+            let mut b = whole.clone();
+            b.steps = to - from;
+            let pick = |lane: usize, k: usize| lane * t + k;
+            let rows: Vec<usize> = (0..2)
+                .flat_map(|l| (from..to).map(move |k| pick(l, k)))
+                .collect();
+            b.rgb = rows
+                .iter()
+                .flat_map(|&r| whole.rgb[r * px * 3..(r + 1) * px * 3].to_vec())
+                .collect();
+            b.depth_mm = rows
+                .iter()
+                .flat_map(|&r| whole.depth_mm[r * px..(r + 1) * px].to_vec())
+                .collect();
+            b.subgoal = rows.iter().map(|&r| whole.subgoal[r]).collect();
+            b.previous_subgoal = rows.iter().map(|&r| whole.previous_subgoal[r]).collect();
+            b.action = rows.iter().map(|&r| whole.action[r]).collect();
+            b.previous_action = rows.iter().map(|&r| whole.previous_action[r]).collect();
+            b.stop = rows.iter().map(|&r| whole.stop[r]).collect();
+            b.valid = vec![1.0; rows.len()];
+            b.starts = vec![starts; 2];
+            b
+        };
+        let (first, second) = (halves(0, 3, true), halves(3, 6, false));
+        let one = trainer.evaluate(&whole, &mut Carried::default()).unwrap();
+        let mut carried = Carried::default();
+        let a = trainer.evaluate(&first, &mut carried).unwrap();
+        let b = trainer.evaluate(&second, &mut carried).unwrap();
+        let split = (a.total + b.total) / 2.0;
+        assert!((one.total - split).abs() < 1e-4, "{one:?} vs {a:?} {b:?}");
+        // A lane that starts an episode forgets what came before.
+        let mut fresh = Carried::default();
+        let reset = trainer.evaluate(&halves(3, 6, true), &mut fresh).unwrap();
+        assert!((reset.total - b.total).abs() > 1e-6);
+    }
+}

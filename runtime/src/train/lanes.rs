@@ -1,0 +1,202 @@
+//! Demonstration episodes streamed into `B` lanes of truncated-BPTT windows. Each lane plays
+//! one episode window by window; when it ends, the lane takes the next episode and marks the
+//! window a start (its LSTM states are zeroed). Lanes whose episode ends first are padded to
+//! the window's length, and a lane with nothing left to play is all padding.
+
+use std::collections::{BTreeMap, VecDeque};
+use std::path::Path;
+use std::rc::Rc;
+
+use robovln_policy::model::trainer::Batch;
+use robovln_policy::rt::low_level::NO_SUBGOAL;
+
+use crate::dataset::DatasetError;
+use crate::demos::{self, Chunk};
+
+/// Episode instruction tokens by episode id, trailing padding removed.
+pub type Tokens = BTreeMap<u64, Vec<u32>>;
+
+struct Playing {
+    chunk: Rc<Chunk>,
+    /// The episode's first and last-plus-one step in its chunk, and the next step to play.
+    from: usize,
+    to: usize,
+    at: usize,
+    tokens: Rc<Vec<u32>>,
+}
+
+/// Episodes of a list of chunks, in a given order, played in lanes.
+pub struct Lanes<'a> {
+    dir: &'a Path,
+    chunks: VecDeque<String>,
+    pending: VecDeque<(Rc<Chunk>, usize)>,
+    lanes: Vec<Option<Playing>>,
+    window: usize,
+    tokens: &'a Tokens,
+    shuffle: &'a mut dyn FnMut(&mut Vec<usize>),
+}
+
+impl<'a> Lanes<'a> {
+    /// `chunks` in play order; `shuffle` orders the episodes of each chunk as it is read.
+    pub fn new(
+        dir: &'a Path,
+        chunks: &[String],
+        lanes: usize,
+        window: usize,
+        tokens: &'a Tokens,
+        shuffle: &'a mut dyn FnMut(&mut Vec<usize>),
+    ) -> Self {
+        Self {
+            dir,
+            chunks: chunks.iter().cloned().collect(),
+            pending: VecDeque::new(),
+            lanes: (0..lanes.max(1)).map(|_| None).collect(),
+            window: window.max(1),
+            tokens,
+            shuffle,
+        }
+    }
+
+    /// The next episode to start, reading the next chunk when the last is used up.
+    fn next_episode(&mut self) -> Result<Option<Playing>, DatasetError> {
+        while self.pending.is_empty() {
+            let Some(name) = self.chunks.pop_front() else {
+                return Ok(None);
+            };
+            let chunk = Rc::new(demos::read_chunk(self.dir, &name)?);
+            let mut order: Vec<usize> = (0..chunk.episode_id.len()).collect();
+            (self.shuffle)(&mut order);
+            self.pending
+                .extend(order.into_iter().map(|e| (Rc::clone(&chunk), e)));
+        }
+        let Some((chunk, e)) = self.pending.pop_front() else {
+            return Ok(None);
+        };
+        let id = chunk.episode_id[e];
+        let tokens = self.tokens.get(&id).ok_or_else(|| {
+            DatasetError::BadInput(format!(
+                "{}: episode {id} is not in the dataset's split",
+                self.dir.display()
+            ))
+        })?;
+        let (from, to) = (chunk.offset[e] as usize, chunk.offset[e + 1] as usize);
+        Ok(Some(Playing {
+            chunk,
+            from,
+            to,
+            at: from,
+            tokens: Rc::new(tokens.clone()),
+        }))
+    }
+
+    /// The next window of every lane; `None` once every episode has been played.
+    pub fn next_batch(&mut self) -> Result<Option<Batch>, DatasetError> {
+        let mut starts = vec![false; self.lanes.len()];
+        for (k, start) in starts.iter_mut().enumerate() {
+            if self.lanes[k].as_ref().is_none_or(|p| p.at >= p.to) {
+                self.lanes[k] = self.next_episode()?;
+                *start = true;
+            }
+        }
+        let steps = self
+            .lanes
+            .iter()
+            .flatten()
+            .map(|p| (p.to - p.at).min(self.window))
+            .max()
+            .unwrap_or(0);
+        if steps == 0 {
+            return Ok(None);
+        }
+        let Some(first) = self.lanes.iter().flatten().next() else {
+            return Ok(None);
+        };
+        let (h, w) = (first.chunk.height, first.chunk.width);
+        let px = h * w;
+        let b = self.lanes.len();
+        let token_len = self
+            .lanes
+            .iter()
+            .flatten()
+            .map(|p| p.tokens.len())
+            .max()
+            .unwrap_or(1)
+            .max(1);
+        let mut batch = Batch {
+            lanes: b,
+            steps,
+            height: h,
+            width: w,
+            rgb: vec![0; b * steps * px * 3],
+            depth_mm: vec![0; b * steps * px],
+            tokens: vec![0; b * token_len],
+            token_len,
+            subgoal: vec![0; b * steps],
+            previous_subgoal: vec![NO_SUBGOAL as u32; b * steps],
+            action: vec![[0.0; 2]; b * steps],
+            previous_action: vec![[0.0; 2]; b * steps],
+            stop: vec![0.0; b * steps],
+            valid: vec![0.0; b * steps],
+            starts,
+        };
+        for (lane, slot) in self.lanes.iter_mut().enumerate() {
+            let Some(p) = slot else { continue };
+            let n = (p.to - p.at).min(steps);
+            let c = &p.chunk;
+            batch.tokens[lane * token_len..lane * token_len + p.tokens.len()]
+                .copy_from_slice(&p.tokens);
+            for k in 0..n {
+                let (src, dst) = (p.at + k, lane * steps + k);
+                batch.rgb[dst * px * 3..(dst + 1) * px * 3]
+                    .copy_from_slice(&c.rgb[src * px * 3..(src + 1) * px * 3]);
+                batch.depth_mm[dst * px..(dst + 1) * px]
+                    .copy_from_slice(&c.depth_mm[src * px..(src + 1) * px]);
+                batch.subgoal[dst] = u32::from(c.subgoal[src]);
+                batch.action[dst] = c.action[src];
+                batch.stop[dst] = f32::from(c.stop[src]);
+                batch.valid[dst] = 1.0;
+                if src > p.from {
+                    batch.previous_subgoal[dst] = u32::from(c.subgoal[src - 1]);
+                    batch.previous_action[dst] = c.action[src - 1];
+                }
+            }
+            p.at += n;
+        }
+        Ok(Some(batch))
+    }
+}
+
+/// The instruction tokens of every episode of a dataset split, cut to `max_tokens`, and the
+/// size of the vocabulary they index.
+pub fn split_tokens(
+    data: &Path,
+    split: crate::dataset::Split,
+    max_tokens: usize,
+) -> Result<(Tokens, usize), DatasetError> {
+    let loaded = crate::dataset::check::load_split(data, split)?;
+    let vocabulary = loaded.episodes.vocabulary.as_ref().map_or(0, |v| v.len());
+    if vocabulary < 2 {
+        return Err(DatasetError::BadInput(format!(
+            "{}: no vocabulary; rebuild the dataset with `robovln dataset build`",
+            loaded.file.display()
+        )));
+    }
+    let tokens = loaded
+        .episodes
+        .episodes
+        .iter()
+        .map(|e| {
+            let mut t: Vec<u32> = e
+                .instruction_tokens
+                .iter()
+                .copied()
+                .take(max_tokens)
+                .collect();
+            while t.last() == Some(&0) {
+                t.pop();
+            }
+            (e.episode_id, t)
+        })
+        .collect();
+    Ok((tokens, vocabulary))
+}
