@@ -11,6 +11,7 @@ pub mod cli;
 pub mod clock;
 pub mod dataset;
 pub mod demos;
+pub mod eval;
 pub mod ipc;
 pub mod latency;
 pub mod msg;

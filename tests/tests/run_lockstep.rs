@@ -192,12 +192,12 @@ fn agents_not_built_yet_are_refused_with_status_2_before_any_role_starts() {
         "--out",
         out.to_str().unwrap(),
         "--agent",
-        "hcm",
+        "cma",
     ]);
     assert_eq!(r.status.code(), Some(2));
     let err = String::from_utf8_lossy(&r.stderr);
     assert!(
-        err.contains("error:") && err.contains("agent.kind"),
+        err.contains("error:") && err.contains("agent.kind = cma"),
         "{err}"
     );
     assert!(!out.join("sim.json").exists(), "no role ran");

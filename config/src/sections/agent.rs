@@ -70,7 +70,8 @@ pub enum AgentKind {
     Pm,
     /// Flat Cross-Modal Attention baseline.
     Cma,
-    /// Uniformly random velocities.
+    /// Uniformly random velocities, each held for a second; stops at random, about as
+    /// often as the expert's episodes end.
     Random,
     /// HCM ablation without vision.
     HcmNovision,
@@ -78,6 +79,32 @@ pub enum AgentKind {
     HcmFlat,
     /// HCM ablation with early RGB-D fusion.
     HcmEarlyFusion,
+}
+
+impl AgentKind {
+    /// The name the config and the command line use.
+    pub fn name(self) -> &'static str {
+        match self {
+            Self::Expert => "expert",
+            Self::Hcm => "hcm",
+            Self::Seq2seq => "seq2seq",
+            Self::Pm => "pm",
+            Self::Cma => "cma",
+            Self::Random => "random",
+            Self::HcmNovision => "hcm_novision",
+            Self::HcmFlat => "hcm_flat",
+            Self::HcmEarlyFusion => "hcm_early_fusion",
+        }
+    }
+
+    /// Flat agents send (v, ω, stop) themselves; the controller passes it through its safety
+    /// stage instead of running a low level.
+    pub fn is_flat(self) -> bool {
+        matches!(
+            self,
+            Self::Seq2seq | Self::Pm | Self::Cma | Self::Random | Self::HcmFlat
+        )
+    }
 }
 
 /// Model size profiles.

@@ -20,6 +20,11 @@ pub struct RunConfig {
     pub split: String,
     /// Episodes to run from the split, in file order; 0 runs them all [episodes].
     pub episodes: u32,
+    /// This run takes every `shard_count`-th of those episodes, starting at this one (0-based),
+    /// so an evaluation spreads over machines; `robovln eval merge` joins the shards [index].
+    pub shard_index: u32,
+    /// Shards the episodes are dealt into; 1 runs them all [shards].
+    pub shard_count: u32,
     /// Seed for everything random in the run [integer].
     pub seed: u64,
     /// Run the roles as threads of one process instead of separate processes [bool].
@@ -48,6 +53,8 @@ impl Default for RunConfig {
             mode: Mode::Lockstep,
             split: "val_unseen".into(),
             episodes: 10,
+            shard_index: 0,
+            shard_count: 1,
             seed: 0,
             in_process: false,
             threads: 0,
@@ -58,6 +65,13 @@ impl Default for RunConfig {
 
 impl RunConfig {
     pub(crate) fn validate(&self) -> Rule {
+        crate::validate::within_int("run.shard_count", self.shard_count, 1, 1_000_000)?;
+        ensure(
+            self.shard_index < self.shard_count,
+            "run.shard_index",
+            self.shard_index,
+            format_args!("must be below run.shard_count ({})", self.shard_count),
+        )?;
         ensure(
             is_file_name(&self.name),
             "run.name",

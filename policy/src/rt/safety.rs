@@ -81,6 +81,12 @@ impl Safety {
         }
     }
 
+    /// The robot is at rest again (a new episode): the acceleration bound starts from zero.
+    /// The counts are kept.
+    pub fn at_rest(&mut self) {
+        self.last = (0.0, 0.0);
+    }
+
     /// Interventions so far.
     pub fn interventions(&self) -> Interventions {
         self.counts

@@ -6,6 +6,7 @@ mod collect_cmd;
 mod config_cmd;
 mod dataset_cmd;
 mod error;
+mod eval_cmd;
 mod output;
 mod policy_cmd;
 mod replay_cmd;
@@ -83,6 +84,10 @@ enum Command {
     /// early stopping on val_seen, a loss curve, and the best weights exported.
     #[cfg(feature = "model")]
     Train(train_cmd::TrainArgs),
+    /// Evaluate an agent on whole splits through the lockstep runtime: the paper's table (SR
+    /// by both rules, SPL, nDTW, TL, NE) per split, shardable over machines (`--shard I/N`,
+    /// then `eval merge`).
+    Eval(eval_cmd::EvalCommand),
     /// Check policy weights against a reference sequence.
     #[command(subcommand)]
     Policy(policy_cmd::PolicyCommand),
@@ -131,6 +136,7 @@ pub fn main() -> ExitCode {
         #[cfg(feature = "model")]
         Some(Command::Train(args)) => train_cmd::run(args),
         Some(Command::Scene(cmd)) => scene_cmd::run(cmd),
+        Some(Command::Eval(cmd)) => eval_cmd::run(cmd),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,

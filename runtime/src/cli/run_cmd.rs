@@ -38,7 +38,8 @@ pub struct RoleArgs {
 /// `robovln run`.
 #[derive(Debug, Clone, Default, Args)]
 pub struct RunArgs {
-    /// The agent: expert (the oracle and the feedback controller) today.
+    /// The agent (default: agent.kind): expert (the oracle and the feedback controller), hcm
+    /// (with agent.weights_dir) or random today.
     #[arg(long, value_name = "A")]
     pub agent: Option<String>,
     /// Dataset split (default: run.split).
@@ -90,14 +91,17 @@ fn flags(role: &RoleArgs) -> Vec<Override> {
 
 /// Refuses what the roles cannot run before any of them starts, so a bad flag costs no
 /// start-up and exits 2.
-fn runnable(cfg: &Config) -> Result<(), CliError> {
+pub(super) fn runnable(cfg: &Config) -> Result<(), CliError> {
     if cfg.agent.kind == AgentKind::Expert {
         return Ok(());
     }
     // The agent's weights load here as they will in the roles, so a missing or mismatched
     // file is reported before anything starts.
     crate::roles::reason::check(cfg).map_err(|e| CliError::BadInput(e.to_string()))?;
-    crate::roles::control::load_low_level(cfg).map_err(|e| CliError::BadInput(e.to_string()))?;
+    if !cfg.agent.kind.is_flat() {
+        crate::roles::control::load_low_level(cfg)
+            .map_err(|e| CliError::BadInput(e.to_string()))?;
+    }
     Ok(())
 }
 

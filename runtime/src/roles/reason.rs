@@ -4,6 +4,8 @@
 //! observation it answers, and sends the sub-goal with the global visual features the
 //! controller's low level reads.
 
+use rand::{RngExt, SeedableRng};
+use rand_chacha::ChaCha8Rng;
 use robovln_config::{AgentKind, Config};
 
 use super::{RoleContext, RoleError, await_answer, next_observation, topic};
@@ -11,12 +13,47 @@ use crate::clock::{Clock, MonotonicClock};
 use crate::ipc::Domain;
 use crate::msg::{self, EpisodeEnd, EpisodeStart, Observation, SubGoal};
 
+/// The random agent holds each draw this many ticks (a second at 30 Hz), so that it goes
+/// somewhere instead of jittering in place.
+const RANDOM_HOLD_TICKS: u64 = 30;
+/// ... and stops with this chance at each draw: about every 12 s, near the expert's mean
+/// episode of 354 steps.
+const RANDOM_STOP_CHANCE: f64 = 1.0 / 12.0;
+
+/// The random agent: its generator, reseeded per episode from the run's seed and the episode
+/// id (so a shard gives each episode what the whole run would), and its current draw.
+struct RandomAgent {
+    seed: u64,
+    limits: [f64; 2],
+    rng: ChaCha8Rng,
+    held: [f64; 3],
+}
+
+impl RandomAgent {
+    fn command(&mut self, tick: u64) -> [f64; 3] {
+        if tick.is_multiple_of(RANDOM_HOLD_TICKS) {
+            let [v, w] = self.limits;
+            let stop = tick > 0 && self.rng.random_bool(RANDOM_STOP_CHANCE);
+            self.held = [
+                self.rng.random_range(0.0..=v),
+                self.rng.random_range(-w..=w),
+                f64::from(u8::from(stop)),
+            ];
+        }
+        self.held
+    }
+}
+
 /// What decides the sub-goals.
 enum HighLevel {
     Oracle,
+    Random(Box<RandomAgent>),
     #[cfg(feature = "model")]
     Hcm(Box<robovln_policy::model::hcm::HcmReasoner>),
 }
+
+/// The sub-goal label of a flat agent, which makes no choice among the four.
+const NO_CHOICE: usize = robovln_policy::rt::low_level::NO_SUBGOAL;
 
 /// A sub-goal with nothing but its label and probabilities filled in.
 fn subgoal(o: &Observation, label: usize, probabilities: [f32; 4]) -> SubGoal {
@@ -38,6 +75,12 @@ impl HighLevel {
     fn load(cfg: &Config) -> Result<Self, RoleError> {
         match cfg.agent.kind {
             AgentKind::Expert => Ok(Self::Oracle),
+            AgentKind::Random => Ok(Self::Random(Box::new(RandomAgent {
+                seed: cfg.run.seed,
+                limits: [cfg.robot.max_linear_mps, cfg.robot.max_angular_radps],
+                rng: ChaCha8Rng::seed_from_u64(cfg.run.seed),
+                held: [0.0; 3],
+            }))),
             #[cfg(feature = "model")]
             AgentKind::Hcm => Ok(Self::Hcm(Box::new(load_hcm(cfg)?))),
             #[cfg(not(feature = "model"))]
@@ -47,16 +90,22 @@ impl HighLevel {
                     .into(),
             )),
             other => Err(RoleError::BadInput(format!(
-                "agent.kind = {other:?}: the expert and hcm agents run today; the flat \
-                 baselines come with their training"
+                "agent.kind = {}: not built yet; the expert, hcm and random agents run \
+                 today",
+                other.name()
             ))),
         }
     }
 
-    #[cfg_attr(not(feature = "model"), allow(unused_variables))]
     fn start_episode(&mut self, start: &EpisodeStart) -> Result<(), RoleError> {
         match self {
             Self::Oracle => Ok(()),
+            Self::Random(r) => {
+                r.rng = ChaCha8Rng::seed_from_u64(
+                    r.seed ^ start.episode_id.wrapping_mul(0x9e37_79b9_7f4a_7c15),
+                );
+                Ok(())
+            }
             #[cfg(feature = "model")]
             Self::Hcm(h) => {
                 let n = (start.token_len as usize).min(msg::MAX_TOKENS);
@@ -73,6 +122,12 @@ impl HighLevel {
                 let mut p = [0.0f32; 4];
                 p[label] = 1.0;
                 Ok(subgoal(o, label, p))
+            }
+            Self::Random(r) => {
+                let mut g = subgoal(o, NO_CHOICE, [0.25; 4]);
+                g.has_direct = 1;
+                g.direct = r.command(o.tick);
+                Ok(g)
             }
             #[cfg(feature = "model")]
             Self::Hcm(h) => {
@@ -95,8 +150,10 @@ impl HighLevel {
 fn load_hcm(cfg: &Config) -> Result<robovln_policy::model::hcm::HcmReasoner, RoleError> {
     let file = cfg.agent.weights_dir.join(super::HIGH_LEVEL_FILE);
     let bad = |why: String| RoleError::BadInput(format!("{}: {why}", file.display()));
-    let tensors = robovln_policy::rt::weights::TensorFile::read(&file)
-        .map_err(|e| bad(format!("{e} (train one with `robovln train --agent hcm`)")))?;
+    // The read error names the file already.
+    let tensors = robovln_policy::rt::weights::TensorFile::read(&file).map_err(|e| {
+        RoleError::BadInput(format!("{e} (train one with `robovln train --agent hcm`)"))
+    })?;
     let meta = |k: &str| tensors.metadata.get(k).cloned().unwrap_or_default();
     let profile = format!("{:?}", cfg.agent.profile).to_lowercase();
     if meta("agent") != "hcm" {

@@ -47,6 +47,32 @@ pub struct RunReport {
     pub tables: String,
 }
 
+/// The per-episode task metrics a run averages.
+pub const TASK_METRICS: [&str; 10] = [
+    "ne",
+    "success_paper",
+    "success_strict",
+    "os",
+    "spl",
+    "spl_paper",
+    "tl",
+    "ndtw",
+    "sdtw",
+    "steps",
+];
+
+/// The mean of each of [`TASK_METRICS`] over per-episode rows.
+pub fn task_mean(episodes: &[Value]) -> serde_json::Map<String, Value> {
+    let n = episodes.len().max(1) as f64;
+    TASK_METRICS
+        .iter()
+        .map(|key| {
+            let sum: f64 = episodes.iter().filter_map(|e| e[*key].as_f64()).sum();
+            ((*key).to_owned(), json!(sum / n))
+        })
+        .collect()
+}
+
 /// Writes the outputs of the run in `dir`.
 pub fn write(
     cfg: &Config,
@@ -75,23 +101,7 @@ pub fn write(
             row
         })
         .collect();
-    let n = episodes.len().max(1) as f64;
-    let mut mean = serde_json::Map::new();
-    for key in [
-        "ne",
-        "success_paper",
-        "success_strict",
-        "os",
-        "spl",
-        "spl_paper",
-        "tl",
-        "ndtw",
-        "sdtw",
-        "steps",
-    ] {
-        let sum: f64 = episodes.iter().filter_map(|e| e[key].as_f64()).sum();
-        mean.insert(key.to_owned(), json!(sum / n));
-    }
+    let mean = task_mean(&episodes);
     let sim_seconds: f64 = episodes
         .iter()
         .filter_map(|e| e["steps"].as_f64())
@@ -100,7 +110,7 @@ pub fn write(
     let hash = cfg.hash();
     let budgets = budgets(cfg, &control["latency_us"]);
     let metrics = json!({
-        "agent": format!("{:?}", cfg.agent.kind).to_lowercase(),
+        "agent": cfg.agent.kind.name(),
         "split": cfg.run.split,
         "mode": format!("{:?}", cfg.run.mode).to_lowercase(),
         "processes": if in_process { "threads" } else { "three processes" },

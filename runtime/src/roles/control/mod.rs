@@ -11,7 +11,7 @@ mod stage;
 
 pub use stage::{ControlStage, StageOutput, load_low_level};
 
-use robovln_config::{AgentKind, Mode};
+use robovln_config::Mode;
 use serde_json::json;
 
 use super::{RoleContext, RoleError, topic, write_summary};
@@ -117,6 +117,8 @@ pub struct Goal {
     stamp_ns: u64,
     subgoal: u32,
     probabilities: [f32; 4],
+    has_direct: u32,
+    direct: [f64; 3],
     feature_len: u32,
     features: [f32; msg::MAX_FEATURES],
 }
@@ -128,6 +130,8 @@ impl Goal {
             stamp_ns: g.stamp_ns,
             subgoal: g.subgoal,
             probabilities: g.probabilities,
+            has_direct: g.has_direct,
+            direct: g.direct,
             feature_len: g.feature_len,
             features: g.features,
         }
@@ -294,13 +298,6 @@ const STALE: u8 = robovln_policy::rt::safety::flags::STALE;
 /// Runs the controller until the sim's last episode ends.
 pub fn run(ctx: &RoleContext) -> Result<LoopStats, RoleError> {
     let cfg = &ctx.cfg;
-    if !matches!(cfg.agent.kind, AgentKind::Expert | AgentKind::Hcm) {
-        return Err(RoleError::BadInput(format!(
-            "agent.kind = {:?}: the expert and hcm agents run today; the flat baselines come \
-             with their training",
-            cfg.agent.kind
-        )));
-    }
     let domain = Domain::join(&ctx.domain, &cfg.ipc, "controller")?;
     let mut ports = Ports::open(&domain)?;
     let mut stage = ControlStage::new(cfg)?;

@@ -19,6 +19,8 @@ use crate::roles::RoleError;
 pub struct ControlStage {
     controller: FeedbackController,
     learned: Option<(LowLevelPolicy, LowLevelState)>,
+    /// A flat agent: the sub-goal carries the command.
+    passthrough: bool,
     /// The last command sent, which the learned low level reads [m/s, rad/s].
     previous: [f32; 2],
     /// `agent.stop_probability`.
@@ -32,7 +34,8 @@ pub struct ControlStage {
 pub fn load_low_level(cfg: &robovln_config::Config) -> Result<LowLevelPolicy, RoleError> {
     let file = cfg.agent.weights_dir.join(crate::roles::LOW_LEVEL_FILE);
     let bad = |why: String| RoleError::BadInput(format!("{}: {why}", file.display()));
-    let policy = LowLevelPolicy::load(&file).map_err(|e| bad(e.to_string()))?;
+    // The read error names the file already.
+    let policy = LowLevelPolicy::load(&file).map_err(|e| RoleError::BadInput(e.to_string()))?;
     let spec = policy.spec();
     let profile = format!("{:?}", cfg.agent.profile).to_lowercase();
     if spec.profile != profile {
@@ -70,8 +73,10 @@ impl ControlStage {
     /// Built once, before the first tick.
     pub fn new(cfg: &robovln_config::Config) -> Result<Self, RoleError> {
         let origin = [Point2::new(0.0, 0.0)];
-        let learned = match cfg.agent.kind {
+        let kind = cfg.agent.kind;
+        let learned = match kind {
             AgentKind::Expert => None,
+            k if k.is_flat() => None,
             _ => {
                 let policy = load_low_level(cfg)?;
                 let state = policy.zero_state();
@@ -84,6 +89,7 @@ impl ControlStage {
                 ReferencePath::new(&origin).map_err(|e| RoleError::Runtime(e.to_string()))?,
             ),
             learned,
+            passthrough: kind.is_flat(),
             previous: [0.0; 2],
             stop_probability: cfg.agent.stop_probability as f32,
             safety: Safety::new(SafetyLimits::from_config(cfg)),
@@ -93,7 +99,9 @@ impl ControlStage {
 
     /// Where this stage's commands come from when its inputs are fresh.
     pub fn source(&self) -> CommandSource {
-        if self.learned.is_some() {
+        if self.passthrough {
+            CommandSource::Passthrough
+        } else if self.learned.is_some() {
             CommandSource::Policy
         } else {
             CommandSource::Expert
@@ -106,7 +114,10 @@ impl ControlStage {
         for (slot, p) in self.path.iter_mut().zip(&path[..n]) {
             *slot = Point2::new(p[0], p[1]);
         }
+        // The sim starts each episode at rest, so each episode's commands depend on it alone
+        // (a shard of an evaluation gives each episode what the whole run would).
         self.previous = [0.0; 2];
+        self.safety.at_rest();
         if let Some((_, state)) = &mut self.learned {
             state.reset();
         }
@@ -116,18 +127,29 @@ impl ControlStage {
     }
 
     /// The low-level policy's command for the robot at `pose` (`[x, y, yaw]`) under the
-    /// sub-goal `goal`. The learned low level reads the goal's features; with none yet, or with
-    /// features of the wrong size, it holds the robot still.
+    /// sub-goal `goal`. The learned low level reads the goal's features, and a flat agent's
+    /// goal carries its command; with no goal yet, or one of the wrong kind or size, the robot
+    /// is held still.
     pub fn policy(&mut self, pose: [f64; 3], goal: Option<&Goal>) -> ControlOutput {
-        let Some((policy, state)) = &mut self.learned else {
-            return self
-                .controller
-                .step(&Point2::new(pose[0], pose[1]), pose[2]);
-        };
         let still = ControlOutput {
             linear: 0.0,
             angular: 0.0,
             done: false,
+        };
+        if self.passthrough {
+            return match goal {
+                Some(g) if g.has_direct != 0 => ControlOutput {
+                    linear: g.direct[0],
+                    angular: g.direct[1],
+                    done: g.direct[2] >= f64::from(self.stop_probability),
+                },
+                _ => still,
+            };
+        }
+        let Some((policy, state)) = &mut self.learned else {
+            return self
+                .controller
+                .step(&Point2::new(pose[0], pose[1]), pose[2]);
         };
         let Some(g) = goal else { return still };
         let spec = policy.spec();

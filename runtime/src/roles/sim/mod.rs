@@ -59,7 +59,17 @@ pub fn run(ctx: &RoleContext) -> Result<Vec<EpisodeOutcome>, RoleError> {
         0 => loaded.episodes.episodes.len(),
         n => (n as usize).min(loaded.episodes.episodes.len()),
     };
-    let episodes = &loaded.episodes.episodes[..take];
+    let (index, count) = (
+        cfg.run.shard_index as usize,
+        cfg.run.shard_count.max(1) as usize,
+    );
+    let episodes: Vec<_> = loaded.episodes.episodes[..take]
+        .iter()
+        .skip(index)
+        .step_by(count)
+        .cloned()
+        .collect();
+    let episodes = episodes.as_slice();
     if episodes.is_empty() {
         return Err(RoleError::BadInput(format!(
             "{}: no episodes to run",
@@ -98,6 +108,7 @@ pub fn run(ctx: &RoleContext) -> Result<Vec<EpisodeOutcome>, RoleError> {
     let mut loaded_world: Option<(String, World)> = None;
     let mut outcomes = Vec::with_capacity(episodes.len());
     let mut sim_time_ns = 0u64;
+    let bar = crate::progress::bar(episodes.len() as u64, "episodes", split.name());
     for (index, e) in episodes.iter().enumerate() {
         if loaded_world
             .as_ref()
@@ -223,7 +234,9 @@ pub fn run(ctx: &RoleContext) -> Result<Vec<EpisodeOutcome>, RoleError> {
             collisions,
             final_velocity: [state.linear, state.angular],
         });
+        bar.inc(1);
     }
+    bar.finish_and_clear();
     // Wake peers waiting on an observation, so they see the last episode end, and stay until
     // they have read it: a sample is gone with its publisher.
     // Peers that died hold their subscriptions until their resources are cleaned up.

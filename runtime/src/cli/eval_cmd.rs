@@ -1,0 +1,197 @@
+//! `robovln eval`: the paper-style table of an agent on whole splits; `eval merge` joins
+//! shards run elsewhere; `eval table` sets several evaluations side by side.
+
+use std::path::PathBuf;
+
+use clap::{Args, Subcommand};
+use robovln_config::Override;
+use serde_json::json;
+
+use super::{CliError, ConfigSource, output};
+use crate::eval::{self, EvalReport};
+use crate::run;
+
+#[derive(Debug, Args)]
+#[command(args_conflicts_with_subcommands = true)]
+pub struct EvalCommand {
+    #[command(subcommand)]
+    pub action: Option<EvalAction>,
+    #[command(flatten)]
+    pub args: EvalArgs,
+}
+
+#[derive(Debug, Subcommand)]
+pub enum EvalAction {
+    /// Join the shards of one evaluation (each a directory with eval.json) into one table.
+    Merge(MergeArgs),
+    /// Print several evaluations (directories with eval.json) as one table.
+    Table(TableArgs),
+}
+
+#[derive(Debug, Args)]
+pub struct EvalArgs {
+    /// The agent (default: agent.kind): expert, hcm or random today.
+    #[arg(long, value_name = "A")]
+    pub agent: Option<String>,
+    /// Its weights directory (default: agent.weights_dir).
+    #[arg(long, value_name = "W")]
+    pub weights: Option<PathBuf>,
+    /// The dataset (default: dataset.dir).
+    #[arg(long, value_name = "D")]
+    pub data: Option<PathBuf>,
+    /// Splits to evaluate, repeatable (default: val_seen and val_unseen).
+    #[arg(long = "split", value_name = "S")]
+    pub splits: Vec<String>,
+    /// Episodes per split, in file order; 0 for all (default: 0).
+    #[arg(long, value_name = "N", default_value_t = 0)]
+    pub episodes: u32,
+    /// Run only shard I of N (every N-th episode from the I-th, 0-based); join the shards
+    /// with `robovln eval merge`.
+    #[arg(long, value_name = "I/N")]
+    pub shard: Option<String>,
+    /// Output directory (default: run.out_dir/eval-AGENT).
+    #[arg(long, value_name = "DIR")]
+    pub out: Option<PathBuf>,
+    /// Run the roles as threads of this process instead of three processes.
+    #[arg(long)]
+    pub in_process: bool,
+    /// Record every split's MCAP too (off by default: evaluations only need the metrics).
+    #[arg(long)]
+    pub record: bool,
+    /// Print eval.json instead of the table.
+    #[arg(long)]
+    pub json: bool,
+    #[command(flatten)]
+    pub source: ConfigSource,
+}
+
+#[derive(Debug, Args)]
+pub struct MergeArgs {
+    /// The shards' output directories.
+    #[arg(value_name = "SHARD_DIR", required = true)]
+    pub shards: Vec<PathBuf>,
+    /// Where the merged eval.json and results.md go.
+    #[arg(long, value_name = "DIR")]
+    pub out: PathBuf,
+    /// Print eval.json instead of the table.
+    #[arg(long)]
+    pub json: bool,
+}
+
+#[derive(Debug, Args)]
+pub struct TableArgs {
+    /// Evaluation directories, one row group each, in order.
+    #[arg(value_name = "EVAL_DIR", required = true)]
+    pub evals: Vec<PathBuf>,
+    /// Markdown instead of fixed-width text.
+    #[arg(long)]
+    pub markdown: bool,
+}
+
+/// `I/N` as (I, N), checked.
+fn parse_shard(s: &str) -> Result<(u32, u32), CliError> {
+    let bad = || CliError::BadInput(format!("--shard {s:?}: expected I/N with 0 <= I < N"));
+    let (i, n) = s.split_once('/').ok_or_else(bad)?;
+    let (i, n) = (
+        i.trim().parse::<u32>().map_err(|_| bad())?,
+        n.trim().parse::<u32>().map_err(|_| bad())?,
+    );
+    if n == 0 || i >= n {
+        return Err(bad());
+    }
+    Ok((i, n))
+}
+
+pub fn run(cmd: EvalCommand) -> Result<(), CliError> {
+    match cmd.action {
+        Some(EvalAction::Merge(m)) => {
+            let merged = eval::merge(&m.shards, &m.out)?;
+            show(&merged, m.json)
+        }
+        Some(EvalAction::Table(t)) => {
+            let reports = t
+                .evals
+                .iter()
+                .map(|d| eval::read(d))
+                .collect::<Result<Vec<EvalReport>, _>>()?;
+            if t.markdown {
+                output::stdout(&eval::markdown(&reports))
+            } else {
+                output::stdout(&eval::text(&reports))
+            }
+        }
+        None => evaluate(cmd.args),
+    }
+}
+
+fn evaluate(args: EvalArgs) -> Result<(), CliError> {
+    let mut overrides = Vec::new();
+    if let Some(a) = &args.agent {
+        overrides.push(Override::new("agent.kind", a.as_str(), "--agent"));
+    }
+    if let Some(w) = &args.weights {
+        overrides.push(Override::new(
+            "agent.weights_dir",
+            w.display().to_string(),
+            "--weights",
+        ));
+    }
+    if let Some(d) = &args.data {
+        overrides.push(Override::new(
+            "dataset.dir",
+            d.display().to_string(),
+            "--data",
+        ));
+    }
+    if let Some(s) = &args.shard {
+        let (i, n) = parse_shard(s)?;
+        overrides.push(Override::new("run.shard_index", i64::from(i), "--shard"));
+        overrides.push(Override::new("run.shard_count", i64::from(n), "--shard"));
+    }
+    overrides.push(Override::new(
+        "run.episodes",
+        i64::from(args.episodes),
+        "--episodes",
+    ));
+    overrides.push(Override::new("record.enabled", args.record, "--record"));
+    if args.in_process {
+        overrides.push(Override::new("run.in_process", true, "--in-process"));
+    }
+    let cfg = args.source.load(overrides)?;
+    let splits = if args.splits.is_empty() {
+        vec!["val_seen".to_owned(), "val_unseen".to_owned()]
+    } else {
+        args.splits.clone()
+    };
+    super::run_cmd::runnable(&cfg)?;
+    crate::signals::install();
+    for split in &splits {
+        let mut c = cfg.clone();
+        c.run.split = split.clone();
+        run::ensure_dataset(&c)?;
+    }
+    let out = args.out.unwrap_or_else(|| {
+        cfg.run
+            .out_dir
+            .join(format!("eval-{}", cfg.agent.kind.name()))
+    });
+    let domain = format!("{}/eval-{}", cfg.ipc.domain, std::process::id());
+    let report = eval::evaluate(&cfg, &splits, &out, &domain)?;
+    show(&report, args.json)?;
+    if !args.json {
+        output::stdout(&format!(
+            "{:.1} episodes per minute; eval.json and results.md in {}\n",
+            report.episodes_per_minute,
+            out.display()
+        ))?;
+    }
+    Ok(())
+}
+
+fn show(report: &EvalReport, as_json: bool) -> Result<(), CliError> {
+    if as_json {
+        output::json(&json!(report))
+    } else {
+        output::stdout(&eval::text(std::slice::from_ref(report)))
+    }
+}

@@ -1,0 +1,260 @@
+//! `robovln eval`: an agent over whole splits through the lockstep runtime path, the paper's
+//! table of task metrics per split, and the merge of shards run on other machines.
+//!
+//! Each split runs as `robovln run` would, into `{out}/{split}/`; `{out}/eval.json` holds every
+//! episode's metrics and the means, and `{out}/results.md` the table. A shard
+//! (`run.shard_index` of `run.shard_count`) runs every n-th episode; `robovln eval merge` checks
+//! that the shards are one evaluation, cut whole, and joins them.
+
+use std::fmt::Write as _;
+use std::path::{Path, PathBuf};
+
+use robovln_config::Config;
+use serde::{Deserialize, Serialize};
+use serde_json::Value;
+
+use crate::clock::{Clock, MonotonicClock};
+use crate::run::{self, RunError, report};
+
+/// The layout of `eval.json`.
+pub const FORMAT: &str = "robovln-eval/1";
+
+/// One split's results.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct SplitResult {
+    pub split: String,
+    /// Per episode, as `metrics.json` lists them.
+    pub episodes: Vec<Value>,
+    /// The means of [`report::TASK_METRICS`] over them.
+    pub mean: serde_json::Map<String, Value>,
+}
+
+/// `eval.json`.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct EvalReport {
+    pub format: String,
+    pub agent: String,
+    /// The weights directory, as given.
+    pub weights: String,
+    /// The dataset directory, as given.
+    pub dataset: String,
+    /// `run.episodes` (0: all).
+    pub episodes_per_split: u32,
+    /// The shards this report holds, of how many.
+    pub shards: Vec<u32>,
+    pub shard_count: u32,
+    pub splits: Vec<SplitResult>,
+    /// Episodes finished per minute of wall time, over every split (0 after a merge).
+    pub episodes_per_minute: f64,
+}
+
+fn fail(what: impl std::fmt::Display) -> RunError {
+    RunError::Runtime(what.to_string())
+}
+
+/// Runs `cfg`'s agent over `splits`, into `out`.
+pub fn evaluate(
+    cfg: &Config,
+    splits: &[String],
+    out: &Path,
+    domain: &str,
+) -> Result<EvalReport, RunError> {
+    let clock = MonotonicClock;
+    let began = clock.now_ns();
+    let mut results = Vec::new();
+    for split in splits {
+        let mut c = cfg.clone();
+        c.run.split = split.clone();
+        let r = run::execute(&c, &out.join(split), format!("{domain}/{split}"))?;
+        let task = &r.metrics["task"];
+        results.push(SplitResult {
+            split: split.clone(),
+            episodes: task["episodes"].as_array().cloned().unwrap_or_default(),
+            mean: task["mean"].as_object().cloned().unwrap_or_default(),
+        });
+    }
+    let minutes = (clock.now_ns() - began) as f64 / 60e9;
+    let done: usize = results.iter().map(|s| s.episodes.len()).sum();
+    let report = EvalReport {
+        format: FORMAT.into(),
+        agent: cfg.agent.kind.name().into(),
+        weights: cfg.agent.weights_dir.display().to_string(),
+        dataset: cfg.dataset.dir.display().to_string(),
+        episodes_per_split: cfg.run.episodes,
+        shards: vec![cfg.run.shard_index],
+        shard_count: cfg.run.shard_count,
+        splits: results,
+        episodes_per_minute: done as f64 / minutes.max(1e-9),
+    };
+    write(&report, out)?;
+    Ok(report)
+}
+
+/// Joins the `eval.json` of every directory in `shards` into `out`.
+pub fn merge(shards: &[PathBuf], out: &Path) -> Result<EvalReport, RunError> {
+    let mut reports = Vec::new();
+    for dir in shards {
+        reports.push(read(dir)?);
+    }
+    let Some(first) = reports.first().cloned() else {
+        return Err(RunError::BadInput(
+            "eval merge: no shard directories given".into(),
+        ));
+    };
+    let mut seen = vec![false; first.shard_count as usize];
+    for (r, dir) in reports.iter().zip(shards) {
+        let file = dir.join("eval.json");
+        let same = r.agent == first.agent
+            && r.weights == first.weights
+            && r.dataset == first.dataset
+            && r.episodes_per_split == first.episodes_per_split
+            && r.shard_count == first.shard_count
+            && r.splits
+                .iter()
+                .map(|s| &s.split)
+                .eq(first.splits.iter().map(|s| &s.split));
+        if !same {
+            return Err(RunError::BadInput(format!(
+                "{}: another evaluation (agent, weights, dataset, episodes, splits or shard \
+                 count differ from {})",
+                file.display(),
+                shards[0].join("eval.json").display()
+            )));
+        }
+        for &k in &r.shards {
+            match seen.get_mut(k as usize) {
+                Some(s) if !*s => *s = true,
+                _ => {
+                    return Err(RunError::BadInput(format!(
+                        "{}: shard {k} of {} given twice or out of range",
+                        file.display(),
+                        r.shard_count
+                    )));
+                }
+            }
+        }
+    }
+    if let Some(missing) = seen.iter().position(|s| !s) {
+        return Err(RunError::BadInput(format!(
+            "eval merge: shard {missing} of {} is missing",
+            first.shard_count
+        )));
+    }
+    let splits = first
+        .splits
+        .iter()
+        .enumerate()
+        .map(|(i, s)| {
+            let mut episodes: Vec<Value> = reports
+                .iter()
+                .flat_map(|r| r.splits[i].episodes.clone())
+                .collect();
+            episodes.sort_by_key(|e| e["episode_id"].as_u64().unwrap_or(u64::MAX));
+            let mean = report::task_mean(&episodes);
+            SplitResult {
+                split: s.split.clone(),
+                episodes,
+                mean,
+            }
+        })
+        .collect();
+    let mut shards_held: Vec<u32> = reports.iter().flat_map(|r| r.shards.clone()).collect();
+    shards_held.sort_unstable();
+    let merged = EvalReport {
+        shards: shards_held,
+        splits,
+        episodes_per_minute: 0.0,
+        ..first
+    };
+    write(&merged, out)?;
+    Ok(merged)
+}
+
+/// Reads `{dir}/eval.json`.
+pub fn read(dir: &Path) -> Result<EvalReport, RunError> {
+    let file = dir.join("eval.json");
+    let text = std::fs::read_to_string(&file)
+        .map_err(|e| RunError::BadInput(format!("{}: {e}", file.display())))?;
+    let r: EvalReport = serde_json::from_str(&text)
+        .map_err(|e| RunError::BadInput(format!("{}: {e}", file.display())))?;
+    if r.format != FORMAT {
+        return Err(RunError::BadInput(format!(
+            "{}: format {:?}, expected {FORMAT:?}",
+            file.display(),
+            r.format
+        )));
+    }
+    Ok(r)
+}
+
+fn write(report: &EvalReport, out: &Path) -> Result<(), RunError> {
+    std::fs::create_dir_all(out).map_err(|e| fail(format!("{}: {e}", out.display())))?;
+    let text = serde_json::to_string_pretty(report).map_err(fail)?;
+    let file = out.join("eval.json");
+    std::fs::write(&file, text + "\n").map_err(|e| fail(format!("{}: {e}", file.display())))?;
+    let md = format!(
+        "# Evaluation of `{}`\n\nWeights `{}`, dataset `{}`, shards {:?} of {}.\n\n{}",
+        report.agent,
+        report.weights,
+        report.dataset,
+        report.shards,
+        report.shard_count,
+        markdown(std::slice::from_ref(report))
+    );
+    let file = out.join("results.md");
+    std::fs::write(&file, md).map_err(|e| fail(format!("{}: {e}", file.display())))
+}
+
+/// The columns of the table, as (heading, `mean` key).
+const COLUMNS: [(&str, &str); 6] = [
+    ("SR", "success_paper"),
+    ("SR strict", "success_strict"),
+    ("SPL", "spl"),
+    ("nDTW", "ndtw"),
+    ("TL m", "tl"),
+    ("NE m", "ne"),
+];
+
+/// The paper-style table as Markdown: a row per agent and split.
+pub fn markdown(reports: &[EvalReport]) -> String {
+    let mut t = String::from("| agent | split | episodes |");
+    for (h, _) in COLUMNS {
+        let _ = write!(t, " {h} |");
+    }
+    t.push_str("\n|---|---|---:|");
+    for _ in COLUMNS {
+        t.push_str("---:|");
+    }
+    t.push('\n');
+    for r in reports {
+        for s in &r.splits {
+            let _ = write!(t, "| {} | {} | {} |", r.agent, s.split, s.episodes.len());
+            for (_, k) in COLUMNS {
+                let v = s.mean.get(k).and_then(Value::as_f64).unwrap_or(f64::NAN);
+                let _ = write!(t, " {v:.3} |");
+            }
+            t.push('\n');
+        }
+    }
+    t
+}
+
+/// The same table in fixed-width text, for a terminal.
+pub fn text(reports: &[EvalReport]) -> String {
+    let mut t = format!("{:<18} {:<12} {:>8}", "agent", "split", "episodes");
+    for (h, _) in COLUMNS {
+        let _ = write!(t, " {h:>10}");
+    }
+    t.push('\n');
+    for r in reports {
+        for s in &r.splits {
+            let _ = write!(t, "{:<18} {:<12} {:>8}", r.agent, s.split, s.episodes.len());
+            for (_, k) in COLUMNS {
+                let v = s.mean.get(k).and_then(Value::as_f64).unwrap_or(f64::NAN);
+                let _ = write!(t, " {v:>10.3}");
+            }
+            t.push('\n');
+        }
+    }
+    t
+}

@@ -1,0 +1,131 @@
+//! `robovln eval`: the paper-style table of an agent on whole splits, sharded and merged back
+//! to the same numbers as one run; bad shards and mismatched merges exit 2.
+
+#![allow(clippy::unwrap_used)] // a test that cannot unwrap has failed
+
+use std::path::Path;
+
+use robovln_tests::{robovln, small_benchmark};
+use serde_json::Value;
+
+fn eval(out: &Path, extra: &[&str]) -> std::process::Output {
+    eval_agent("random", out, extra)
+}
+
+fn eval_agent(agent: &str, out: &Path, extra: &[&str]) -> std::process::Output {
+    let data = small_benchmark().display().to_string();
+    let mut args = vec![
+        "eval",
+        "--agent",
+        agent,
+        "--data",
+        &data,
+        "--split",
+        "val_seen",
+        "--split",
+        "val_unseen",
+        "--episodes",
+        "3",
+        "--in-process",
+        "--out",
+        out.to_str().unwrap(),
+        "--json",
+    ];
+    args.extend_from_slice(extra);
+    robovln(&args)
+}
+
+fn report(o: &std::process::Output) -> Value {
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    serde_json::from_slice(&o.stdout).unwrap()
+}
+
+#[test]
+fn shards_merge_into_the_whole_evaluation() {
+    let tmp = tempfile::tempdir().unwrap();
+    let whole = report(&eval(&tmp.path().join("whole"), &[]));
+    assert_eq!(whole["agent"], "random");
+    let splits = whole["splits"].as_array().unwrap();
+    assert_eq!(splits.len(), 2);
+    // The small benchmark has two val_seen episodes and more val_unseen ones.
+    for (s, n) in splits.iter().zip([2, 3]) {
+        assert_eq!(s["episodes"].as_array().unwrap().len(), n, "{s}");
+        let sr = s["mean"]["success_paper"].as_f64().unwrap();
+        assert!((0.0..=1.0).contains(&sr));
+    }
+    assert!(tmp.path().join("whole/results.md").is_file());
+    assert!(tmp.path().join("whole/val_unseen/metrics.json").is_file());
+
+    let shard = |i: &str| {
+        let dir = tmp.path().join(format!("shard{i}"));
+        let r = report(&eval(&dir, &["--shard", &format!("{i}/2")]));
+        (dir, r)
+    };
+    let (d0, s0) = shard("0");
+    let (d1, s1) = shard("1");
+    // Every other episode from the first, and from the second.
+    let ids = |r: &Value| -> Vec<u64> {
+        r["splits"][1]["episodes"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .map(|e| e["episode_id"].as_u64().unwrap())
+            .collect()
+    };
+    let all = ids(&whole);
+    assert_eq!(ids(&s0), [all[0], all[2]]);
+    assert_eq!(ids(&s1), [all[1]]);
+
+    let merged_dir = tmp.path().join("merged");
+    let o = robovln(&[
+        "eval",
+        "merge",
+        d0.to_str().unwrap(),
+        d1.to_str().unwrap(),
+        "--out",
+        merged_dir.to_str().unwrap(),
+        "--json",
+    ]);
+    let merged = report(&o);
+    assert_eq!(
+        merged["splits"], whole["splits"],
+        "each episode gives the same metrics in a shard as in the whole run"
+    );
+
+    let o = robovln(&["eval", "table", merged_dir.to_str().unwrap(), "--markdown"]);
+    assert!(o.status.success());
+    let table = String::from_utf8_lossy(&o.stdout);
+    assert!(table.contains("| random | val_unseen | 3 |"), "{table}");
+
+    // A shard missing, or one given twice, is refused.
+    for shards in [vec![&d0], vec![&d0, &d0]] {
+        let mut args = vec!["eval", "merge"];
+        args.extend(shards.iter().map(|d| d.to_str().unwrap()));
+        let out = tmp.path().join("bad");
+        args.extend(["--out", out.to_str().unwrap()]);
+        let o = robovln(&args);
+        assert_eq!(o.status.code(), Some(2));
+        assert!(String::from_utf8_lossy(&o.stderr).contains("shard"));
+    }
+}
+
+#[test]
+fn bad_shards_and_missing_weights_exit_2() {
+    let tmp = tempfile::tempdir().unwrap();
+    for bad in ["2/2", "1", "a/b", "0/0"] {
+        let o = eval(&tmp.path().join("x"), &["--shard", bad]);
+        assert_eq!(o.status.code(), Some(2), "{bad}");
+        assert!(
+            String::from_utf8_lossy(&o.stderr).contains("--shard"),
+            "{bad}"
+        );
+    }
+    let none = tmp.path().join("none");
+    let o = eval_agent(
+        "hcm",
+        &tmp.path().join("y"),
+        &["--weights", none.to_str().unwrap()],
+    );
+    assert_eq!(o.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&o.stderr).contains("high_level.safetensors"));
+}
