@@ -7,6 +7,7 @@ pub mod encoders;
 pub mod hcm;
 pub mod high_level;
 pub mod low_level;
+pub mod pretrained;
 pub mod trainer;
 
 /// The vocabulary's unknown-word index (`<UNK>`, after `<PAD>` at 0).

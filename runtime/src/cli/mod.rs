@@ -1,6 +1,8 @@
 //! The `robovln` command line: parsing, dispatch, exit statuses and logging.
 
 mod assets_cmd;
+#[cfg(feature = "model")]
+mod assets_encoders;
 mod bench_cmd;
 mod collect_cmd;
 mod config_cmd;
