@@ -137,6 +137,15 @@ pub fn replay(path: &Path) -> Result<ReplayReport, ReplayError> {
             path.display()
         )));
     }
+    if cfg.agent.kind != robovln_config::AgentKind::Expert {
+        // The learned low level reads the sub-goals' visual features, which the record leaves
+        // out (512 floats a tick), so only the expert's commands can be recomputed from it.
+        return Err(ReplayError::BadInput(format!(
+            "{}: recorded with agent.kind = {}; replay recomputes the expert's commands only",
+            path.display(),
+            cfg.agent.kind.name()
+        )));
+    }
     let RecordContents {
         channels,
         unfinished,

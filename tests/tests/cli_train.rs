@@ -180,6 +180,8 @@ fn the_trained_agent_drives_without_allocating_in_the_loop() {
             "--set",
             "agent.stop_probability=1",
             "--set",
+            "agent.stop_phase_ticks=0",
+            "--set",
             "eval.max_steps=80",
             "--set",
             "timing.strict_alloc=true",

@@ -54,6 +54,10 @@ pub struct AgentConfig {
     /// The learned low level declares the episode done when its stop probability reaches
     /// this; 1 never stops early, so episodes run to `eval.max_steps` [probability].
     pub stop_probability: f64,
+    /// A hierarchical agent also declares the episode done once its high level has chosen the
+    /// stop phase for this many ticks in a row (the expert's stop phase lasts about 27); 0
+    /// leaves stopping to the low level's stop head alone [ticks].
+    pub stop_phase_ticks: u32,
 }
 
 /// The agents robovln can run.
@@ -161,6 +165,7 @@ impl Default for AgentConfig {
             depth_feature_dim: 64,
             subgoal_embedding_dim: 32,
             stop_probability: 0.5,
+            stop_phase_ticks: 15,
         }
     }
 }
@@ -203,6 +208,7 @@ impl AgentConfig {
             self.stop_probability,
             "must be above 0 and at most 1",
         )?;
+        within_int("agent.stop_phase_ticks", self.stop_phase_ticks, 0, 100_000)?;
         within_int(
             "agent.subgoal_embedding_dim",
             self.subgoal_embedding_dim,

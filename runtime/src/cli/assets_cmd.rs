@@ -43,6 +43,7 @@ pub fn run(cmd: AssetsCommand) -> Result<(), CliError> {
                 fetch_sweethome3d(&root)?;
                 tracing::info!(homes = fetched_homes(&assets).len(), dir = %homes.display(), "Sweet Home 3D homes fetched");
             }
+            #[cfg_attr(not(feature = "model"), allow(unused_mut))]
             let mut text = format!("{}\n", homes.display());
             #[cfg(feature = "model")]
             for dir in super::assets_encoders::fetch(&assets)? {

@@ -50,6 +50,7 @@ pub struct EpochLog {
     /// Mean loss per demonstration step, and its sub-goal, action and stop parts.
     pub train_loss: f64,
     pub val_seen_loss: f64,
+    #[serde(default)]
     pub val_seen_parts: LossParts,
     /// Demonstration steps trained on, and their rate.
     pub steps: u64,

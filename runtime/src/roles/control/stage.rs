@@ -10,6 +10,9 @@ use robovln_policy::rt::low_level::{LowLevelPolicy, LowLevelState};
 use robovln_policy::rt::safety::{Interventions, Safety, SafetyLimits};
 
 use super::Goal;
+
+/// The high level's stop-phase sub-goal.
+const STOP_PHASE: u32 = 3;
 use crate::msg::CommandSource;
 use crate::roles::RoleError;
 
@@ -23,8 +26,11 @@ pub struct ControlStage {
     passthrough: bool,
     /// The last command sent, which the learned low level reads [m/s, rad/s].
     previous: [f32; 2],
-    /// `agent.stop_probability`.
+    /// `agent.stop_probability` and `agent.stop_phase_ticks`.
     stop_probability: f32,
+    stop_phase_ticks: u32,
+    /// Ticks in a row the high level has chosen the stop phase.
+    in_stop_phase: u32,
     safety: Safety,
     path: [Point2<f64>; PATH_CAPACITY],
 }
@@ -92,6 +98,8 @@ impl ControlStage {
             passthrough: kind.is_flat(),
             previous: [0.0; 2],
             stop_probability: cfg.agent.stop_probability as f32,
+            stop_phase_ticks: cfg.agent.stop_phase_ticks,
+            in_stop_phase: 0,
             safety: Safety::new(SafetyLimits::from_config(cfg)),
             path: [Point2::new(0.0, 0.0); PATH_CAPACITY],
         })
@@ -117,6 +125,7 @@ impl ControlStage {
         // The sim starts each episode at rest, so each episode's commands depend on it alone
         // (a shard of an evaluation gives each episode what the whole run would).
         self.previous = [0.0; 2];
+        self.in_stop_phase = 0;
         self.safety.at_rest();
         if let Some((_, state)) = &mut self.learned {
             state.reset();
@@ -158,11 +167,17 @@ impl ControlStage {
             return still;
         }
         let (rgb, depth) = g.features[..n].split_at(spec.rgb_features);
+        self.in_stop_phase = if g.subgoal == STOP_PHASE {
+            self.in_stop_phase.saturating_add(1)
+        } else {
+            0
+        };
+        let phase_done = self.stop_phase_ticks > 0 && self.in_stop_phase >= self.stop_phase_ticks;
         match policy.step(state, rgb, depth, g.subgoal as usize, self.previous) {
             Ok(out) => ControlOutput {
                 linear: f64::from(out.linear),
                 angular: f64::from(out.angular),
-                done: out.stop_prob >= self.stop_probability,
+                done: out.stop_prob >= self.stop_probability || phase_done,
             },
             Err(_) => still,
         }
@@ -190,5 +205,102 @@ impl ControlStage {
     /// What the safety stage has done so far.
     pub fn interventions(&self) -> Interventions {
         self.safety.interventions()
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    #![allow(clippy::unwrap_used)]
+
+    use robovln_policy::rt::weights::TensorFile;
+
+    use super::*;
+    use crate::msg::MAX_FEATURES;
+
+    /// A stage whose learned low level never wants to stop (its stop head's bias is −20), over
+    /// the default config's feature sizes.
+    fn stage(dir: &std::path::Path, phase_ticks: u32) -> ControlStage {
+        let mut cfg = robovln_config::Config::default();
+        cfg.agent.kind = AgentKind::Hcm;
+        cfg.agent.weights_dir = dir.to_owned();
+        cfg.agent.stop_phase_ticks = phase_ticks;
+        let (f, e, h) = (
+            (cfg.agent.rgb_feature_dim + cfg.agent.depth_feature_dim) as usize,
+            2,
+            4,
+        );
+        let mut file = TensorFile::default();
+        file.insert("subgoal_embedding.weight", &[5, e], vec![0.1; 5 * e]);
+        file.insert(
+            "lstm.weight_ih_l0",
+            &[4 * h, f + e],
+            vec![0.01; 4 * h * (f + e)],
+        );
+        file.insert("lstm.weight_hh_l0", &[4 * h, h], vec![0.0; 4 * h * h]);
+        file.insert("lstm.bias_ih_l0", &[4 * h], vec![0.0; 4 * h]);
+        file.insert("lstm.bias_hh_l0", &[4 * h], vec![0.0; 4 * h]);
+        file.insert("action_head.weight", &[2, h + 2], vec![0.1; 2 * (h + 2)]);
+        file.insert("action_head.bias", &[2], vec![0.0; 2]);
+        file.insert("stop_head.weight", &[1, h + 2], vec![0.0; h + 2]);
+        file.insert("stop_head.bias", &[1], vec![-20.0]);
+        for (k, v) in [
+            ("profile", "small".to_owned()),
+            ("v_max", "1".to_owned()),
+            ("w_max", "1".to_owned()),
+            ("rgb_features", cfg.agent.rgb_feature_dim.to_string()),
+            ("depth_features", cfg.agent.depth_feature_dim.to_string()),
+        ] {
+            file.metadata.insert(k.to_owned(), v);
+        }
+        file.write(&dir.join(crate::roles::LOW_LEVEL_FILE)).unwrap();
+        let mut stage = ControlStage::new(&cfg).unwrap();
+        stage.start_episode(1, &[[0.0, 0.0], [1.0, 0.0]]).unwrap();
+        stage
+    }
+
+    fn goal(subgoal: u32) -> Goal {
+        Goal {
+            episode_id: 1,
+            stamp_ns: 0,
+            subgoal,
+            probabilities: [0.25; 4],
+            has_direct: 0,
+            direct: [0.0; 3],
+            feature_len: 192,
+            features: [0.5; MAX_FEATURES],
+        }
+    }
+
+    #[test]
+    fn a_held_stop_phase_ends_the_episode_and_any_other_sub_goal_restarts_the_count() {
+        let tmp = tempfile::tempdir().unwrap();
+        let mut s = stage(tmp.path(), 3);
+        let done = |s: &mut ControlStage, g: u32| s.policy([0.0; 3], Some(&goal(g))).done;
+        assert!(!done(&mut s, 3) && !done(&mut s, 3));
+        assert!(!done(&mut s, 0), "a forward sub-goal breaks the run");
+        assert!(!done(&mut s, 3) && !done(&mut s, 3));
+        assert!(done(&mut s, 3), "the third stop phase in a row");
+        s.start_episode(2, &[[0.0, 0.0], [1.0, 0.0]]).unwrap();
+        assert!(!done(&mut s, 3), "a new episode counts afresh");
+
+        let mut never = stage(tmp.path(), 0);
+        assert!(
+            (0..50).all(|_| !done(&mut never, 3)),
+            "0 leaves it to the stop head"
+        );
+    }
+
+    #[test]
+    fn features_of_the_wrong_size_hold_the_robot_still() {
+        let tmp = tempfile::tempdir().unwrap();
+        let mut s = stage(tmp.path(), 0);
+        let mut g = goal(0);
+        let moving = s.policy([0.0; 3], Some(&g));
+        assert!(moving.linear != 0.0 || moving.angular != 0.0);
+        g.feature_len = 10;
+        let held = s.policy([0.0; 3], Some(&g));
+        assert_eq!((held.linear, held.angular, held.done), (0.0, 0.0, false));
+        let none = s.policy([0.0; 3], None);
+        assert_eq!((none.linear, none.angular), (0.0, 0.0));
     }
 }
