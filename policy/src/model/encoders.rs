@@ -10,6 +10,8 @@
 use candle_core::{Module, Result, Tensor};
 use candle_nn::{Conv2d, Conv2dConfig, Linear, VarBuilder, conv2d, linear};
 
+/// The side of the frames the small encoders take [px].
+pub const FRAME_PX: usize = 64;
 /// Channels of the grid cells.
 pub const GRID_CHANNELS: usize = 32;
 /// Cells per side of the grid.

@@ -168,6 +168,14 @@ fn load_hcm(cfg: &Config) -> Result<robovln_policy::model::hcm::HcmReasoner, Rol
             meta("profile")
         )));
     }
+    let px = robovln_policy::model::encoders::FRAME_PX as u32;
+    if (cfg.sensor.width, cfg.sensor.height) != (px, px) {
+        return Err(bad(format!(
+            "the small encoders take {px}×{px} frames; sensor.width and sensor.height are {} \
+             and {}",
+            cfg.sensor.width, cfg.sensor.height
+        )));
+    }
     let reasoner = robovln_policy::model::hcm::HcmReasoner::from_file(&tensors)
         .map_err(|e| bad(e.to_string()))?;
     let dims = reasoner.dims();

@@ -28,7 +28,7 @@ use crate::roles::{HIGH_LEVEL_FILE, LOW_LEVEL_FILE};
 use lanes::{Lanes, Tokens, split_tokens};
 
 /// The frame size the small encoders take [pixels].
-const FRAME_PX: u32 = 64;
+const FRAME_PX: u32 = robovln_policy::model::encoders::FRAME_PX as u32;
 
 /// What to train.
 #[derive(Debug, Clone)]
