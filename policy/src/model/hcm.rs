@@ -181,16 +181,13 @@ impl HcmReasoner {
 
     /// A new episode with its instruction's tokens (padding 0 may follow them).
     pub fn start_episode(&mut self, tokens: &[u32]) -> Result<()> {
-        let len = tokens.iter().rposition(|&t| t != 0).map_or(1, |i| i + 1);
-        let t = Tensor::from_slice(
-            &tokens[..len.min(tokens.len()).max(1)],
-            (1, len),
-            &self.device,
-        );
-        let t = match t {
-            Ok(t) => t,
-            Err(_) => Tensor::zeros((1, 1), DType::U32, &self.device)?,
-        };
+        // The tokens up to the last word; an empty instruction is one padding token, which
+        // the pooling masks out.
+        let words = tokens
+            .iter()
+            .rposition(|&t| t != 0)
+            .map_or(&[0u32][..], |i| &tokens[..=i]);
+        let t = Tensor::from_slice(words, (1, words.len()), &self.device)?;
         self.text = Some(self.high.instruction(&t)?);
         self.state = self.high.zero_state(1)?;
         self.previous = NO_SUBGOAL;

@@ -490,6 +490,13 @@ mod tests {
         // The reasoner feeds back its own choice; teach it the one it will make.
         let file = trainer.export_high_level("hcm", "test").unwrap();
         let mut reasoner = HcmReasoner::from_file(&file).unwrap();
+        // An empty instruction, or one of padding only, is no error.
+        for tokens in [&[][..], &[0, 0][..]] {
+            reasoner.start_episode(tokens).unwrap();
+            reasoner
+                .observe(&data.rgb[..64 * 64 * 3], &[1.0; 64 * 64], 64, 64)
+                .unwrap();
+        }
         reasoner.start_episode(&[2, 3, 4, 0]).unwrap();
         let mut chosen = Vec::new();
         for k in 0..t {
