@@ -121,6 +121,16 @@ pub enum Profile {
     Paper,
 }
 
+impl Profile {
+    /// The name the config uses, and weight files record.
+    pub fn name(self) -> &'static str {
+        match self {
+            Self::Small => "small",
+            Self::Paper => "paper",
+        }
+    }
+}
+
 /// Instruction encoders.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, JsonSchema)]
 #[serde(rename_all = "snake_case")]

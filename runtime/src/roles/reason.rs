@@ -155,7 +155,7 @@ fn load_hcm(cfg: &Config) -> Result<robovln_policy::model::hcm::HcmReasoner, Rol
         RoleError::BadInput(format!("{e} (train one with `robovln train --agent hcm`)"))
     })?;
     let meta = |k: &str| tensors.metadata.get(k).cloned().unwrap_or_default();
-    let profile = format!("{:?}", cfg.agent.profile).to_lowercase();
+    let profile = cfg.agent.profile.name();
     if meta("agent") != "hcm" {
         return Err(bad(format!(
             "weights of the {:?} agent, not hcm",

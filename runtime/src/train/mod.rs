@@ -391,10 +391,10 @@ fn export(
     out: &Path,
     agent: &robovln_config::AgentConfig,
 ) -> Result<(), DatasetError> {
-    let profile = format!("{:?}", agent.profile).to_lowercase();
-    let low = trainer.export_low_level(&profile).map_err(fail)?;
+    let profile = agent.profile.name();
+    let low = trainer.export_low_level(profile).map_err(fail)?;
     save_atomically(&out.join(LOW_LEVEL_FILE), |p| low.write(p).map_err(fail))?;
-    let high = trainer.export_high_level("hcm", &profile).map_err(fail)?;
+    let high = trainer.export_high_level("hcm", profile).map_err(fail)?;
     save_atomically(&out.join(HIGH_LEVEL_FILE), |p| high.write(p).map_err(fail))
 }
 

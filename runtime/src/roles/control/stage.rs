@@ -43,7 +43,7 @@ pub fn load_low_level(cfg: &robovln_config::Config) -> Result<LowLevelPolicy, Ro
     // The read error names the file already.
     let policy = LowLevelPolicy::load(&file).map_err(|e| RoleError::BadInput(e.to_string()))?;
     let spec = policy.spec();
-    let profile = format!("{:?}", cfg.agent.profile).to_lowercase();
+    let profile = cfg.agent.profile.name();
     if spec.profile != profile {
         return Err(bad(format!(
             "weights of the {:?} profile; agent.profile is {profile:?}",
