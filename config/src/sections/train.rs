@@ -29,6 +29,10 @@ pub struct TrainConfig {
     pub batch_episodes: u32,
     /// Weight of the stop term beside the (v, ω) regression [weight].
     pub stop_loss_weight: f64,
+    /// Weight of the steps that stop, beside those that do not, inside the stop term: a
+    /// demonstration stops on one step in a few hundred, and unweighted the stop head learns
+    /// never to reach `agent.stop_probability` [weight].
+    pub stop_positive_weight: f64,
     /// Weight of the Progress Monitor's auxiliary progress loss [weight].
     pub progress_loss_weight: f64,
     /// Chunks of demonstrations (16 episodes each) an epoch trains on, taken in turn from
@@ -54,6 +58,7 @@ impl Default for TrainConfig {
             tbptt_steps: 100,
             batch_episodes: 8,
             stop_loss_weight: 1.0,
+            stop_positive_weight: 20.0,
             progress_loss_weight: 0.5,
             epoch_chunks: 0,
             val_chunks: 0,
@@ -76,6 +81,7 @@ impl TrainConfig {
         within_int("train.tbptt_steps", self.tbptt_steps, 1, 100_000)?;
         within_int("train.batch_episodes", self.batch_episodes, 1, 4096)?;
         non_negative("train.stop_loss_weight", self.stop_loss_weight)?;
+        positive("train.stop_positive_weight", self.stop_positive_weight)?;
         non_negative("train.progress_loss_weight", self.progress_loss_weight)?;
         within_int("train.threads", self.threads, 1, 1024)
     }

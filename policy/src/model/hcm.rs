@@ -114,6 +114,46 @@ pub fn write_high_metadata(file: &mut TensorFile, dims: &HighLevelDims) {
     }
 }
 
+/// The sizes [`write_high_metadata`] wrote.
+pub fn read_high_metadata(file: &TensorFile) -> Result<HighLevelDims> {
+    let get = |k: &str| -> Result<usize> {
+        file.meta::<usize>(k)
+            .map_err(|e| candle_core::Error::Msg(e.to_string()))
+    };
+    Ok(HighLevelDims {
+        vocabulary: get(META[0])?,
+        d_model: get(META[1])?,
+        heads: get(META[2])?,
+        ff: get(META[3])?,
+        hidden: get(META[4])?,
+        rgb: get(META[5])?,
+        depth: get(META[6])?,
+        embedding: get(META[7])?,
+        vision: get(META[8])? != 0,
+    })
+}
+
+/// A file's tensors by name, for a `VarBuilder`.
+pub fn file_tensors(file: &TensorFile, device: &Device) -> Result<HashMap<String, Tensor>> {
+    let mut map = HashMap::new();
+    for (name, t) in &file.tensors {
+        map.insert(
+            name.clone(),
+            Tensor::from_slice(&t.values, t.shape.as_slice(), device)?,
+        );
+    }
+    Ok(map)
+}
+
+/// An instruction's tokens up to its last word; an empty instruction is one padding token,
+/// which the pooling masks out.
+pub fn instruction_words(tokens: &[u32]) -> &[u32] {
+    tokens
+        .iter()
+        .rposition(|&t| t != 0)
+        .map_or(&[0u32][..], |i| &tokens[..=i])
+}
+
 /// The high level with its encoders, as the reasoner runs it, one observation at a time.
 #[derive(Debug)]
 pub struct HcmReasoner {
@@ -139,29 +179,8 @@ impl HcmReasoner {
     /// From the tensors and metadata of a `high_level.safetensors` file.
     pub fn from_file(file: &TensorFile) -> Result<Self> {
         let device = Device::Cpu;
-        let get = |k: &str| -> Result<usize> {
-            file.meta::<usize>(k)
-                .map_err(|e| candle_core::Error::Msg(e.to_string()))
-        };
-        let dims = HighLevelDims {
-            vocabulary: get(META[0])?,
-            d_model: get(META[1])?,
-            heads: get(META[2])?,
-            ff: get(META[3])?,
-            hidden: get(META[4])?,
-            rgb: get(META[5])?,
-            depth: get(META[6])?,
-            embedding: get(META[7])?,
-            vision: get(META[8])? != 0,
-        };
-        let mut map = HashMap::new();
-        for (name, t) in &file.tensors {
-            map.insert(
-                name.clone(),
-                Tensor::from_slice(&t.values, t.shape.as_slice(), &device)?,
-            );
-        }
-        let vb = VarBuilder::from_tensors(map, DType::F32, &device);
+        let dims = read_high_metadata(file)?;
+        let vb = VarBuilder::from_tensors(file_tensors(file, &device)?, DType::F32, &device);
         let encoder = VisualEncoder::new(dims.rgb, dims.depth, vb.clone())?;
         let high = HighLevel::new(dims, vb.pp("high"))?;
         let state = high.zero_state(1)?;
@@ -181,12 +200,7 @@ impl HcmReasoner {
 
     /// A new episode with its instruction's tokens (padding 0 may follow them).
     pub fn start_episode(&mut self, tokens: &[u32]) -> Result<()> {
-        // The tokens up to the last word; an empty instruction is one padding token, which
-        // the pooling masks out.
-        let words = tokens
-            .iter()
-            .rposition(|&t| t != 0)
-            .map_or(&[0u32][..], |i| &tokens[..=i]);
+        let words = instruction_words(tokens);
         let t = Tensor::from_slice(words, (1, words.len()), &self.device)?;
         self.text = Some(self.high.instruction(&t)?);
         self.state = self.high.zero_state(1)?;
@@ -278,13 +292,15 @@ impl Carried {
     }
 }
 
-/// What a window gives: logits `[B, T, 4]`, normalised (v, ω) `[B, T, 2]` and stop logits
-/// `[B, T, 1]`.
+/// What a window gives: sub-goal logits `[B, T, 4]` (agents with a sub-goal), normalised
+/// (v, ω) `[B, T, 2]`, stop logits `[B, T, 1]`, and the share of the episode done `[B, T, 1]`
+/// (the Progress Monitor).
 #[derive(Debug)]
 pub struct WindowOutputs {
-    pub logits: Tensor,
+    pub logits: Option<Tensor>,
     pub action: Tensor,
     pub stop: Tensor,
+    pub progress: Option<Tensor>,
 }
 
 /// Teacher-forced inputs of one window: what [`Hcm::forward_window`] reads.
@@ -330,9 +346,10 @@ impl Hcm {
         )?;
         Ok((
             WindowOutputs {
-                logits,
+                logits: Some(logits),
                 action,
                 stop,
+                progress: None,
             },
             Carried {
                 high: Some(high_last),

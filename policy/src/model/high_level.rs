@@ -126,6 +126,20 @@ impl HighLevel {
         init: Option<&LSTMState>,
         dropout: &mut Dropout<'_>,
     ) -> Result<(Tensor, LSTMState)> {
+        let (h, last) = self.hidden_sequence(text, rgb, depth, previous, init, dropout)?;
+        Ok((self.logits(&h)?, last))
+    }
+
+    /// As [`HighLevel::forward_sequence`], the LSTM outputs `[B, T, hidden]` before the head.
+    pub fn hidden_sequence(
+        &self,
+        text: &Instruction,
+        rgb: &Encoded,
+        depth: &Encoded,
+        previous: &Tensor,
+        init: Option<&LSTMState>,
+        dropout: &mut Dropout<'_>,
+    ) -> Result<(Tensor, LSTMState)> {
         let (b, t) = previous.dims2()?;
         let x = self.inputs(text, rgb, depth, previous, dropout)?;
         let x = x.reshape((b, t, ()))?;
@@ -137,8 +151,12 @@ impl HighLevel {
             Some(s) => s.clone(),
             None => self.lstm.zero_state(b)?,
         };
-        let h = self.lstm.states_to_tensor(&states)?;
-        Ok((self.head.forward(&h)?, last))
+        Ok((self.lstm.states_to_tensor(&states)?, last))
+    }
+
+    /// The sub-goal logits of LSTM outputs.
+    pub fn logits(&self, h: &Tensor) -> Result<Tensor> {
+        self.head.forward(h)
     }
 
     /// One step at batch 1 (inference): logits `[4]`.

@@ -1,9 +1,11 @@
 //! The learned models in candle: the HCM agent (visual encoders, cross-modal high level, the
 //! low level with `rt`'s layout, which also checks and benchmarks `rt` against candle) and its
-//! training. The flat baselines arrive with the rest of their issue.
+//! training; the flat baselines (Seq2Seq, Progress Monitor, Cross-Modal Attention) and the
+//! flattened-HCM ablation.
 
 pub mod attention;
 pub mod encoders;
+pub mod flat;
 pub mod hcm;
 pub mod high_level;
 pub mod low_level;

@@ -1,6 +1,7 @@
-//! Training the HCM agent (encoders, high level, low level together) by teacher forcing on
-//! expert demonstrations: cross-entropy on the oracle's sub-goals, MSE on the normalised
-//! (v, ω) plus weighted binary cross-entropy on stop, AdamW. Windows of several episodes
+//! Training a learned agent by teacher forcing on expert demonstrations: the HCM agent
+//! (encoders, high level, low level together) or a flat one. Cross-entropy on the oracle's
+//! sub-goals (for agents that choose them), MSE on the normalised (v, ω) plus weighted binary
+//! cross-entropy on stop, MSE on the share of the episode done (the Progress Monitor), AdamW. Windows of several episodes
 //! ("lanes") train side by side, each lane's LSTM states carried from its previous window
 //! with the gradients cut (truncated backpropagation through time).
 //! Every parameter and every dropout mask is drawn from one seeded generator, so a run is
@@ -15,8 +16,10 @@ use rand::{RngExt, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 
 use super::attention::Dropout;
+use super::flat::{Flat, FlatDims, write_flat_metadata};
 use super::hcm::{
-    Carried, Hcm, HcmDims, WindowInputs, is_reasoner_parameter, rgb_tensor, write_high_metadata,
+    Carried, Hcm, HcmDims, WindowInputs, WindowOutputs, is_reasoner_parameter, rgb_tensor,
+    write_high_metadata,
 };
 use crate::rt::weights::TensorFile;
 
@@ -44,6 +47,8 @@ pub struct Batch {
     pub previous_action: Vec<[f32; 2]>,
     /// `[B·T]` 1 on the declared stop.
     pub stop: Vec<f32>,
+    /// `[B·T]` the share of its episode done at the step, 0 at the first and 1 at the last.
+    pub progress: Vec<f32>,
     /// `[B·T]` 1 on a real step, 0 on padding.
     pub valid: Vec<f32>,
     /// `[B]` the lane starts an episode here: its carried state is zeroed.
@@ -58,6 +63,10 @@ pub struct TrainSettings {
     pub weight_decay: f64,
     /// Weight of the stop term beside the (v, ω) regression.
     pub stop_loss_weight: f64,
+    /// Weight of the stopping steps inside the stop term.
+    pub stop_positive_weight: f64,
+    /// Weight of the Progress Monitor's progress term.
+    pub progress_loss_weight: f64,
     /// Dropout in the high level's cross-modal blocks.
     pub dropout: f32,
 }
@@ -68,14 +77,61 @@ pub struct Losses {
     pub subgoal: f32,
     pub action: f32,
     pub stop: f32,
+    pub progress: f32,
     pub total: f32,
+}
+
+/// Which agent a trainer trains, and its sizes.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum AgentDims {
+    Hcm(HcmDims),
+    Flat(FlatDims),
+}
+
+impl From<HcmDims> for AgentDims {
+    fn from(d: HcmDims) -> Self {
+        Self::Hcm(d)
+    }
+}
+
+impl From<FlatDims> for AgentDims {
+    fn from(d: FlatDims) -> Self {
+        Self::Flat(d)
+    }
+}
+
+#[derive(Debug)]
+enum Model {
+    Hcm(Hcm),
+    Flat(Flat),
+}
+
+impl Model {
+    fn forward_window(
+        &self,
+        x: &WindowInputs<'_>,
+        carried: &Carried,
+        dropout: &mut Dropout<'_>,
+    ) -> candle_core::Result<(WindowOutputs, Carried)> {
+        match self {
+            Self::Hcm(m) => m.forward_window(x, carried, dropout),
+            Self::Flat(m) => m.forward_window(x, carried, dropout),
+        }
+    }
+
+    fn limits(&self) -> [f32; 2] {
+        match self {
+            Self::Hcm(m) => m.low.limits(),
+            Self::Flat(m) => m.limits(),
+        }
+    }
 }
 
 /// The agent and its optimiser.
 pub struct Trainer {
-    dims: HcmDims,
+    dims: AgentDims,
     varmap: VarMap,
-    model: Hcm,
+    model: Model,
     optimiser: AdamW,
     settings: TrainSettings,
     rng: ChaCha8Rng,
@@ -90,11 +146,19 @@ impl std::fmt::Debug for Trainer {
 
 impl Trainer {
     /// Fresh parameters drawn from `seed`, and AdamW as `settings` say.
-    pub fn new(dims: HcmDims, seed: u64, settings: TrainSettings) -> candle_core::Result<Self> {
+    pub fn new(
+        dims: impl Into<AgentDims>,
+        seed: u64,
+        settings: TrainSettings,
+    ) -> candle_core::Result<Self> {
+        let dims = dims.into();
         let device = Device::Cpu;
         let varmap = VarMap::new();
         let vb = VarBuilder::from_varmap(&varmap, DType::F32, &device);
-        let model = Hcm::new(dims, vb, &device)?;
+        let model = match dims {
+            AgentDims::Hcm(d) => Model::Hcm(Hcm::new(d, vb, &device)?),
+            AgentDims::Flat(d) => Model::Flat(Flat::new(d, vb)?),
+        };
         let mut rng = ChaCha8Rng::seed_from_u64(seed);
         seeded_init(&varmap, &mut rng)?;
         let optimiser = AdamW::new(
@@ -116,17 +180,34 @@ impl Trainer {
         })
     }
 
-    pub fn model(&self) -> &Hcm {
-        &self.model
+    /// The HCM agent being trained; `None` for a flat one.
+    pub fn hcm(&self) -> Option<&Hcm> {
+        match &self.model {
+            Model::Hcm(m) => Some(m),
+            Model::Flat(_) => None,
+        }
     }
 
-    /// The loss of `batch` following `carried`, which becomes the state after it.
-    fn loss(
+    /// The flat agent being trained; `None` for the HCM agent.
+    pub fn flat(&self) -> Option<&Flat> {
+        match &self.model {
+            Model::Flat(m) => Some(m),
+            Model::Hcm(_) => None,
+        }
+    }
+
+    /// The agent's outputs on `batch` from a zero state, without dropout.
+    pub fn predict(&mut self, batch: &Batch) -> candle_core::Result<WindowOutputs> {
+        self.forward(batch, &mut Carried::default(), false)
+    }
+
+    /// The outputs on `batch` following `carried`, which becomes the state after it.
+    fn forward(
         &mut self,
         batch: &Batch,
         carried: &mut Carried,
         learn: bool,
-    ) -> candle_core::Result<(Tensor, Losses)> {
+    ) -> candle_core::Result<WindowOutputs> {
         let (b, t, h, w) = (batch.lanes, batch.steps, batch.height, batch.width);
         let n = b * t;
         let d = &self.device;
@@ -137,7 +218,7 @@ impl Trainer {
             .map(|&mm| f32::from(mm) / 1000.0 / super::hcm::DEPTH_SCALE_M)
             .collect();
         let depth = Tensor::from_vec(depth, (n, 1, h, w), d)?;
-        let [v_max, w_max] = self.model.low.limits();
+        let [v_max, w_max] = self.model.limits();
         let norm = |a: &[[f32; 2]]| -> Vec<f32> {
             a.iter()
                 .flat_map(|a| [a[0] / v_max, a[1] / w_max])
@@ -164,30 +245,66 @@ impl Trainer {
         };
         let (out, last) = self.model.forward_window(&inputs, &start, &mut dropout)?;
         *carried = last;
+        Ok(out)
+    }
 
+    /// The loss of `batch` following `carried`, which becomes the state after it.
+    fn loss(
+        &mut self,
+        batch: &Batch,
+        carried: &mut Carried,
+        learn: bool,
+    ) -> candle_core::Result<(Tensor, Losses)> {
+        let out = self.forward(batch, carried, learn)?;
+        let (b, t, d) = (batch.lanes, batch.steps, &self.device);
+        let [v_max, w_max] = self.model.limits();
+        let norm = |a: &[[f32; 2]]| -> Vec<f32> {
+            a.iter()
+                .flat_map(|a| [a[0] / v_max, a[1] / w_max])
+                .collect()
+        };
+        let subgoal = Tensor::from_slice(&batch.subgoal, (b, t), d)?;
         let valid = Tensor::from_slice(&batch.valid, (b, t, 1), d)?;
         let count = batch.valid.iter().sum::<f32>().max(1.0) as f64;
         let masked_mean = |x: &Tensor| -> candle_core::Result<Tensor> {
             x.broadcast_mul(&valid)?.sum_all()? / count
         };
+        let zero = Tensor::zeros((), DType::F32, d)?;
         // Cross-entropy on the oracle's sub-goal.
-        let log_p = candle_nn::ops::log_softmax(&out.logits, D::Minus1)?;
-        let picked = log_p.gather(&subgoal.unsqueeze(2)?, 2)?;
-        let subgoal_loss = masked_mean(&picked.neg()?)?;
+        let subgoal_loss = match &out.logits {
+            Some(logits) => {
+                let log_p = candle_nn::ops::log_softmax(logits, D::Minus1)?;
+                let picked = log_p.gather(&subgoal.unsqueeze(2)?, 2)?;
+                masked_mean(&picked.neg()?)?
+            }
+            None => zero.clone(),
+        };
         // MSE on the normalised (v, ω), averaged over both.
         let target = Tensor::from_vec(norm(&batch.action), (b, t, 2), d)?;
         let action_loss = (masked_mean(&(&out.action - &target)?.sqr()?)? / 2.0)?;
-        // BCE with logits, in its stable form: max(z, 0) − z·y + log(1 + e^−|z|).
+        // BCE with logits, the positives weighted by w: with softplus in its stable form
+        // sp(z) = max(z, 0) + log(1 + e^−|z|), it is (1 − y + w·y)·sp(z) − w·y·z.
+        let w = self.settings.stop_positive_weight;
         let y = Tensor::from_slice(&batch.stop, (b, t, 1), d)?;
         let z = &out.stop;
-        let bce = ((z.relu()? - (z * &y)?)? + (z.abs()?.neg()?.exp()? + 1.0)?.log()?)?;
+        let softplus = (z.relu()? + (z.abs()?.neg()?.exp()? + 1.0)?.log()?)?;
+        let bce = ((softplus * y.affine(w - 1.0, 1.0)?)? - (z * y.affine(w, 0.0)?)?)?;
         let stop_loss = masked_mean(&bce)?;
-        let total = ((&subgoal_loss + &action_loss)?
-            + stop_loss.affine(self.settings.stop_loss_weight, 0.0)?)?;
+        let progress_loss = match &out.progress {
+            Some(p) => {
+                let target = Tensor::from_slice(&batch.progress, (b, t, 1), d)?;
+                masked_mean(&(p - target)?.sqr()?)?
+            }
+            None => zero,
+        };
+        let total = (((&subgoal_loss + &action_loss)?
+            + stop_loss.affine(self.settings.stop_loss_weight, 0.0)?)?
+            + progress_loss.affine(self.settings.progress_loss_weight, 0.0)?)?;
         let losses = Losses {
             subgoal: subgoal_loss.to_scalar::<f32>()?,
             action: action_loss.to_scalar::<f32>()?,
             stop: stop_loss.to_scalar::<f32>()?,
+            progress: progress_loss.to_scalar::<f32>()?,
             total: total.to_scalar::<f32>()?,
         };
         Ok((total, losses))
@@ -220,19 +337,33 @@ impl Trainer {
         self.varmap.load(path)
     }
 
-    /// The encoders and the high level, as the reasoner loads them.
+    /// What the reasoner loads: the HCM agent's encoders and high level, named `agent`, or
+    /// the whole of a flat agent.
     pub fn export_high_level(&self, agent: &str, profile: &str) -> candle_core::Result<TensorFile> {
-        let mut file = self.export(is_reasoner_parameter)?;
-        write_high_metadata(&mut file, &self.dims.high);
-        file.metadata.insert("agent".into(), agent.to_owned());
+        let mut file = match &self.dims {
+            AgentDims::Hcm(d) => {
+                let mut file = self.export(is_reasoner_parameter)?;
+                write_high_metadata(&mut file, &d.high);
+                file.metadata.insert("agent".into(), agent.to_owned());
+                file
+            }
+            AgentDims::Flat(d) => {
+                let mut file = self.export(|_| true)?;
+                write_flat_metadata(&mut file, d);
+                file
+            }
+        };
         file.metadata.insert("profile".into(), profile.to_owned());
         Ok(file)
     }
 
-    /// The low level in `rt`'s layout, with its metadata.
-    pub fn export_low_level(&self, profile: &str) -> candle_core::Result<TensorFile> {
+    /// The HCM low level in `rt`'s layout, with its metadata; `None` for a flat agent.
+    pub fn export_low_level(&self, profile: &str) -> candle_core::Result<Option<TensorFile>> {
+        let AgentDims::Hcm(dims) = &self.dims else {
+            return Ok(None);
+        };
         let mut file = self.export(|name| !is_reasoner_parameter(name))?;
-        let d = &self.dims.low;
+        let d = &dims.low;
         for (k, v) in [
             ("profile", profile.to_owned()),
             ("v_max", d.v_max.to_string()),
@@ -242,7 +373,7 @@ impl Trainer {
         ] {
             file.metadata.insert(k.to_owned(), v);
         }
-        Ok(file)
+        Ok(Some(file))
     }
 
     fn export(&self, keep: impl Fn(&str) -> bool) -> candle_core::Result<TensorFile> {
@@ -287,7 +418,7 @@ fn seeded_init(varmap: &VarMap, rng: &mut ChaCha8Rng) -> candle_core::Result<()>
 }
 
 #[cfg(test)]
-mod tests {
+pub(crate) mod tests {
     #![allow(clippy::unwrap_used)]
 
     use super::*;
@@ -318,10 +449,12 @@ mod tests {
         },
     };
 
-    const SETTINGS: TrainSettings = TrainSettings {
+    pub(crate) const SETTINGS: TrainSettings = TrainSettings {
         learning_rate: 3e-3,
         weight_decay: 0.01,
         stop_loss_weight: 1.0,
+        stop_positive_weight: 1.0,
+        progress_loss_weight: 0.5,
         dropout: 0.1,
     };
 
@@ -370,6 +503,9 @@ mod tests {
             action,
             previous_action,
             stop: (0..b * t).map(|i| f32::from(i % t == t - 1)).collect(),
+            progress: (0..b * t)
+                .map(|i| (i % t) as f32 / (t - 1) as f32)
+                .collect(),
             valid,
             starts: vec![true, true],
         }
@@ -408,11 +544,34 @@ mod tests {
     }
 
     #[test]
+    fn the_positive_weight_scales_only_the_stopping_steps() {
+        let with = |w: f64, stop: f32| {
+            let settings = TrainSettings {
+                stop_positive_weight: w,
+                ..SETTINGS
+            };
+            let mut trainer = Trainer::new(DIMS, 4, settings).unwrap();
+            let mut b = batch(5);
+            b.stop.iter_mut().for_each(|s| *s = stop);
+            trainer.evaluate(&b, &mut Carried::default()).unwrap().stop
+        };
+        // No step stops: the weight changes nothing.
+        assert_eq!(with(1.0, 0.0), with(7.0, 0.0));
+        // Every step stops: the whole term scales by it.
+        let (one, seven) = (with(1.0, 1.0), with(7.0, 1.0));
+        assert!(one > 0.0);
+        assert!(
+            (seven - 7.0 * one).abs() < 1e-5 * seven,
+            "{one} × 7 ≠ {seven}"
+        );
+    }
+
+    #[test]
     fn the_exported_low_level_runs_in_rt_as_it_trained() {
         let mut trainer = Trainer::new(DIMS, 3, SETTINGS).unwrap();
         let data = batch(2);
         trainer.step(&data, &mut Carried::default()).unwrap();
-        let file = trainer.export_low_level("test").unwrap();
+        let file = trainer.export_low_level("test").unwrap().unwrap();
         let rt = LowLevelPolicy::from_tensors(&file).unwrap();
         let candle = CandleLowLevel::from_tensors(&file, &Device::Cpu).unwrap();
         let low = &DIMS.low;
@@ -427,7 +586,8 @@ mod tests {
         let prev: Vec<[f32; 2]> = (0..t).map(|k| [0.1 * k as f32, -0.2]).collect();
         let norm: Vec<f32> = prev.iter().flat_map(|p| [p[0] / 0.5, p[1] / 1.0]).collect();
         let (action, stop, _) = trainer
-            .model
+            .hcm()
+            .unwrap()
             .low
             .forward_sequence(
                 &Tensor::from_slice(&feats, (1, t, low.rgb + low.depth), &Device::Cpu).unwrap(),
@@ -517,7 +677,7 @@ mod tests {
             };
         }
         let d = Device::Cpu;
-        let m = trainer.model();
+        let m = trainer.hcm().unwrap();
         let rgb = rgb_tensor(&data.rgb, t, 64, 64, &d).unwrap();
         let depth: Vec<f32> = data
             .depth_mm

@@ -152,6 +152,7 @@ pub fn train(cfg: &Config, plan: &TrainPlan) -> Result<TrainLog, DatasetError> {
         learning_rate: t.learning_rate,
         weight_decay: t.weight_decay,
         stop_loss_weight: t.stop_loss_weight,
+        stop_positive_weight: t.stop_positive_weight,
         dropout: cfg.agent.dropout as f32,
     };
     let mut trainer = Trainer::new(dims, t.seed, settings).map_err(fail)?;

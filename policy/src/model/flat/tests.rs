@@ -1,0 +1,139 @@
+#![allow(clippy::unwrap_used)]
+
+use super::*;
+use crate::model::trainer::tests::{DIMS, SETTINGS, batch};
+use crate::model::trainer::{Batch, Trainer};
+
+const KINDS: [FlatKind; 4] = [
+    FlatKind::Seq2Seq,
+    FlatKind::ProgressMonitor,
+    FlatKind::CrossModal,
+    FlatKind::HcmFlat,
+];
+
+fn dims(kind: FlatKind) -> FlatDims {
+    FlatDims {
+        kind,
+        high: DIMS.high,
+        v_max: DIMS.low.v_max,
+        w_max: DIMS.low.w_max,
+    }
+}
+
+#[test]
+fn names_round_trip() {
+    for k in KINDS {
+        assert_eq!(FlatKind::from_name(k.name()), Some(k));
+    }
+    assert_eq!(FlatKind::from_name("hcm"), None);
+}
+
+#[test]
+fn each_flat_agent_learns_its_own_terms() {
+    let data = batch(1);
+    for kind in KINDS {
+        let run = || {
+            let mut trainer = Trainer::new(dims(kind), 7, SETTINGS).unwrap();
+            (0..20)
+                .map(|_| trainer.step(&data, &mut Carried::default()).unwrap())
+                .collect::<Vec<_>>()
+        };
+        let l = run();
+        assert!(l[19].total < 0.8 * l[0].total, "{kind:?}: {l:?}");
+        // Only hcm_flat chooses sub-goals, and only the Progress Monitor tracks progress.
+        assert_eq!(l[0].subgoal > 0.0, kind == FlatKind::HcmFlat, "{kind:?}");
+        assert_eq!(
+            l[0].progress > 0.0,
+            kind == FlatKind::ProgressMonitor,
+            "{kind:?}"
+        );
+        if kind == FlatKind::ProgressMonitor {
+            assert!(l[19].progress < l[0].progress, "{l:?}");
+        }
+        if kind == FlatKind::CrossModal {
+            assert_eq!(l, run(), "the same seed trains the same way");
+        }
+    }
+}
+
+/// `data` cut to its first lane, which is not padded.
+fn first_lane(mut data: Batch) -> Batch {
+    let t = data.steps;
+    let px = data.height * data.width;
+    data.lanes = 1;
+    data.rgb.truncate(t * px * 3);
+    data.depth_mm.truncate(t * px);
+    data.tokens.truncate(data.token_len);
+    for v in [&mut data.subgoal, &mut data.previous_subgoal] {
+        v.truncate(t);
+    }
+    for v in [&mut data.action, &mut data.previous_action] {
+        v.truncate(t);
+    }
+    for v in [&mut data.stop, &mut data.progress, &mut data.valid] {
+        v.truncate(t);
+    }
+    data.starts.truncate(1);
+    data
+}
+
+#[test]
+fn the_reasoner_drives_as_the_flat_agent_trained() {
+    for kind in KINDS {
+        let mut trainer = Trainer::new(dims(kind), 3, SETTINGS).unwrap();
+        trainer.step(&batch(2), &mut Carried::default()).unwrap();
+        let mut data = first_lane(batch(4));
+        let t = data.steps;
+        let px = data.height * data.width;
+        let file = trainer.export_high_level(kind.name(), "test").unwrap();
+        let mut reasoner = FlatReasoner::from_file(&file).unwrap();
+        assert_eq!(reasoner.dims(), dims(kind));
+        reasoner.start_episode(&data.tokens.clone()).unwrap();
+        let mut decided = Vec::new();
+        for k in 0..t {
+            let depth: Vec<f32> = data.depth_mm[k * px..(k + 1) * px]
+                .iter()
+                .map(|&mm| f32::from(mm) / 1000.0)
+                .collect();
+            let rgb = &data.rgb[k * px * 3..(k + 1) * px * 3];
+            decided.push(reasoner.observe(rgb, &depth, 64, 64).unwrap());
+        }
+        // The training path, fed what the reasoner fed itself.
+        for k in 1..t {
+            let c = decided[k - 1].command;
+            data.previous_action[k] = [c[0], c[1]];
+            data.previous_subgoal[k] = decided[k - 1].subgoal.map_or(4, |g| g as u32);
+        }
+        data.previous_action[0] = [0.0; 2];
+        data.previous_subgoal[0] = 4;
+        let out = trainer.predict(&data).unwrap();
+        let action = out.action.flatten_all().unwrap().to_vec1::<f32>().unwrap();
+        let stop = candle_nn::ops::sigmoid(&out.stop)
+            .unwrap()
+            .flatten_all()
+            .unwrap()
+            .to_vec1::<f32>()
+            .unwrap();
+        for (k, d) in decided.iter().enumerate() {
+            let trained = [
+                action[2 * k] * DIMS.low.v_max,
+                action[2 * k + 1] * DIMS.low.w_max,
+                stop[k],
+            ];
+            for (i, (a, b)) in d.command.iter().zip(trained).enumerate() {
+                assert!(
+                    (a - b).abs() <= 1e-5,
+                    "{kind:?} step {k} output {i}: reasoner {a}, trained {b}"
+                );
+            }
+            assert_eq!(d.subgoal.is_some(), kind == FlatKind::HcmFlat);
+        }
+    }
+}
+
+#[test]
+fn reversing_keeps_the_padding_in_place() {
+    let tokens = Tensor::from_vec(vec![5u32, 6, 7, 0, 8, 9, 0, 0], (2, 4), &Device::Cpu).unwrap();
+    let r = reverse_words(&tokens).unwrap().to_vec2::<u32>().unwrap();
+    assert_eq!(r, [[2, 1, 0, 3], [1, 0, 2, 3]]);
+}
