@@ -1,6 +1,7 @@
 //! `robovln train`: a few steps on collected demonstrations make the loss fall, export weights
 //! the runtime's `rt` low level loads, and a run cut short resumes; `robovln run --agent hcm`
-//! drives with the exported weights; bad input exits 2.
+//! drives with the exported weights, as do the flat agents and the no-vision ablation; bad
+//! input exits 2.
 
 #![allow(clippy::unwrap_used)] // a test that cannot unwrap has failed
 
@@ -97,9 +98,15 @@ fn an_epoch_lowers_the_loss_exports_rt_weights_and_a_second_resumes() {
 #[test]
 fn agents_not_built_and_demos_of_another_dataset_exit_2() {
     let tmp = tempfile::tempdir().unwrap();
-    let o = train(&tmp.path().join("a"), &["--agent", "seq2seq"]);
-    assert_eq!(o.status.code(), Some(2));
-    assert!(String::from_utf8_lossy(&o.stderr).contains("agent.kind"));
+    for (agent, why) in [
+        ("hcm_early_fusion", "not built"),
+        ("random", "nothing to learn"),
+    ] {
+        let o = train(&tmp.path().join("a"), &["--agent", agent]);
+        assert_eq!(o.status.code(), Some(2));
+        let err = String::from_utf8_lossy(&o.stderr);
+        assert!(err.contains("agent.kind") && err.contains(why), "{err}");
+    }
 
     // The same episodes under another dataset directory, one of its files changed.
     let other = tmp.path().join("other");
@@ -147,12 +154,16 @@ fn smoke_weights() -> &'static Path {
 }
 
 fn run_hcm(out: &Path, weights: &Path, extra: &[&str]) -> std::process::Output {
+    run_agent("hcm", out, weights, extra)
+}
+
+fn run_agent(agent: &str, out: &Path, weights: &Path, extra: &[&str]) -> std::process::Output {
     let data = format!("dataset.dir={}", small_benchmark().display());
     let weights = format!("agent.weights_dir={}", weights.display());
     let mut args = vec![
         "run",
         "--agent",
-        "hcm",
+        agent,
         "--split",
         "val_seen",
         "--episodes",
@@ -215,6 +226,49 @@ fn missing_weights_and_another_profile_exit_2_naming_the_file() {
     let err = String::from_utf8_lossy(&o.stderr);
     assert!(
         err.contains("safetensors") && err.contains("profile"),
+        "{err}"
+    );
+}
+
+#[test]
+fn the_flat_agents_and_the_no_vision_ablation_train_and_drive_without_allocating() {
+    let tmp = tempfile::tempdir().unwrap();
+    for agent in ["seq2seq", "pm", "cma", "hcm_flat", "hcm_novision"] {
+        let w = tmp.path().join(agent);
+        let log = log_of(&train(&w, &["--agent", agent, "--max-steps", "2"]));
+        assert_eq!(log["agent"], agent);
+        // A flat agent is one network in the reasoner; the ablation keeps the rt low level.
+        assert_eq!(
+            w.join("low_level.safetensors").is_file(),
+            agent == "hcm_novision",
+            "{agent}"
+        );
+        let o = run_agent(
+            agent,
+            &tmp.path().join(format!("run-{agent}")),
+            &w,
+            &[
+                "--set",
+                "agent.stop_probability=1",
+                "--set",
+                "agent.stop_phase_ticks=0",
+                "--set",
+                "eval.max_steps=40",
+                "--set",
+                "timing.strict_alloc=true",
+            ],
+        );
+        let m = log_of(&o);
+        assert_eq!(m["agent"], agent);
+        assert_eq!(m["ticks"], 40, "{agent}: {m}");
+        assert_eq!(m["allocations_after_warmup"], 0, "{agent}");
+    }
+    // Weights of one agent are refused for another, naming both.
+    let o = run_hcm(&tmp.path().join("wrong"), &tmp.path().join("cma"), &[]);
+    assert_eq!(o.status.code(), Some(2));
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(
+        err.contains("high_level.safetensors") && err.contains("\"cma\" agent"),
         "{err}"
     );
 }

@@ -2,7 +2,8 @@
 //! label through as the sub-goal, so the three-process path is the same one a learned agent
 //! takes. For `--agent hcm` it runs the trained high level with its encoders on each
 //! observation it answers, and sends the sub-goal with the global visual features the
-//! controller's low level reads.
+//! controller's low level reads (`hcm_novision` too). A flat agent (`seq2seq`, `pm`, `cma`,
+//! `hcm_flat`, `random`) sends its own (v, ω, stop) as the sub-goal's direct command.
 
 use rand::{RngExt, SeedableRng};
 use rand_chacha::ChaCha8Rng;
@@ -50,6 +51,8 @@ enum HighLevel {
     Random(Box<RandomAgent>),
     #[cfg(feature = "model")]
     Hcm(Box<robovln_policy::model::hcm::HcmReasoner>),
+    #[cfg(feature = "model")]
+    Flat(Box<robovln_policy::model::flat::FlatReasoner>),
 }
 
 /// The sub-goal label of a flat agent, which makes no choice among the four.
@@ -81,17 +84,15 @@ impl HighLevel {
                 rng: ChaCha8Rng::seed_from_u64(cfg.run.seed),
                 held: [0.0; 3],
             }))),
-            #[cfg(feature = "model")]
-            AgentKind::Hcm => Ok(Self::Hcm(Box::new(load_hcm(cfg)?))),
-            #[cfg(not(feature = "model"))]
-            AgentKind::Hcm => Err(RoleError::BadInput(
-                "agent.kind = hcm: this robovln was built without the `model` feature; run the \
-                 reasoner from a full build"
-                    .into(),
+            AgentKind::HcmEarlyFusion => Err(RoleError::BadInput(
+                "agent.kind = hcm_early_fusion: the early-fusion ablation is not built yet".into(),
             )),
+            #[cfg(feature = "model")]
+            _ => load_learned(cfg),
+            #[cfg(not(feature = "model"))]
             other => Err(RoleError::BadInput(format!(
-                "agent.kind = {}: not built yet; the expert, hcm and random agents run \
-                 today",
+                "agent.kind = {}: this robovln was built without the `model` feature; run the \
+                 reasoner from a full build",
                 other.name()
             ))),
         }
@@ -111,6 +112,12 @@ impl HighLevel {
                 let n = (start.token_len as usize).min(msg::MAX_TOKENS);
                 h.start_episode(&start.tokens[..n])
                     .map_err(|e| RoleError::Runtime(format!("high level: {e}")))
+            }
+            #[cfg(feature = "model")]
+            Self::Flat(f) => {
+                let n = (start.token_len as usize).min(msg::MAX_TOKENS);
+                f.start_episode(&start.tokens[..n])
+                    .map_err(|e| RoleError::Runtime(format!("flat agent: {e}")))
             }
         }
     }
@@ -141,24 +148,47 @@ impl HighLevel {
                 g.feature_len = n as u32;
                 Ok(g)
             }
+            #[cfg(feature = "model")]
+            Self::Flat(f) => {
+                let (w, hh) = (o.width as usize, o.height as usize);
+                let d = f
+                    .observe(&o.rgb[..w * hh * 3], &o.depth[..w * hh], hh, w)
+                    .map_err(|e| RoleError::Runtime(format!("flat agent: {e}")))?;
+                let label = d.subgoal.unwrap_or(NO_CHOICE);
+                let mut p = [0.25f32; 4];
+                if let Some(g) = d.subgoal {
+                    p = [0.0; 4];
+                    p[g] = 1.0;
+                }
+                let mut g = subgoal(o, label, p);
+                g.has_direct = 1;
+                g.direct = d.command.map(f64::from);
+                Ok(g)
+            }
         }
     }
 }
 
-/// The HCM high level from `agent.weights_dir`, checked against the config.
+/// The learned agent `agent.kind` names, from `agent.weights_dir`, checked against the
+/// config: the HCM high level (or its no-vision ablation) or a flat agent.
 #[cfg(feature = "model")]
-fn load_hcm(cfg: &Config) -> Result<robovln_policy::model::hcm::HcmReasoner, RoleError> {
+fn load_learned(cfg: &Config) -> Result<HighLevel, RoleError> {
+    use robovln_policy::model::flat::FlatReasoner;
+    use robovln_policy::model::hcm::HcmReasoner;
     let file = cfg.agent.weights_dir.join(super::HIGH_LEVEL_FILE);
     let bad = |why: String| RoleError::BadInput(format!("{}: {why}", file.display()));
+    let kind = cfg.agent.kind.name();
     // The read error names the file already.
     let tensors = robovln_policy::rt::weights::TensorFile::read(&file).map_err(|e| {
-        RoleError::BadInput(format!("{e} (train one with `robovln train --agent hcm`)"))
+        RoleError::BadInput(format!(
+            "{e} (train one with `robovln train --agent {kind}`)"
+        ))
     })?;
     let meta = |k: &str| tensors.metadata.get(k).cloned().unwrap_or_default();
     let profile = cfg.agent.profile.name();
-    if meta("agent") != "hcm" {
+    if meta("agent") != kind {
         return Err(bad(format!(
-            "weights of the {:?} agent, not hcm",
+            "weights of the {:?} agent; agent.kind is {kind:?}",
             meta("agent")
         )));
     }
@@ -176,8 +206,11 @@ fn load_hcm(cfg: &Config) -> Result<robovln_policy::model::hcm::HcmReasoner, Rol
             cfg.sensor.width, cfg.sensor.height
         )));
     }
-    let reasoner = robovln_policy::model::hcm::HcmReasoner::from_file(&tensors)
-        .map_err(|e| bad(e.to_string()))?;
+    if cfg.agent.kind.is_flat() {
+        let flat = FlatReasoner::from_file(&tensors).map_err(|e| bad(e.to_string()))?;
+        return Ok(HighLevel::Flat(Box::new(flat)));
+    }
+    let reasoner = HcmReasoner::from_file(&tensors).map_err(|e| bad(e.to_string()))?;
     let dims = reasoner.dims();
     let a = &cfg.agent;
     if dims.rgb + dims.depth > msg::MAX_FEATURES
@@ -194,7 +227,7 @@ fn load_hcm(cfg: &Config) -> Result<robovln_policy::model::hcm::HcmReasoner, Rol
             msg::MAX_FEATURES
         )));
     }
-    Ok(reasoner)
+    Ok(HighLevel::Hcm(Box::new(reasoner)))
 }
 
 /// Loads the high level `cfg` names, as the role will, and drops it: a check before a run.

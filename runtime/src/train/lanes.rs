@@ -136,6 +136,7 @@ impl<'a> Lanes<'a> {
             action: vec![[0.0; 2]; b * steps],
             previous_action: vec![[0.0; 2]; b * steps],
             stop: vec![0.0; b * steps],
+            progress: vec![0.0; b * steps],
             valid: vec![0.0; b * steps],
             starts,
         };
@@ -143,6 +144,7 @@ impl<'a> Lanes<'a> {
             let Some(p) = slot else { continue };
             let n = (p.to - p.at).min(steps);
             let c = &p.chunk;
+            let last = (p.to - p.from).saturating_sub(1).max(1) as f32;
             batch.tokens[lane * token_len..lane * token_len + p.tokens.len()]
                 .copy_from_slice(&p.tokens);
             for k in 0..n {
@@ -154,6 +156,7 @@ impl<'a> Lanes<'a> {
                 batch.subgoal[dst] = u32::from(c.subgoal[src]);
                 batch.action[dst] = c.action[src];
                 batch.stop[dst] = f32::from(c.stop[src]);
+                batch.progress[dst] = (src - p.from) as f32 / last;
                 batch.valid[dst] = 1.0;
                 if src > p.from {
                     batch.previous_subgoal[dst] = u32::from(c.subgoal[src - 1]);

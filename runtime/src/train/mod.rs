@@ -2,8 +2,9 @@
 //! checkpoint every epoch (and resumption from the last one), early stopping on the val_seen
 //! loss, a loss curve, and the best weights exported for the runtime.
 //!
-//! Built so far: the HCM agent, its encoders, high level and low level trained together by
-//! teacher forcing. The flat baselines and the ablations come next.
+//! The HCM agent trains its encoders, high level and low level together by teacher forcing;
+//! `hcm_novision` is the same without vision in the high level. The flat agents (Seq2Seq,
+//! Progress Monitor, Cross-Modal Attention, and `hcm_flat`) train as one network each.
 
 mod curve;
 mod lanes;
@@ -14,10 +15,11 @@ use rand::SeedableRng;
 use rand::seq::SliceRandom;
 use rand_chacha::ChaCha8Rng;
 use robovln_config::{AgentKind, Config};
+use robovln_policy::model::flat::{FlatDims, FlatKind};
 use robovln_policy::model::hcm::{Carried, HcmDims};
 use robovln_policy::model::high_level::HighLevelDims;
 use robovln_policy::model::low_level::LowLevelDims;
-use robovln_policy::model::trainer::{Losses, TrainSettings, Trainer};
+use robovln_policy::model::trainer::{AgentDims, Losses, TrainSettings, Trainer};
 use serde::{Deserialize, Serialize};
 
 use crate::clock::{Clock, MonotonicClock};
@@ -63,6 +65,9 @@ pub struct LossParts {
     pub subgoal: f64,
     pub action: f64,
     pub stop: f64,
+    /// The Progress Monitor's progress term; 0 for the other agents.
+    #[serde(default)]
+    pub progress: f64,
 }
 
 /// Sums of losses weighted by the steps they cover.
@@ -79,6 +84,7 @@ impl LossSum {
         self.parts.subgoal += f64::from(l.subgoal) * steps;
         self.parts.action += f64::from(l.action) * steps;
         self.parts.stop += f64::from(l.stop) * steps;
+        self.parts.progress += f64::from(l.progress) * steps;
         self.steps += steps;
     }
 
@@ -91,6 +97,7 @@ impl LossSum {
                 subgoal: p.subgoal / n,
                 action: p.action / n,
                 stop: p.stop / n,
+                progress: p.progress / n,
             },
         )
     }
@@ -116,13 +123,7 @@ fn fail(what: impl std::fmt::Display) -> DatasetError {
 
 /// Trains as `plan` says, resuming from `plan.out` when a run there was cut short.
 pub fn train(cfg: &Config, plan: &TrainPlan) -> Result<TrainLog, DatasetError> {
-    if cfg.agent.kind != AgentKind::Hcm {
-        return Err(DatasetError::BadInput(format!(
-            "agent.kind = {:?}: only the HCM agent trains today; the flat baselines and \
-             ablations come next",
-            cfg.agent.kind
-        )));
-    }
+    agent_dims(cfg, 2)?;
     let manifest = demos::open(&plan.demos, &plan.data)?;
     if manifest.width != FRAME_PX || manifest.height != FRAME_PX {
         return Err(DatasetError::BadInput(format!(
@@ -146,13 +147,14 @@ pub fn train(cfg: &Config, plan: &TrainPlan) -> Result<TrainLog, DatasetError> {
     let max_tokens = cfg.agent.max_instruction_tokens as usize;
     let (train_tokens, vocabulary) = split_tokens(&plan.data, Split::Train, max_tokens)?;
     let (val_tokens, _) = split_tokens(&plan.data, Split::ValSeen, max_tokens)?;
-    let dims = hcm_dims(cfg, vocabulary);
+    let dims = agent_dims(cfg, vocabulary)?;
     let t = &cfg.train;
     let settings = TrainSettings {
         learning_rate: t.learning_rate,
         weight_decay: t.weight_decay,
         stop_loss_weight: t.stop_loss_weight,
         stop_positive_weight: t.stop_positive_weight,
+        progress_loss_weight: t.progress_loss_weight,
         dropout: cfg.agent.dropout as f32,
     };
     let mut trainer = Trainer::new(dims, t.seed, settings).map_err(fail)?;
@@ -171,8 +173,12 @@ pub fn train(cfg: &Config, plan: &TrainPlan) -> Result<TrainLog, DatasetError> {
             log
         }
         _ => TrainLog {
-            agent: "hcm".into(),
-            stage: "encoders, high level and low level".into(),
+            agent: cfg.agent.kind.name().into(),
+            stage: match dims {
+                AgentDims::Hcm(_) => "encoders, high level and low level",
+                AgentDims::Flat(_) => "the whole flat agent",
+            }
+            .into(),
             dataset_sha256: manifest.dataset_sha256.clone(),
             seed: t.seed,
             epochs: Vec::new(),
@@ -246,11 +252,12 @@ pub fn train(cfg: &Config, plan: &TrainPlan) -> Result<TrainLog, DatasetError> {
         };
         tracing::info!(
             "epoch {epoch}: train loss {:.4}, val_seen loss {val:.4} (sub-goal {:.4}, action \
-             {:.4}, stop {:.4}), {:.0} steps/s",
+             {:.4}, stop {:.4}, progress {:.4}), {:.0} steps/s",
             entry.train_loss,
             val_parts.subgoal,
             val_parts.action,
             val_parts.stop,
+            val_parts.progress,
             entry.steps_per_second
         );
         log.epochs.push(entry);
@@ -296,8 +303,48 @@ fn resume(file: &Path, manifest: &Manifest, seed: u64) -> Result<Option<TrainLog
     })
 }
 
-/// The sizes of the agent `cfg` describes, over a vocabulary of `vocabulary` words.
-pub fn hcm_dims(cfg: &Config, vocabulary: usize) -> HcmDims {
+/// The agent `cfg` names and its sizes over a vocabulary of `vocabulary` words; an agent
+/// that does not train is bad input.
+fn agent_dims(cfg: &Config, vocabulary: usize) -> Result<AgentDims, DatasetError> {
+    let kind = cfg.agent.kind;
+    let hcm = hcm_dims(cfg, vocabulary);
+    let flat = |kind| {
+        AgentDims::Flat(FlatDims {
+            kind,
+            high: hcm.high,
+            v_max: hcm.low.v_max,
+            w_max: hcm.low.w_max,
+        })
+    };
+    Ok(match kind {
+        AgentKind::Hcm => AgentDims::Hcm(hcm),
+        AgentKind::HcmNovision => AgentDims::Hcm(HcmDims {
+            high: HighLevelDims {
+                vision: false,
+                ..hcm.high
+            },
+            ..hcm
+        }),
+        AgentKind::Seq2seq => flat(FlatKind::Seq2Seq),
+        AgentKind::Pm => flat(FlatKind::ProgressMonitor),
+        AgentKind::Cma => flat(FlatKind::CrossModal),
+        AgentKind::HcmFlat => flat(FlatKind::HcmFlat),
+        AgentKind::Expert | AgentKind::Random | AgentKind::HcmEarlyFusion => {
+            return Err(DatasetError::BadInput(format!(
+                "agent.kind = {}: {}",
+                kind.name(),
+                if kind == AgentKind::HcmEarlyFusion {
+                    "the early-fusion ablation is not built yet"
+                } else {
+                    "has nothing to learn"
+                }
+            )));
+        }
+    })
+}
+
+/// The sizes of the HCM agent `cfg` describes, over a vocabulary of `vocabulary` words.
+fn hcm_dims(cfg: &Config, vocabulary: usize) -> HcmDims {
     let a = &cfg.agent;
     HcmDims {
         high: HighLevelDims {
@@ -393,9 +440,12 @@ fn export(
     agent: &robovln_config::AgentConfig,
 ) -> Result<(), DatasetError> {
     let profile = agent.profile.name();
-    let low = trainer.export_low_level(profile).map_err(fail)?;
-    save_atomically(&out.join(LOW_LEVEL_FILE), |p| low.write(p).map_err(fail))?;
-    let high = trainer.export_high_level("hcm", profile).map_err(fail)?;
+    if let Some(low) = trainer.export_low_level(profile).map_err(fail)? {
+        save_atomically(&out.join(LOW_LEVEL_FILE), |p| low.write(p).map_err(fail))?;
+    }
+    let high = trainer
+        .export_high_level(agent.kind.name(), profile)
+        .map_err(fail)?;
     save_atomically(&out.join(HIGH_LEVEL_FILE), |p| high.write(p).map_err(fail))
 }
 
