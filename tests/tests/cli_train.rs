@@ -1,6 +1,6 @@
 //! `robovln train`: a few steps on collected demonstrations make the loss fall, export weights
 //! the runtime's `rt` low level loads, and a run cut short resumes; `robovln run --agent hcm`
-//! drives with the exported weights, as do the flat agents and the no-vision ablation; bad
+//! drives with the exported weights, as do the flat agents and the ablations; bad
 //! input exits 2.
 
 #![allow(clippy::unwrap_used)] // a test that cannot unwrap has failed
@@ -99,8 +99,8 @@ fn an_epoch_lowers_the_loss_exports_rt_weights_and_a_second_resumes() {
 fn agents_not_built_and_demos_of_another_dataset_exit_2() {
     let tmp = tempfile::tempdir().unwrap();
     for (agent, why) in [
-        ("hcm_early_fusion", "not built"),
         ("random", "nothing to learn"),
+        ("expert", "nothing to learn"),
     ] {
         let o = train(&tmp.path().join("a"), &["--agent", agent]);
         assert_eq!(o.status.code(), Some(2));
@@ -231,16 +231,23 @@ fn missing_weights_and_another_profile_exit_2_naming_the_file() {
 }
 
 #[test]
-fn the_flat_agents_and_the_no_vision_ablation_train_and_drive_without_allocating() {
+fn the_flat_agents_and_the_ablations_train_and_drive_without_allocating() {
     let tmp = tempfile::tempdir().unwrap();
-    for agent in ["seq2seq", "pm", "cma", "hcm_flat", "hcm_novision"] {
+    for agent in [
+        "seq2seq",
+        "pm",
+        "cma",
+        "hcm_flat",
+        "hcm_novision",
+        "hcm_early_fusion",
+    ] {
         let w = tmp.path().join(agent);
         let log = log_of(&train(&w, &["--agent", agent, "--max-steps", "2"]));
         assert_eq!(log["agent"], agent);
-        // A flat agent is one network in the reasoner; the ablation keeps the rt low level.
+        // A flat agent is one network in the reasoner; the ablations keep the rt low level.
         assert_eq!(
             w.join("low_level.safetensors").is_file(),
-            agent == "hcm_novision",
+            agent.starts_with("hcm_") && agent != "hcm_flat",
             "{agent}"
         );
         let o = run_agent(

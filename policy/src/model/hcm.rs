@@ -84,7 +84,7 @@ pub fn is_reasoner_parameter(name: &str) -> bool {
 }
 
 /// The metadata keys a high-level file records its sizes under.
-const META: [&str; 9] = [
+const META: [&str; 10] = [
     "vocabulary",
     "d_model",
     "heads",
@@ -94,6 +94,7 @@ const META: [&str; 9] = [
     "depth_features",
     "previous_embedding",
     "vision",
+    "early_fusion",
 ];
 
 /// Writes `dims` into a file's metadata.
@@ -108,6 +109,7 @@ pub fn write_high_metadata(file: &mut TensorFile, dims: &HighLevelDims) {
         dims.depth,
         dims.embedding,
         usize::from(dims.vision),
+        usize::from(dims.early_fusion),
     ];
     for (k, v) in META.iter().zip(values) {
         file.metadata.insert((*k).to_owned(), v.to_string());
@@ -130,6 +132,8 @@ pub fn read_high_metadata(file: &TensorFile) -> Result<HighLevelDims> {
         depth: get(META[6])?,
         embedding: get(META[7])?,
         vision: get(META[8])? != 0,
+        // Files from before the ablation have separate blocks.
+        early_fusion: file.metadata.contains_key(META[9]) && get(META[9])? != 0,
     })
 }
 

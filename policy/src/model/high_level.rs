@@ -4,7 +4,8 @@
 //! depth features and the previous sub-goal, into an LSTM; logits over the four sub-goals.
 //!
 //! Without vision (the `hcm_novision` ablation) the LSTM sees the pooled instruction and the
-//! previous sub-goal only.
+//! previous sub-goal only. With early fusion (the `hcm_early_fusion` ablation) each grid cell's
+//! RGB and depth channels become one key, and one block attends to the fused grid.
 
 use candle_core::{D, Result, Tensor};
 use candle_nn::rnn::{LSTM, LSTMConfig, LSTMState, RNN};
@@ -35,6 +36,8 @@ pub struct HighLevelDims {
     /// The cross-modal attention and the global features are used (not the no-vision
     /// ablation).
     pub vision: bool,
+    /// One block over the fused RGB-D grid instead of one per modality.
+    pub early_fusion: bool,
 }
 
 /// The instruction encoded once per episode: `[B, L, d]` features and the `[B, L]` token
@@ -50,38 +53,57 @@ pub struct Instruction {
 pub struct HighLevel {
     dims: HighLevelDims,
     words: Embedding,
-    rgb_cells: Linear,
-    depth_cells: Linear,
+    grids: Grids,
     cell_code: Tensor,
-    rgb_block: CrossAttentionBlock,
-    depth_block: CrossAttentionBlock,
     previous: Embedding,
     lstm: LSTM,
     head: Linear,
+}
+
+/// The grid cells as keys, and the blocks that attend to them.
+#[derive(Debug, Clone)]
+enum Grids {
+    Separate {
+        rgb_cells: Linear,
+        depth_cells: Linear,
+        rgb_block: CrossAttentionBlock,
+        depth_block: CrossAttentionBlock,
+    },
+    Fused {
+        cells: Linear,
+        block: CrossAttentionBlock,
+    },
 }
 
 impl HighLevel {
     pub fn new(dims: HighLevelDims, vb: VarBuilder<'_>) -> Result<Self> {
         let d = dims.d_model;
         let cells = GRID_SIDE * GRID_SIDE;
+        let contexts = if dims.early_fusion { 1 } else { 2 };
         let inputs = if dims.vision {
-            2 * d + dims.rgb + dims.depth + dims.embedding
+            contexts * d + dims.rgb + dims.depth + dims.embedding
         } else {
             d + dims.embedding
+        };
+        let block = |name: &str| CrossAttentionBlock::new(d, dims.heads, dims.ff, vb.pp(name));
+        let grids = if dims.early_fusion {
+            Grids::Fused {
+                cells: linear(2 * GRID_CHANNELS, d, vb.pp("fused_cells"))?,
+                block: block("fused_attention")?,
+            }
+        } else {
+            Grids::Separate {
+                rgb_cells: linear(GRID_CHANNELS, d, vb.pp("rgb_cells"))?,
+                depth_cells: linear(GRID_CHANNELS, d, vb.pp("depth_cells"))?,
+                rgb_block: block("rgb_attention")?,
+                depth_block: block("depth_attention")?,
+            }
         };
         Ok(Self {
             dims,
             words: embedding(dims.vocabulary, d, vb.pp("words"))?,
-            rgb_cells: linear(GRID_CHANNELS, d, vb.pp("rgb_cells"))?,
-            depth_cells: linear(GRID_CHANNELS, d, vb.pp("depth_cells"))?,
+            grids,
             cell_code: vb.get((cells, d), "cell_code")?,
-            rgb_block: CrossAttentionBlock::new(d, dims.heads, dims.ff, vb.pp("rgb_attention"))?,
-            depth_block: CrossAttentionBlock::new(
-                d,
-                dims.heads,
-                dims.ff,
-                vb.pp("depth_attention"),
-            )?,
             previous: embedding(SUBGOALS, dims.embedding, vb.pp("previous_subgoal"))?,
             lstm: candle_nn::lstm(inputs, dims.hidden, LSTMConfig::default(), vb.pp("lstm"))?,
             head: linear(dims.hidden, CHOICES, vb.pp("head"))?,
@@ -216,23 +238,28 @@ impl HighLevel {
             let g = grid.flatten_from(2)?.transpose(1, 2)?.contiguous()?;
             cells.forward(&g)?.broadcast_add(&self.cell_code)
         };
-        let rgb_context =
-            self.rgb_block
-                .forward(&text.features, &keys(&rgb.grid, &self.rgb_cells)?, dropout)?;
-        let depth_context = self.depth_block.forward(
-            &text.features,
-            &keys(&depth.grid, &self.depth_cells)?,
-            dropout,
-        )?;
-        Tensor::cat(
-            &[
-                masked_mean(&rgb_context, &mask)?,
-                masked_mean(&depth_context, &mask)?,
-                rgb.global.clone(),
-                depth.global.clone(),
-                prev,
-            ],
-            D::Minus1,
-        )
+        let mut parts = match &self.grids {
+            Grids::Separate {
+                rgb_cells,
+                depth_cells,
+                rgb_block,
+                depth_block,
+            } => {
+                let r = rgb_block.forward(&text.features, &keys(&rgb.grid, rgb_cells)?, dropout)?;
+                let d = depth_block.forward(
+                    &text.features,
+                    &keys(&depth.grid, depth_cells)?,
+                    dropout,
+                )?;
+                vec![masked_mean(&r, &mask)?, masked_mean(&d, &mask)?]
+            }
+            Grids::Fused { cells, block } => {
+                let grid = Tensor::cat(&[&rgb.grid, &depth.grid], 1)?;
+                let f = block.forward(&text.features, &keys(&grid, cells)?, dropout)?;
+                vec![masked_mean(&f, &mask)?]
+            }
+        };
+        parts.extend([rgb.global.clone(), depth.global.clone(), prev]);
+        Tensor::cat(&parts, D::Minus1)
     }
 }

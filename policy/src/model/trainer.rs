@@ -437,6 +437,7 @@ pub(crate) mod tests {
             depth: 8,
             embedding: 4,
             vision: true,
+            early_fusion: false,
         },
         low: LowLevelDims {
             rgb: 16,
@@ -628,8 +629,22 @@ pub(crate) mod tests {
 
     #[test]
     fn the_reasoner_decides_as_the_high_level_trained() {
+        let fused = HighLevelDims {
+            early_fusion: true,
+            ..DIMS.high
+        };
+        let blind = HighLevelDims {
+            vision: false,
+            ..DIMS.high
+        };
+        for high in [DIMS.high, fused, blind] {
+            reasoner_decides_as_trained(HcmDims { high, ..DIMS });
+        }
+    }
+
+    fn reasoner_decides_as_trained(dims: HcmDims) {
         use crate::model::hcm::HcmReasoner;
-        let mut trainer = Trainer::new(DIMS, 4, SETTINGS).unwrap();
+        let mut trainer = Trainer::new(dims, 4, SETTINGS).unwrap();
         let mut data = batch(5);
         trainer.step(&data, &mut Carried::default()).unwrap();
         // One lane, the whole window, no padding.
@@ -650,6 +665,7 @@ pub(crate) mod tests {
         // The reasoner feeds back its own choice; teach it the one it will make.
         let file = trainer.export_high_level("hcm", "test").unwrap();
         let mut reasoner = HcmReasoner::from_file(&file).unwrap();
+        assert_eq!(reasoner.dims(), dims.high);
         // An empty instruction, or one of padding only, is no error.
         for tokens in [&[][..], &[0, 0][..]] {
             reasoner.start_episode(tokens).unwrap();

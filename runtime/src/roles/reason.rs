@@ -2,7 +2,7 @@
 //! label through as the sub-goal, so the three-process path is the same one a learned agent
 //! takes. For `--agent hcm` it runs the trained high level with its encoders on each
 //! observation it answers, and sends the sub-goal with the global visual features the
-//! controller's low level reads (`hcm_novision` too). A flat agent (`seq2seq`, `pm`, `cma`,
+//! controller's low level reads (the `hcm_novision` and `hcm_early_fusion` ablations too). A flat agent (`seq2seq`, `pm`, `cma`,
 //! `hcm_flat`, `random`) sends its own (v, ω, stop) as the sub-goal's direct command.
 
 use rand::{RngExt, SeedableRng};
@@ -84,9 +84,6 @@ impl HighLevel {
                 rng: ChaCha8Rng::seed_from_u64(cfg.run.seed),
                 held: [0.0; 3],
             }))),
-            AgentKind::HcmEarlyFusion => Err(RoleError::BadInput(
-                "agent.kind = hcm_early_fusion: the early-fusion ablation is not built yet".into(),
-            )),
             #[cfg(feature = "model")]
             _ => load_learned(cfg),
             #[cfg(not(feature = "model"))]

@@ -3,7 +3,8 @@
 //! loss, a loss curve, and the best weights exported for the runtime.
 //!
 //! The HCM agent trains its encoders, high level and low level together by teacher forcing;
-//! `hcm_novision` is the same without vision in the high level. The flat agents (Seq2Seq,
+//! `hcm_novision` is the same without vision in the high level, `hcm_early_fusion` with one
+//! block over the fused RGB-D grid. The flat agents (Seq2Seq,
 //! Progress Monitor, Cross-Modal Attention, and `hcm_flat`) train as one network each.
 
 mod curve;
@@ -325,19 +326,21 @@ fn agent_dims(cfg: &Config, vocabulary: usize) -> Result<AgentDims, DatasetError
             },
             ..hcm
         }),
+        AgentKind::HcmEarlyFusion => AgentDims::Hcm(HcmDims {
+            high: HighLevelDims {
+                early_fusion: true,
+                ..hcm.high
+            },
+            ..hcm
+        }),
         AgentKind::Seq2seq => flat(FlatKind::Seq2Seq),
         AgentKind::Pm => flat(FlatKind::ProgressMonitor),
         AgentKind::Cma => flat(FlatKind::CrossModal),
         AgentKind::HcmFlat => flat(FlatKind::HcmFlat),
-        AgentKind::Expert | AgentKind::Random | AgentKind::HcmEarlyFusion => {
+        AgentKind::Expert | AgentKind::Random => {
             return Err(DatasetError::BadInput(format!(
-                "agent.kind = {}: {}",
-                kind.name(),
-                if kind == AgentKind::HcmEarlyFusion {
-                    "the early-fusion ablation is not built yet"
-                } else {
-                    "has nothing to learn"
-                }
+                "agent.kind = {}: has nothing to learn",
+                kind.name()
             )));
         }
     })
@@ -357,6 +360,7 @@ fn hcm_dims(cfg: &Config, vocabulary: usize) -> HcmDims {
             depth: a.depth_feature_dim as usize,
             embedding: a.subgoal_embedding_dim as usize,
             vision: true,
+            early_fusion: false,
         },
         low: LowLevelDims {
             rgb: a.rgb_feature_dim as usize,
