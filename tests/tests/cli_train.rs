@@ -204,6 +204,10 @@ fn the_trained_agent_drives_without_allocating_in_the_loop() {
     assert_eq!(m["allocations_after_warmup"], 0);
     assert_eq!(m["allocations_counted"], true);
     assert_eq!(m["task"]["mean"]["steps"], 80.0);
+    // The speed of the run and of the training behind its weights.
+    assert!(m["episodes_per_minute"].as_f64().unwrap() > 0.0, "{m}");
+    assert_eq!(m["training"]["epochs"], 1, "{m}");
+    assert!(m["training"]["steps_per_second"].as_f64().unwrap() > 0.0);
 }
 
 #[test]

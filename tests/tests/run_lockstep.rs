@@ -150,6 +150,8 @@ fn concurrent_runs_under_their_own_domains_do_not_disturb_each_other() {
         std::process::Command::new(robovln_bin())
             .args([
                 "run",
+                "--agent",
+                "expert",
                 "--episodes",
                 "5",
                 "--domain",
@@ -181,14 +183,17 @@ fn concurrent_runs_under_their_own_domains_do_not_disturb_each_other() {
 }
 
 #[test]
-fn agents_not_built_yet_are_refused_with_status_2_before_any_role_starts() {
+fn an_agent_without_weights_is_refused_with_status_2_before_any_role_starts() {
     let tmp = tempfile::tempdir().unwrap();
     let data = format!("dataset.dir={}", dataset().display());
+    let weights = format!("agent.weights_dir={}", tmp.path().join("none").display());
     let out = tmp.path().join("x");
     let r = robovln(&[
         "run",
         "--set",
         &data,
+        "--set",
+        &weights,
         "--out",
         out.to_str().unwrap(),
         "--agent",
@@ -197,7 +202,9 @@ fn agents_not_built_yet_are_refused_with_status_2_before_any_role_starts() {
     assert_eq!(r.status.code(), Some(2));
     let err = String::from_utf8_lossy(&r.stderr);
     assert!(
-        err.contains("error:") && err.contains("agent.kind = cma"),
+        err.contains("error:")
+            && err.contains("high_level.safetensors")
+            && err.contains("robovln train --agent cma"),
         "{err}"
     );
     assert!(!out.join("sim.json").exists(), "no role ran");

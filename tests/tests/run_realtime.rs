@@ -261,7 +261,16 @@ fn sigterm_stops_every_role_and_closes_the_record() {
     let out = tmp.path().join("stopped");
     let data = format!("dataset.dir={}", dataset.display());
     let mut child = Command::new(robovln_bin())
-        .args(["run", "--mode", "realtime", "--episodes", "3", "--out"])
+        .args([
+            "run",
+            "--agent",
+            "expert",
+            "--mode",
+            "realtime",
+            "--episodes",
+            "3",
+            "--out",
+        ])
         .arg(&out)
         .args(["--set", &data])
         .stdout(Stdio::null())

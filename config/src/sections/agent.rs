@@ -58,6 +58,14 @@ pub struct AgentConfig {
     /// stop phase for this many ticks in a row (the expert's stop phase lasts about 27); 0
     /// leaves stopping to the low level's stop head alone [ticks].
     pub stop_phase_ticks: u32,
+    /// The HCM high level takes its previous sub-goal as an input, as the paper's does. Taught
+    /// with the oracle's previous sub-goal, which repeats on 92% of the steps, it learns to copy
+    /// it and then holds its own first choice; off, it must read the frames [bool].
+    pub feed_previous_subgoal: bool,
+    /// Diagnostic: a hierarchical agent's low level follows the oracle's sub-goals instead of
+    /// its high level's (the high level still gives the visual features), which bounds what
+    /// the low level alone can do [bool].
+    pub oracle_subgoals: bool,
 }
 
 /// The agents robovln can run.
@@ -154,7 +162,7 @@ pub enum RgbEncoder {
 impl Default for AgentConfig {
     fn default() -> Self {
         Self {
-            kind: AgentKind::Expert,
+            kind: AgentKind::Hcm,
             profile: Profile::Small,
             weights_dir: "assets/small".into(),
             reasoner_period: 1,
@@ -176,6 +184,8 @@ impl Default for AgentConfig {
             subgoal_embedding_dim: 32,
             stop_probability: 0.5,
             stop_phase_ticks: 15,
+            feed_previous_subgoal: false,
+            oracle_subgoals: false,
         }
     }
 }

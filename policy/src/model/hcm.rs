@@ -84,7 +84,7 @@ pub fn is_reasoner_parameter(name: &str) -> bool {
 }
 
 /// The metadata keys a high-level file records its sizes under.
-const META: [&str; 10] = [
+const META: [&str; 11] = [
     "vocabulary",
     "d_model",
     "heads",
@@ -95,6 +95,7 @@ const META: [&str; 10] = [
     "previous_embedding",
     "vision",
     "early_fusion",
+    "feeds_previous",
 ];
 
 /// Writes `dims` into a file's metadata.
@@ -110,6 +111,7 @@ pub fn write_high_metadata(file: &mut TensorFile, dims: &HighLevelDims) {
         dims.embedding,
         usize::from(dims.vision),
         usize::from(dims.early_fusion),
+        usize::from(dims.feeds_previous),
     ];
     for (k, v) in META.iter().zip(values) {
         file.metadata.insert((*k).to_owned(), v.to_string());
@@ -134,6 +136,7 @@ pub fn read_high_metadata(file: &TensorFile) -> Result<HighLevelDims> {
         vision: get(META[8])? != 0,
         // Files from before the ablation have separate blocks.
         early_fusion: file.metadata.contains_key(META[9]) && get(META[9])? != 0,
+        feeds_previous: !file.metadata.contains_key(META[10]) || get(META[10])? != 0,
     })
 }
 

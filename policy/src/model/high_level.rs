@@ -13,7 +13,7 @@ use candle_nn::{Embedding, Linear, Module, VarBuilder, embedding, linear};
 
 use super::attention::{CrossAttentionBlock, Dropout, masked_mean, position_code};
 use super::encoders::{Encoded, GRID_CHANNELS, GRID_SIDE};
-use crate::rt::low_level::SUBGOALS;
+use crate::rt::low_level::{NO_SUBGOAL, SUBGOALS};
 
 /// The four sub-goals the high level chooses among: forward, left, right, stop phase.
 pub const CHOICES: usize = 4;
@@ -38,6 +38,10 @@ pub struct HighLevelDims {
     pub vision: bool,
     /// One block over the fused RGB-D grid instead of one per modality.
     pub early_fusion: bool,
+    /// The previous sub-goal is an input. Taught with the oracle's, which repeats the one
+    /// before on 92% of the steps, the high level learns to copy it, and driving on its own
+    /// choices it then holds one forever; without it the high level must look.
+    pub feeds_previous: bool,
 }
 
 /// The instruction encoded once per episode: `[B, L, d]` features and the `[B, L]` token
@@ -221,7 +225,13 @@ impl HighLevel {
             .unsqueeze(1)?
             .broadcast_as((b, t, l))?
             .reshape((n, l))?;
-        let prev = self.previous.forward(&previous.flatten_all()?)?;
+        let prev = if self.dims.feeds_previous {
+            self.previous.forward(&previous.flatten_all()?)?
+        } else {
+            // The "none" row at every step.
+            let none = Tensor::full(NO_SUBGOAL as u32, n, previous.device())?;
+            self.previous.forward(&none)?
+        };
         if !self.dims.vision {
             let pooled = masked_mean(&text.features, &text.mask)?;
             let d = pooled.dim(1)?;

@@ -438,6 +438,7 @@ pub(crate) mod tests {
             embedding: 4,
             vision: true,
             early_fusion: false,
+            feeds_previous: true,
         },
         low: LowLevelDims {
             rgb: 16,
@@ -545,6 +546,30 @@ pub(crate) mod tests {
     }
 
     #[test]
+    fn without_feeding_the_previous_sub_goal_the_high_level_cannot_copy_it() {
+        let subgoal_loss = |feeds_previous: bool, shift: u32| {
+            let dims = HcmDims {
+                high: HighLevelDims {
+                    feeds_previous,
+                    ..DIMS.high
+                },
+                ..DIMS
+            };
+            let mut trainer = Trainer::new(dims, 6, SETTINGS).unwrap();
+            let mut b = batch(7);
+            for p in &mut b.previous_subgoal {
+                *p = (*p + shift) % 5;
+            }
+            trainer
+                .evaluate(&b, &mut Carried::default())
+                .unwrap()
+                .subgoal
+        };
+        assert_ne!(subgoal_loss(true, 0), subgoal_loss(true, 2));
+        assert_eq!(subgoal_loss(false, 0), subgoal_loss(false, 2));
+    }
+
+    #[test]
     fn the_positive_weight_scales_only_the_stopping_steps() {
         let with = |w: f64, stop: f32| {
             let settings = TrainSettings {
@@ -637,7 +662,11 @@ pub(crate) mod tests {
             vision: false,
             ..DIMS.high
         };
-        for high in [DIMS.high, fused, blind] {
+        let own_eyes = HighLevelDims {
+            feeds_previous: false,
+            ..DIMS.high
+        };
+        for high in [DIMS.high, fused, blind, own_eyes] {
             reasoner_decides_as_trained(HcmDims { high, ..DIMS });
         }
     }

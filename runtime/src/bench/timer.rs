@@ -98,7 +98,9 @@ mod tests {
 
     #[test]
     fn every_way_times_every_tick_and_only_the_relative_sleep_drifts() {
-        let mut stage = ControlStage::new(&robovln_config::Config::default()).unwrap();
+        let mut cfg = robovln_config::Config::default();
+        cfg.agent.kind = robovln_config::AgentKind::Expert;
+        let mut stage = ControlStage::new(&cfg).unwrap();
         let [bare, runtime, relative] = measure(1000.0, 200, 0, &mut stage);
         for r in [&bare, &runtime, &relative] {
             assert_eq!(r.late.count, 200, "{r:?}");

@@ -30,7 +30,8 @@ pub enum EvalAction {
 
 #[derive(Debug, Args)]
 pub struct EvalArgs {
-    /// The agent (default: agent.kind): expert, hcm or random today.
+    /// The agent (default: agent.kind): hcm, expert, random, seq2seq, pm, cma, hcm_novision,
+    /// hcm_flat or hcm_early_fusion.
     #[arg(long, value_name = "A")]
     pub agent: Option<String>,
     /// Its weights directory (default: agent.weights_dir).

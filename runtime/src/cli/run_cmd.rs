@@ -38,8 +38,9 @@ pub struct RoleArgs {
 /// `robovln run`.
 #[derive(Debug, Clone, Default, Args)]
 pub struct RunArgs {
-    /// The agent (default: agent.kind): expert (the oracle and the feedback controller), hcm
-    /// (with agent.weights_dir) or random today.
+    /// The agent (default: agent.kind): hcm (the default, with the weights in agent.weights_dir),
+    /// expert (the oracle and the feedback controller), random, the flat baselines seq2seq,
+    /// pm and cma, or the ablations hcm_novision, hcm_flat and hcm_early_fusion.
     #[arg(long, value_name = "A")]
     pub agent: Option<String>,
     /// Dataset split (default: run.split).

@@ -11,7 +11,8 @@ use crate::train::{TrainPlan, train};
 
 #[derive(Debug, Args)]
 pub struct TrainArgs {
-    /// The agent to train (default: agent.kind). Today: hcm (its low level and encoders).
+    /// The agent to train (default: agent.kind): hcm (encoders, high and low level together),
+    /// seq2seq, pm, cma, or the ablations hcm_novision, hcm_flat and hcm_early_fusion.
     #[arg(long, value_name = "AGENT")]
     pub agent: Option<String>,
     /// The dataset the demonstrations were collected from (default: dataset.dir).

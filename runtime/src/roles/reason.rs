@@ -49,8 +49,10 @@ impl RandomAgent {
 enum HighLevel {
     Oracle,
     Random(Box<RandomAgent>),
+    /// The HCM high level; with `agent.oracle_subgoals`, sending the oracle's sub-goal with
+    /// its own features.
     #[cfg(feature = "model")]
-    Hcm(Box<robovln_policy::model::hcm::HcmReasoner>),
+    Hcm(Box<robovln_policy::model::hcm::HcmReasoner>, bool),
     #[cfg(feature = "model")]
     Flat(Box<robovln_policy::model::flat::FlatReasoner>),
 }
@@ -105,7 +107,7 @@ impl HighLevel {
                 Ok(())
             }
             #[cfg(feature = "model")]
-            Self::Hcm(h) => {
+            Self::Hcm(h, _) => {
                 let n = (start.token_len as usize).min(msg::MAX_TOKENS);
                 h.start_episode(&start.tokens[..n])
                     .map_err(|e| RoleError::Runtime(format!("high level: {e}")))
@@ -134,12 +136,17 @@ impl HighLevel {
                 Ok(g)
             }
             #[cfg(feature = "model")]
-            Self::Hcm(h) => {
+            Self::Hcm(h, oracle) => {
                 let (w, hh) = (o.width as usize, o.height as usize);
                 let d = h
                     .observe(&o.rgb[..w * hh * 3], &o.depth[..w * hh], hh, w)
                     .map_err(|e| RoleError::Runtime(format!("high level: {e}")))?;
-                let mut g = subgoal(o, d.subgoal, d.probabilities);
+                let label = if *oracle {
+                    usize::from(o.oracle.min(3))
+                } else {
+                    d.subgoal
+                };
+                let mut g = subgoal(o, label, d.probabilities);
                 let n = d.features.len().min(msg::MAX_FEATURES);
                 g.features[..n].copy_from_slice(&d.features[..n]);
                 g.feature_len = n as u32;
@@ -224,7 +231,7 @@ fn load_learned(cfg: &Config) -> Result<HighLevel, RoleError> {
             msg::MAX_FEATURES
         )));
     }
-    Ok(HighLevel::Hcm(Box::new(reasoner)))
+    Ok(HighLevel::Hcm(Box::new(reasoner), a.oracle_subgoals))
 }
 
 /// Loads the high level `cfg` names, as the role will, and drops it: a check before a run.

@@ -127,6 +127,8 @@ pub fn write(
         "safety": control["safety"],
         "wall_seconds": wall_seconds,
         "real_time_factor": if wall_seconds > 0.0 { sim_seconds / wall_seconds } else { 0.0 },
+        "episodes_per_minute": episodes.len() as f64 * 60.0 / wall_seconds.max(1e-9),
+        "training": training(cfg),
     });
     let text = serde_json::to_string_pretty(&metrics)
         .map_err(|e| RunError::Runtime(format!("cannot encode metrics: {e}")))?;
@@ -162,9 +164,17 @@ pub fn write(
     );
     let _ = writeln!(
         md,
-        "Wall time {wall_seconds:.1} s, {:.1}× real time.",
-        metrics["real_time_factor"].as_f64().unwrap_or(0.0)
+        "Wall time {wall_seconds:.1} s, {:.1}× real time, {:.1} episodes a minute.",
+        metrics["real_time_factor"].as_f64().unwrap_or(0.0),
+        metrics["episodes_per_minute"].as_f64().unwrap_or(0.0)
     );
+    if let Some(rate) = metrics["training"]["steps_per_second"].as_f64() {
+        let _ = writeln!(
+            md,
+            "\nThe weights trained for {} epochs at {rate:.0} demonstration steps a second.",
+            metrics["training"]["epochs"]
+        );
+    }
     std::fs::write(dir.join("report.md"), md).map_err(|e| {
         RunError::Runtime(format!(
             "{}: cannot write: {e}",
@@ -181,6 +191,38 @@ pub fn write(
         maps(cfg, dir, &sim)?;
     }
     Ok(RunReport { metrics, tables })
+}
+
+/// How a learned agent's weights were trained, from the `train.json` beside them: epochs,
+/// demonstration steps a second over the whole run, and the best val_seen loss. Null for the
+/// expert and the random agent, or when the log is not there.
+fn training(cfg: &Config) -> Value {
+    if matches!(
+        cfg.agent.kind,
+        robovln_config::AgentKind::Expert | robovln_config::AgentKind::Random
+    ) {
+        return Value::Null;
+    }
+    let path = cfg.agent.weights_dir.join("train.json");
+    let Some(log) = std::fs::read_to_string(&path)
+        .ok()
+        .and_then(|t| serde_json::from_str::<Value>(&t).ok())
+    else {
+        return Value::Null;
+    };
+    let epochs = log["epochs"].as_array().cloned().unwrap_or_default();
+    let steps: f64 = epochs.iter().filter_map(|e| e["steps"].as_f64()).sum();
+    let seconds: f64 = epochs
+        .iter()
+        .filter_map(|e| Some(e["steps"].as_f64()? / e["steps_per_second"].as_f64()?))
+        .sum();
+    json!({
+        "log": path.display().to_string(),
+        "epochs": epochs.len(),
+        "steps": steps,
+        "steps_per_second": if seconds > 0.0 { steps / seconds } else { 0.0 },
+        "best_val_seen_loss": log["best_val_seen_loss"],
+    })
 }
 
 /// Each stage's p99 against its warn and fail budgets from `[timing.budget]`.

@@ -361,6 +361,7 @@ fn hcm_dims(cfg: &Config, vocabulary: usize) -> HcmDims {
             embedding: a.subgoal_embedding_dim as usize,
             vision: true,
             early_fusion: false,
+            feeds_previous: a.feed_previous_subgoal,
         },
         low: LowLevelDims {
             rgb: a.rgb_feature_dim as usize,

@@ -195,7 +195,10 @@ fn timer(config: &Config, seconds: u64) -> Result<Measured, CliError> {
     // The controller's own start-up, so the timer is measured as the loop runs.
     let setup = rt_setup::apply(&config.timing).map_err(|e| CliError::BadInput(e.to_string()))?;
     let spin_ns = u64::from(config.timing.spin_us) * 1000;
-    let mut stage = ControlStage::new(config).map_err(|e| CliError::Runtime(e.to_string()))?;
+    // The loop ticks the expert's stage: the timer is what is measured, not a learned agent.
+    let mut expert = config.clone();
+    expert.agent.kind = robovln_config::AgentKind::Expert;
+    let mut stage = ControlStage::new(&expert).map_err(|e| CliError::Runtime(e.to_string()))?;
     let mut rows = Vec::new();
     for rate_hz in [30.0, 1000.0] {
         let ticks = (rate_hz * seconds as f64) as u64;
