@@ -76,13 +76,16 @@ const LIMIT_KEYS: [&str; 2] = ["v_max", "w_max"];
 #[derive(Debug)]
 enum Body {
     /// Seq2Seq and PM.
-    Pooled {
-        words: Embedding,
-        encoder: LSTM,
-        decoder: LSTM,
-    },
+    Pooled(Box<Pooled>),
     CrossModal(Box<CrossModal>),
     Hcm(Box<HighLevel>),
+}
+
+#[derive(Debug)]
+struct Pooled {
+    words: Embedding,
+    encoder: LSTM,
+    decoder: LSTM,
 }
 
 #[derive(Debug)]
@@ -176,11 +179,11 @@ impl Flat {
         let visual = h.rgb + h.depth;
         let f = vb.pp("flat");
         let body = match dims.kind {
-            FlatKind::Seq2Seq | FlatKind::ProgressMonitor => Body::Pooled {
+            FlatKind::Seq2Seq | FlatKind::ProgressMonitor => Body::Pooled(Box::new(Pooled {
                 words: embedding(h.vocabulary, d, f.pp("words"))?,
                 encoder: lstm(d, hidden, f.pp("instruction"))?,
                 decoder: lstm(hidden + visual + 2, hidden, f.pp("decoder"))?,
-            },
+            })),
             FlatKind::CrossModal => Body::CrossModal(Box::new(CrossModal {
                 words: embedding(h.vocabulary, d, f.pp("words"))?,
                 forward: lstm(d, hidden / 2, f.pp("instruction_forward"))?,
@@ -222,17 +225,13 @@ impl Flat {
         let second = carried.low.as_ref().and_then(|s| s.get(1));
         let mut logits = None;
         let (h, last) = match &self.body {
-            Body::Pooled {
-                words,
-                encoder,
-                decoder,
-            } => {
+            Body::Pooled(p) => {
                 let mask = x.tokens.ne(0u32)?.to_dtype(DType::F32)?;
-                let (words_h, _) = run(encoder, &words.forward(x.tokens)?, None)?;
+                let (words_h, _) = run(&p.encoder, &p.words.forward(x.tokens)?, None)?;
                 let instruction = masked_mean(&words_h, &mask)?;
                 let instruction = per_step(&instruction, t)?.reshape((b, t, ()))?;
                 let input = Tensor::cat(&[&instruction, &visual, x.previous_action], 2)?;
-                let (h, s) = run(decoder, &input, first)?;
+                let (h, s) = run(&p.decoder, &input, first)?;
                 (h, vec![s])
             }
             Body::CrossModal(c) => {

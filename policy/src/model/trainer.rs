@@ -1,9 +1,9 @@
 //! Training a learned agent by teacher forcing on expert demonstrations: the HCM agent
 //! (encoders, high level, low level together) or a flat one. Cross-entropy on the oracle's
 //! sub-goals (for agents that choose them), MSE on the normalised (v, ω) plus weighted binary
-//! cross-entropy on stop, MSE on the share of the episode done (the Progress Monitor), AdamW. Windows of several episodes
-//! ("lanes") train side by side, each lane's LSTM states carried from its previous window
-//! with the gradients cut (truncated backpropagation through time).
+//! cross-entropy on stop, MSE on the share of the episode done (the Progress Monitor), AdamW.
+//! Windows of several episodes ("lanes") train side by side, each lane's LSTM states carried
+//! from its previous window with the gradients cut (truncated backpropagation through time).
 //! Every parameter and every dropout mask is drawn from one seeded generator, so a run is
 //! repeatable on one thread. The low level exports to `rt`'s safetensors layout; the high
 //! level and encoders to the reasoner's file.
@@ -102,8 +102,8 @@ impl From<FlatDims> for AgentDims {
 
 #[derive(Debug)]
 enum Model {
-    Hcm(Hcm),
-    Flat(Flat),
+    Hcm(Box<Hcm>),
+    Flat(Box<Flat>),
 }
 
 impl Model {
@@ -156,8 +156,8 @@ impl Trainer {
         let varmap = VarMap::new();
         let vb = VarBuilder::from_varmap(&varmap, DType::F32, &device);
         let model = match dims {
-            AgentDims::Hcm(d) => Model::Hcm(Hcm::new(d, vb, &device)?),
-            AgentDims::Flat(d) => Model::Flat(Flat::new(d, vb)?),
+            AgentDims::Hcm(d) => Model::Hcm(Box::new(Hcm::new(d, vb, &device)?)),
+            AgentDims::Flat(d) => Model::Flat(Box::new(Flat::new(d, vb)?)),
         };
         let mut rng = ChaCha8Rng::seed_from_u64(seed);
         seeded_init(&varmap, &mut rng)?;

@@ -2,8 +2,9 @@
 //! label through as the sub-goal, so the three-process path is the same one a learned agent
 //! takes. For `--agent hcm` it runs the trained high level with its encoders on each
 //! observation it answers, and sends the sub-goal with the global visual features the
-//! controller's low level reads (the `hcm_novision` and `hcm_early_fusion` ablations too). A flat agent (`seq2seq`, `pm`, `cma`,
-//! `hcm_flat`, `random`) sends its own (v, ω, stop) as the sub-goal's direct command.
+//! controller's low level reads (so do the `hcm_novision` and `hcm_early_fusion` ablations).
+//! A flat agent (`seq2seq`, `pm`, `cma`, `hcm_flat`, `random`) sends its own (v, ω, stop) as
+//! the sub-goal's direct command.
 
 use rand::{RngExt, SeedableRng};
 use rand_chacha::ChaCha8Rng;
