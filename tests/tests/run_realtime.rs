@@ -27,6 +27,8 @@ fn settings(dataset: &Path, domain: &str) -> Vec<String> {
         .to_vec();
     for s in [
         format!("dataset.dir={}", dataset.display()),
+        // The expert: the test is about the roles' failure handling, not a learned agent.
+        "agent.kind=expert".into(),
         "run.split=val_unseen".into(),
         "run.episodes=1".into(),
         // Eight seconds of episode: the kills come well inside it.
