@@ -1,0 +1,67 @@
+//! The HCM weights shipped under `assets/small` are the default agent's: they load under the
+//! embedded default config, stay under the 10 MB the issue allows, and drive an episode
+//! through the three-process runtime without allocating in the control loop.
+
+#![allow(clippy::unwrap_used)] // a test that cannot unwrap has failed
+
+use std::path::PathBuf;
+
+use robovln_tests::{robovln, small_benchmark};
+use serde_json::Value;
+
+fn shipped() -> PathBuf {
+    PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../assets/small")
+}
+
+#[test]
+fn the_shipped_weights_are_small_and_record_the_default_agent() {
+    let dir = shipped();
+    let mut total = 0;
+    for f in ["high_level.safetensors", "low_level.safetensors"] {
+        let file = dir.join(f);
+        total += std::fs::metadata(&file)
+            .unwrap_or_else(|e| panic!("{}: {e}", file.display()))
+            .len();
+    }
+    assert!(total < 10_000_000, "{total} bytes");
+    let high =
+        robovln_policy::rt::weights::TensorFile::read(&dir.join("high_level.safetensors")).unwrap();
+    assert_eq!(high.metadata["agent"], "hcm");
+    assert_eq!(high.metadata["profile"], "small");
+    // The training log ships beside them, so a run reports how they were trained.
+    let log: Value =
+        serde_json::from_str(&std::fs::read_to_string(dir.join("train.json")).unwrap()).unwrap();
+    assert_eq!(log["agent"], "hcm");
+}
+
+#[test]
+fn the_default_agent_drives_with_the_shipped_weights() {
+    let tmp = tempfile::tempdir().unwrap();
+    let data = format!("dataset.dir={}", small_benchmark().display());
+    let weights = format!("agent.weights_dir={}", shipped().display());
+    let o = robovln(&[
+        "run",
+        "--split",
+        "val_seen",
+        "--episodes",
+        "1",
+        "--out",
+        tmp.path().join("run").to_str().unwrap(),
+        "--set",
+        &data,
+        "--set",
+        &weights,
+        "--set",
+        "eval.max_steps=60",
+        "--set",
+        "timing.strict_alloc=true",
+        "--json",
+    ]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let m: Value = serde_json::from_slice(&o.stdout).unwrap();
+    assert_eq!(m["agent"], "hcm", "hcm is the default agent");
+    assert_eq!(m["processes"], "three processes");
+    assert_eq!(m["allocations_after_warmup"], 0);
+    assert!(m["ticks"].as_u64().unwrap() > 0, "{m}");
+    assert!(m["training"]["steps_per_second"].as_f64().unwrap() > 0.0);
+}
