@@ -77,7 +77,15 @@ pub fn evaluate(
     let done: usize = results.iter().map(|s| s.episodes.len()).sum();
     let report = EvalReport {
         format: FORMAT.into(),
-        agent: cfg.agent.kind.name().into(),
+        // The diagnostic is no agent of its own; its rows must not pass for the agent's.
+        agent: if cfg.agent.oracle_subgoals
+            && !cfg.agent.kind.is_flat()
+            && cfg.agent.kind != robovln_config::AgentKind::Expert
+        {
+            format!("{}, oracle sub-goals", cfg.agent.kind.name())
+        } else {
+            cfg.agent.kind.name().into()
+        },
         weights: cfg.agent.weights_dir.display().to_string(),
         dataset: cfg.dataset.dir.display().to_string(),
         episodes_per_split: cfg.run.episodes,
