@@ -218,6 +218,7 @@ impl Flat {
         dropout: &mut Dropout<'_>,
     ) -> Result<(WindowOutputs, Carried)> {
         let (b, t) = x.subgoal.dims2()?;
+        let tokens = &super::known_tokens(x.tokens, self.dims.high.vocabulary)?;
         let rgb = self.encoder.rgb.forward(x.rgb)?;
         let depth = self.encoder.depth.forward(x.depth)?;
         let visual = Tensor::cat(&[&rgb.global, &depth.global], 1)?.reshape((b, t, ()))?;
@@ -226,8 +227,8 @@ impl Flat {
         let mut logits = None;
         let (h, last) = match &self.body {
             Body::Pooled(p) => {
-                let mask = x.tokens.ne(0u32)?.to_dtype(DType::F32)?;
-                let (words_h, _) = run(&p.encoder, &p.words.forward(x.tokens)?, None)?;
+                let mask = tokens.ne(0u32)?.to_dtype(DType::F32)?;
+                let (words_h, _) = run(&p.encoder, &p.words.forward(tokens)?, None)?;
                 let instruction = masked_mean(&words_h, &mask)?;
                 let instruction = per_step(&instruction, t)?.reshape((b, t, ()))?;
                 let input = Tensor::cat(&[&instruction, &visual, x.previous_action], 2)?;
@@ -235,11 +236,11 @@ impl Flat {
                 (h, vec![s])
             }
             Body::CrossModal(c) => {
-                let (h, states) = c.forward(x, &visual, &rgb, &depth, first, second)?;
+                let (h, states) = c.forward(x, tokens, &visual, &rgb, &depth, [first, second])?;
                 (h, states)
             }
             Body::Hcm(high) => {
-                let text = high.instruction(x.tokens)?;
+                let text = high.instruction(tokens)?;
                 let (h, s) =
                     high.hidden_sequence(&text, &rgb, &depth, x.previous_subgoal, first, dropout)?;
                 logits = Some(high.logits(&h)?);
@@ -273,22 +274,24 @@ impl Flat {
 }
 
 impl CrossModal {
+    /// `carried`: the state and decoder LSTMs' states from the window before.
     fn forward(
         &self,
         x: &WindowInputs<'_>,
+        tokens: &Tensor,
         visual: &Tensor,
         rgb: &Encoded,
         depth: &Encoded,
-        first: Option<&LSTMState>,
-        second: Option<&LSTMState>,
+        carried: [Option<&LSTMState>; 2],
     ) -> Result<(Tensor, Vec<LSTMState>)> {
+        let [first, second] = carried;
         let (b, t) = x.subgoal.dims2()?;
         let n = b * t;
         // The backward direction reads each lane's words last to first with its padding
         // still after them, so no lane's features depend on another's length; the attention
         // masks the padding out.
-        let embedded = self.words.forward(x.tokens)?;
-        let reversed = reverse_words(x.tokens)?;
+        let embedded = self.words.forward(tokens)?;
+        let reversed = reverse_words(tokens)?;
         let flip = |t: &Tensor| -> Result<Tensor> {
             let idx = reversed
                 .unsqueeze(2)?
@@ -299,7 +302,7 @@ impl CrossModal {
         let (fw, _) = run(&self.forward, &embedded, None)?;
         let (bw, _) = run(&self.backward, &flip(&embedded)?, None)?;
         let words = Tensor::cat(&[fw, flip(&bw)?], 2)?;
-        let mask = per_step(&x.tokens.ne(0u32)?.to_dtype(DType::F32)?, t)?;
+        let mask = per_step(&tokens.ne(0u32)?.to_dtype(DType::F32)?, t)?;
         let words = per_step(&words, t)?;
 
         let state_in = Tensor::cat(&[visual, x.previous_action], 2)?;
@@ -398,12 +401,7 @@ impl FlatReasoner {
     /// A new episode with its instruction's tokens (padding 0 may follow them).
     pub fn start_episode(&mut self, tokens: &[u32]) -> Result<()> {
         let words = super::hcm::instruction_words(tokens);
-        let limit = (self.model.dims.high.vocabulary as u32).saturating_sub(1);
-        let ids: Vec<u32> = words
-            .iter()
-            .map(|&t| if t > limit { super::UNKNOWN_TOKEN } else { t })
-            .collect();
-        self.tokens = Some(Tensor::from_vec(ids, (1, words.len()), &self.device)?);
+        self.tokens = Some(Tensor::from_slice(words, (1, words.len()), &self.device)?);
         self.carried = Carried::default();
         self.previous_subgoal = crate::rt::low_level::NO_SUBGOAL as u32;
         self.previous = [0.0; 2];

@@ -121,15 +121,7 @@ impl HighLevel {
     /// Encodes `tokens` `[B, L]` (0 is padding; indices past the vocabulary read as unknown).
     pub fn instruction(&self, tokens: &Tensor) -> Result<Instruction> {
         let (_, l) = tokens.dims2()?;
-        let unknown = super::UNKNOWN_TOKEN;
-        let limit = (self.dims.vocabulary as u32).saturating_sub(1);
-        let ids: Vec<u32> = tokens
-            .flatten_all()?
-            .to_vec1::<u32>()?
-            .into_iter()
-            .map(|t| if t > limit { unknown } else { t })
-            .collect();
-        let ids = Tensor::from_vec(ids, tokens.dims(), tokens.device())?;
+        let ids = super::known_tokens(tokens, self.dims.vocabulary)?;
         let scale = (self.dims.d_model as f64).sqrt();
         let features = (self.words.forward(&ids)? * scale)?.broadcast_add(&position_code(
             l,
