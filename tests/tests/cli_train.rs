@@ -274,6 +274,17 @@ fn the_flat_agents_and_the_ablations_train_and_drive_without_allocating() {
         assert_eq!(m["ticks"], 40, "{agent}: {m}");
         assert_eq!(m["allocations_after_warmup"], 0, "{agent}");
     }
+    // A run directory of one agent is no place to train another.
+    let o = train(
+        &tmp.path().join("seq2seq"),
+        &["--agent", "cma", "--max-steps", "2"],
+    );
+    assert_eq!(o.status.code(), Some(2));
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(
+        err.contains("train.json") && err.contains("seq2seq agent"),
+        "{err}"
+    );
     // Weights of one agent are refused for another, naming both.
     let o = run_hcm(&tmp.path().join("wrong"), &tmp.path().join("cma"), &[]);
     assert_eq!(o.status.code(), Some(2));

@@ -4,8 +4,8 @@
 //!
 //! The HCM agent trains its encoders, high level and low level together by teacher forcing;
 //! `hcm_novision` is the same without vision in the high level, `hcm_early_fusion` with one
-//! block over the fused RGB-D grid. The flat agents (Seq2Seq,
-//! Progress Monitor, Cross-Modal Attention, and `hcm_flat`) train as one network each.
+//! block over the fused RGB-D grid. The flat agents (Seq2Seq, Progress Monitor, Cross-Modal
+//! Attention, and `hcm_flat`) train as one network each.
 
 mod curve;
 mod lanes;
@@ -124,6 +124,8 @@ fn fail(what: impl std::fmt::Display) -> DatasetError {
 
 /// Trains as `plan` says, resuming from `plan.out` when a run there was cut short.
 pub fn train(cfg: &Config, plan: &TrainPlan) -> Result<TrainLog, DatasetError> {
+    // An agent that does not train is refused before any demonstration is read (the
+    // vocabulary's size does not matter here).
     agent_dims(cfg, 2)?;
     let manifest = demos::open(&plan.demos, &plan.data)?;
     if manifest.width != FRAME_PX || manifest.height != FRAME_PX {
@@ -161,7 +163,7 @@ pub fn train(cfg: &Config, plan: &TrainPlan) -> Result<TrainLog, DatasetError> {
     let mut trainer = Trainer::new(dims, t.seed, settings).map_err(fail)?;
     let log_file = plan.out.join("train.json");
     let checkpoint = plan.out.join("checkpoint.safetensors");
-    let mut log = match resume(&log_file, &manifest, t.seed)? {
+    let mut log = match resume(&log_file, &manifest, t.seed, cfg.agent.kind.name())? {
         Some(log) if checkpoint.exists() => {
             trainer
                 .load(&checkpoint)
@@ -278,13 +280,25 @@ pub fn train(cfg: &Config, plan: &TrainPlan) -> Result<TrainLog, DatasetError> {
 }
 
 /// The log of an earlier run in `out` to carry on from, when it was made from these demos with
-/// this seed.
-fn resume(file: &Path, manifest: &Manifest, seed: u64) -> Result<Option<TrainLog>, DatasetError> {
+/// this seed, for this agent.
+fn resume(
+    file: &Path,
+    manifest: &Manifest,
+    seed: u64,
+    agent: &str,
+) -> Result<Option<TrainLog>, DatasetError> {
     let Ok(text) = std::fs::read_to_string(file) else {
         return Ok(None);
     };
     let log: TrainLog = serde_json::from_str(&text)
         .map_err(|e| DatasetError::BadInput(format!("{}: {e}", file.display())))?;
+    if log.agent != agent {
+        return Err(DatasetError::BadInput(format!(
+            "{}: a run of the {} agent, not {agent}; give another --out",
+            file.display(),
+            log.agent
+        )));
+    }
     if log.dataset_sha256 != manifest.dataset_sha256 || log.seed != seed {
         return Err(DatasetError::BadInput(format!(
             "{}: a run on other demonstrations or another seed; give another --out",
