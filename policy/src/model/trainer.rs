@@ -460,6 +460,37 @@ pub(crate) mod tests {
         dropout: 0.1,
     };
 
+    /// `data` cut to its first lane, which is not padded.
+    pub(crate) fn first_lane(mut data: Batch) -> Batch {
+        let t = data.steps;
+        let px = data.height * data.width;
+        data.lanes = 1;
+        data.rgb.truncate(t * px * 3);
+        data.depth_mm.truncate(t * px);
+        data.tokens.truncate(data.token_len);
+        for v in [&mut data.subgoal, &mut data.previous_subgoal] {
+            v.truncate(t);
+        }
+        for v in [&mut data.action, &mut data.previous_action] {
+            v.truncate(t);
+        }
+        for v in [&mut data.stop, &mut data.progress, &mut data.valid] {
+            v.truncate(t);
+        }
+        data.starts.truncate(1);
+        data
+    }
+
+    /// Step `k` of lane 0 of `data` as the reasoner takes it: RGB bytes and depth in metres.
+    pub(crate) fn frame(data: &Batch, k: usize) -> (&[u8], Vec<f32>) {
+        let px = data.height * data.width;
+        let depth = data.depth_mm[k * px..(k + 1) * px]
+            .iter()
+            .map(|&mm| f32::from(mm) / 1000.0)
+            .collect();
+        (&data.rgb[k * px * 3..(k + 1) * px * 3], depth)
+    }
+
     /// Frames that tell the sub-goal: brighter for turning, so a policy can learn it. Lane 1
     /// ends two steps early and is padded.
     pub(crate) fn batch(seed: u64) -> Batch {
@@ -674,23 +705,10 @@ pub(crate) mod tests {
     fn reasoner_decides_as_trained(dims: HcmDims) {
         use crate::model::hcm::HcmReasoner;
         let mut trainer = Trainer::new(dims, 4, SETTINGS).unwrap();
-        let mut data = batch(5);
+        let data = batch(5);
         trainer.step(&data, &mut Carried::default()).unwrap();
-        // One lane, the whole window, no padding.
-        data.lanes = 1;
+        let mut data = first_lane(data);
         let t = data.steps;
-        let px = data.height * data.width;
-        data.rgb.truncate(t * px * 3);
-        data.depth_mm.truncate(t * px);
-        data.tokens.truncate(4);
-        for v in [&mut data.subgoal, &mut data.previous_subgoal] {
-            v.truncate(t);
-        }
-        data.action.truncate(t);
-        data.previous_action.truncate(t);
-        data.stop.truncate(t);
-        data.valid.truncate(t);
-        data.starts.truncate(1);
         // The reasoner feeds back its own choice; teach it the one it will make.
         let file = trainer.export_high_level("hcm", "test").unwrap();
         let mut reasoner = HcmReasoner::from_file(&file).unwrap();
@@ -705,11 +723,7 @@ pub(crate) mod tests {
         reasoner.start_episode(&[2, 3, 4, 0]).unwrap();
         let mut chosen = Vec::new();
         for k in 0..t {
-            let depth: Vec<f32> = data.depth_mm[k * px..(k + 1) * px]
-                .iter()
-                .map(|&mm| f32::from(mm) / 1000.0)
-                .collect();
-            let rgb = &data.rgb[k * px * 3..(k + 1) * px * 3];
+            let (rgb, depth) = frame(&data, k);
             let decision = reasoner.observe(rgb, &depth, 64, 64).unwrap();
             assert_eq!(decision.features.len(), DIMS.low.rgb + DIMS.low.depth);
             chosen.push(decision);

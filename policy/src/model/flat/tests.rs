@@ -1,8 +1,8 @@
 #![allow(clippy::unwrap_used)]
 
 use super::*;
-use crate::model::trainer::tests::{DIMS, SETTINGS, batch};
-use crate::model::trainer::{Batch, Trainer};
+use crate::model::trainer::Trainer;
+use crate::model::trainer::tests::{DIMS, SETTINGS, batch, first_lane, frame};
 
 const KINDS: [FlatKind; 4] = [
     FlatKind::Seq2Seq,
@@ -56,27 +56,6 @@ fn each_flat_agent_learns_its_own_terms() {
     }
 }
 
-/// `data` cut to its first lane, which is not padded.
-fn first_lane(mut data: Batch) -> Batch {
-    let t = data.steps;
-    let px = data.height * data.width;
-    data.lanes = 1;
-    data.rgb.truncate(t * px * 3);
-    data.depth_mm.truncate(t * px);
-    data.tokens.truncate(data.token_len);
-    for v in [&mut data.subgoal, &mut data.previous_subgoal] {
-        v.truncate(t);
-    }
-    for v in [&mut data.action, &mut data.previous_action] {
-        v.truncate(t);
-    }
-    for v in [&mut data.stop, &mut data.progress, &mut data.valid] {
-        v.truncate(t);
-    }
-    data.starts.truncate(1);
-    data
-}
-
 #[test]
 fn the_reasoner_drives_as_the_flat_agent_trained() {
     for kind in KINDS {
@@ -84,18 +63,13 @@ fn the_reasoner_drives_as_the_flat_agent_trained() {
         trainer.step(&batch(2), &mut Carried::default()).unwrap();
         let mut data = first_lane(batch(4));
         let t = data.steps;
-        let px = data.height * data.width;
         let file = trainer.export_high_level(kind.name(), "test").unwrap();
         let mut reasoner = FlatReasoner::from_file(&file).unwrap();
         assert_eq!(reasoner.dims(), dims(kind));
         reasoner.start_episode(&data.tokens.clone()).unwrap();
         let mut decided = Vec::new();
         for k in 0..t {
-            let depth: Vec<f32> = data.depth_mm[k * px..(k + 1) * px]
-                .iter()
-                .map(|&mm| f32::from(mm) / 1000.0)
-                .collect();
-            let rgb = &data.rgb[k * px * 3..(k + 1) * px * 3];
+            let (rgb, depth) = frame(&data, k);
             decided.push(reasoner.observe(rgb, &depth, 64, 64).unwrap());
         }
         // The training path, fed what the reasoner fed itself.
