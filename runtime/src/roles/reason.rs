@@ -108,17 +108,13 @@ impl HighLevel {
                 Ok(())
             }
             #[cfg(feature = "model")]
-            Self::Hcm(h, _) => {
-                let n = (start.token_len as usize).min(msg::MAX_TOKENS);
-                h.start_episode(&start.tokens[..n])
-                    .map_err(|e| RoleError::Runtime(format!("high level: {e}")))
-            }
+            Self::Hcm(h, _) => h
+                .start_episode(words(start))
+                .map_err(|e| RoleError::Runtime(format!("high level: {e}"))),
             #[cfg(feature = "model")]
-            Self::Flat(f) => {
-                let n = (start.token_len as usize).min(msg::MAX_TOKENS);
-                f.start_episode(&start.tokens[..n])
-                    .map_err(|e| RoleError::Runtime(format!("flat agent: {e}")))
-            }
+            Self::Flat(f) => f
+                .start_episode(words(start))
+                .map_err(|e| RoleError::Runtime(format!("flat agent: {e}"))),
         }
     }
 
@@ -138,9 +134,9 @@ impl HighLevel {
             }
             #[cfg(feature = "model")]
             Self::Hcm(h, oracle) => {
-                let (w, hh) = (o.width as usize, o.height as usize);
+                let (rgb, depth, hh, w) = frame(o);
                 let d = h
-                    .observe(&o.rgb[..w * hh * 3], &o.depth[..w * hh], hh, w)
+                    .observe(rgb, depth, hh, w)
                     .map_err(|e| RoleError::Runtime(format!("high level: {e}")))?;
                 let label = if *oracle {
                     usize::from(o.oracle.min(3))
@@ -155,9 +151,9 @@ impl HighLevel {
             }
             #[cfg(feature = "model")]
             Self::Flat(f) => {
-                let (w, hh) = (o.width as usize, o.height as usize);
+                let (rgb, depth, hh, w) = frame(o);
                 let d = f
-                    .observe(&o.rgb[..w * hh * 3], &o.depth[..w * hh], hh, w)
+                    .observe(rgb, depth, hh, w)
                     .map_err(|e| RoleError::Runtime(format!("flat agent: {e}")))?;
                 let label = d.subgoal.unwrap_or(NO_CHOICE);
                 let mut p = [0.25f32; 4];
@@ -172,6 +168,19 @@ impl HighLevel {
             }
         }
     }
+}
+
+/// An episode start's instruction tokens, as many as it says it holds.
+#[cfg(feature = "model")]
+fn words(start: &EpisodeStart) -> &[u32] {
+    &start.tokens[..(start.token_len as usize).min(msg::MAX_TOKENS)]
+}
+
+/// An observation's RGB bytes and depth in metres, with its height and width.
+#[cfg(feature = "model")]
+fn frame(o: &Observation) -> (&[u8], &[f32], usize, usize) {
+    let (w, h) = (o.width as usize, o.height as usize);
+    (&o.rgb[..w * h * 3], &o.depth[..w * h], h, w)
 }
 
 /// The learned agent `agent.kind` names, from `agent.weights_dir`, checked against the
