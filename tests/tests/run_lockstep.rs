@@ -209,3 +209,29 @@ fn an_agent_without_weights_is_refused_with_status_2_before_any_role_starts() {
     );
     assert!(!out.join("sim.json").exists(), "no role ran");
 }
+
+#[test]
+fn a_run_without_the_recorder_neither_writes_nor_lists_a_record() {
+    let tmp = tempfile::tempdir().unwrap();
+    let data = format!("dataset.dir={}", dataset().display());
+    let out = tmp.path().join("quiet");
+    let r = robovln(&[
+        "run",
+        "--agent",
+        "expert",
+        "--episodes",
+        "1",
+        "--in-process",
+        "--set",
+        &data,
+        "--set",
+        "record.enabled=false",
+        "--out",
+        out.to_str().unwrap(),
+    ]);
+    assert!(r.status.success(), "{}", String::from_utf8_lossy(&r.stderr));
+    let said = String::from_utf8(r.stdout).unwrap();
+    let closing = said.lines().rfind(|l| l.starts_with("outputs in")).unwrap();
+    assert!(closing.ends_with("maps/"), "{closing}");
+    assert!(!out.join("run.mcap").exists());
+}

@@ -103,6 +103,23 @@ struct CrossModal {
     second: LSTM,
 }
 
+/// A flat agent's instruction, encoded once: it does not change within an episode, so the
+/// reasoner encodes it at the episode's start instead of at every step.
+#[derive(Debug)]
+pub struct EncodedInstruction(Encoding);
+
+#[derive(Debug)]
+enum Encoding {
+    /// The mean-pooled words `[B, H]`.
+    Pooled(Tensor),
+    /// The words both ways `[B, L, H]`, and which are not padding `[B, L]`.
+    CrossModal {
+        words: Tensor,
+        mask: Tensor,
+    },
+    Hcm(super::high_level::Instruction),
+}
+
 /// A flat agent's modules.
 #[derive(Debug)]
 pub struct Flat {
@@ -217,34 +234,66 @@ impl Flat {
         carried: &Carried,
         dropout: &mut Dropout<'_>,
     ) -> Result<(WindowOutputs, Carried)> {
+        let instruction = self.encode_instruction(x.tokens)?;
+        self.forward_encoded(x, &instruction, carried, dropout)
+    }
+
+    /// The instruction `tokens` `[B, L]` as the body reads it.
+    pub fn encode_instruction(&self, tokens: &Tensor) -> Result<EncodedInstruction> {
+        let tokens = &super::known_tokens(tokens, self.dims.high.vocabulary)?;
+        let encoding = match &self.body {
+            Body::Pooled(p) => {
+                let mask = tokens.ne(0u32)?.to_dtype(DType::F32)?;
+                let (words_h, _) = run(&p.encoder, &p.words.forward(tokens)?, None)?;
+                Encoding::Pooled(masked_mean(&words_h, &mask)?)
+            }
+            Body::CrossModal(c) => {
+                let (words, mask) = c.words(tokens)?;
+                Encoding::CrossModal { words, mask }
+            }
+            Body::Hcm(high) => Encoding::Hcm(high.instruction(tokens)?),
+        };
+        Ok(EncodedInstruction(encoding))
+    }
+
+    /// [`Self::forward_window`] with the window's instruction encoded already (`x.tokens`
+    /// unread).
+    pub fn forward_encoded(
+        &self,
+        x: &WindowInputs<'_>,
+        instruction: &EncodedInstruction,
+        carried: &Carried,
+        dropout: &mut Dropout<'_>,
+    ) -> Result<(WindowOutputs, Carried)> {
         let (b, t) = x.subgoal.dims2()?;
-        let tokens = &super::known_tokens(x.tokens, self.dims.high.vocabulary)?;
         let rgb = self.encoder.rgb.forward(x.rgb)?;
         let depth = self.encoder.depth.forward(x.depth)?;
         let visual = Tensor::cat(&[&rgb.global, &depth.global], 1)?.reshape((b, t, ()))?;
         let first = carried.low.as_ref().and_then(|s| s.first());
         let second = carried.low.as_ref().and_then(|s| s.get(1));
         let mut logits = None;
-        let (h, last) = match &self.body {
-            Body::Pooled(p) => {
-                let mask = tokens.ne(0u32)?.to_dtype(DType::F32)?;
-                let (words_h, _) = run(&p.encoder, &p.words.forward(tokens)?, None)?;
-                let instruction = masked_mean(&words_h, &mask)?;
-                let instruction = per_step(&instruction, t)?.reshape((b, t, ()))?;
-                let input = Tensor::cat(&[&instruction, &visual, x.previous_action], 2)?;
+        let (h, last) = match (&self.body, &instruction.0) {
+            (Body::Pooled(p), Encoding::Pooled(pooled)) => {
+                let pooled = per_step(pooled, t)?.reshape((b, t, ()))?;
+                let input = Tensor::cat(&[&pooled, &visual, x.previous_action], 2)?;
                 let (h, s) = run(&p.decoder, &input, first)?;
                 (h, vec![s])
             }
-            Body::CrossModal(c) => {
-                let (h, states) = c.forward(x, tokens, &visual, &rgb, &depth, [first, second])?;
+            (Body::CrossModal(c), Encoding::CrossModal { words, mask }) => {
+                let words = (words, mask);
+                let (h, states) = c.forward(x, words, &visual, &rgb, &depth, [first, second])?;
                 (h, states)
             }
-            Body::Hcm(high) => {
-                let text = high.instruction(tokens)?;
+            (Body::Hcm(high), Encoding::Hcm(text)) => {
                 let (h, s) =
-                    high.hidden_sequence(&text, &rgb, &depth, x.previous_subgoal, first, dropout)?;
+                    high.hidden_sequence(text, &rgb, &depth, x.previous_subgoal, first, dropout)?;
                 logits = Some(high.logits(&h)?);
                 (h, vec![s])
+            }
+            _ => {
+                return Err(candle_core::Error::Msg(
+                    "an instruction encoded by another kind of flat agent".into(),
+                ));
             }
         };
         let out = self
@@ -274,19 +323,9 @@ impl Flat {
 }
 
 impl CrossModal {
-    /// `carried`: the state and decoder LSTMs' states from the window before.
-    fn forward(
-        &self,
-        x: &WindowInputs<'_>,
-        tokens: &Tensor,
-        visual: &Tensor,
-        rgb: &Encoded,
-        depth: &Encoded,
-        carried: [Option<&LSTMState>; 2],
-    ) -> Result<(Tensor, Vec<LSTMState>)> {
-        let [first, second] = carried;
-        let (b, t) = x.subgoal.dims2()?;
-        let n = b * t;
+    /// The instruction's words `[B, L]` read both ways `[B, L, H]`, and which are not
+    /// padding `[B, L]`.
+    fn words(&self, tokens: &Tensor) -> Result<(Tensor, Tensor)> {
         // The backward direction reads each lane's words last to first with its padding
         // still after them, so no lane's features depend on another's length; the attention
         // masks the padding out.
@@ -302,8 +341,25 @@ impl CrossModal {
         let (fw, _) = run(&self.forward, &embedded, None)?;
         let (bw, _) = run(&self.backward, &flip(&embedded)?, None)?;
         let words = Tensor::cat(&[fw, flip(&bw)?], 2)?;
-        let mask = per_step(&tokens.ne(0u32)?.to_dtype(DType::F32)?, t)?;
-        let words = per_step(&words, t)?;
+        Ok((words, tokens.ne(0u32)?.to_dtype(DType::F32)?))
+    }
+
+    /// `words`: from [`Self::words`]; `carried`: the state and decoder LSTMs' states from the
+    /// window before.
+    fn forward(
+        &self,
+        x: &WindowInputs<'_>,
+        words: (&Tensor, &Tensor),
+        visual: &Tensor,
+        rgb: &Encoded,
+        depth: &Encoded,
+        carried: [Option<&LSTMState>; 2],
+    ) -> Result<(Tensor, Vec<LSTMState>)> {
+        let [first, second] = carried;
+        let (b, t) = x.subgoal.dims2()?;
+        let n = b * t;
+        let mask = per_step(words.1, t)?;
+        let words = per_step(words.0, t)?;
 
         let state_in = Tensor::cat(&[visual, x.previous_action], 2)?;
         let (state, s1) = run(&self.first, &state_in, first)?;
@@ -358,7 +414,8 @@ pub struct FlatReasoner {
     model: Flat,
     device: Device,
     carried: Carried,
-    tokens: Option<Tensor>,
+    /// The episode's tokens, and their encoding.
+    instruction: Option<(Tensor, EncodedInstruction)>,
     previous_subgoal: u32,
     previous: [f32; 2],
 }
@@ -388,7 +445,7 @@ impl FlatReasoner {
             model: Flat::new(dims, vb)?,
             device,
             carried: Carried::default(),
-            tokens: None,
+            instruction: None,
             previous_subgoal: crate::rt::low_level::NO_SUBGOAL as u32,
             previous: [0.0; 2],
         })
@@ -401,7 +458,9 @@ impl FlatReasoner {
     /// A new episode with its instruction's tokens (padding 0 may follow them).
     pub fn start_episode(&mut self, tokens: &[u32]) -> Result<()> {
         let words = super::hcm::instruction_words(tokens);
-        self.tokens = Some(Tensor::from_slice(words, (1, words.len()), &self.device)?);
+        let tokens = Tensor::from_slice(words, (1, words.len()), &self.device)?;
+        let encoded = self.model.encode_instruction(&tokens)?;
+        self.instruction = Some((tokens, encoded));
         self.carried = Carried::default();
         self.previous_subgoal = crate::rt::low_level::NO_SUBGOAL as u32;
         self.previous = [0.0; 2];
@@ -416,7 +475,7 @@ impl FlatReasoner {
         h: usize,
         w: usize,
     ) -> Result<FlatDecision> {
-        let Some(tokens) = &self.tokens else {
+        let Some((tokens, encoded)) = &self.instruction else {
             return Err(candle_core::Error::Msg(
                 "observe before start_episode".into(),
             ));
@@ -433,9 +492,9 @@ impl FlatReasoner {
             previous_subgoal: &sub,
             previous_action: &Tensor::from_slice(&previous, (1, 1, 2), d)?,
         };
-        let (out, next) = self
-            .model
-            .forward_window(&inputs, &self.carried, &mut Dropout::off())?;
+        let (out, next) =
+            self.model
+                .forward_encoded(&inputs, encoded, &self.carried, &mut Dropout::off())?;
         self.carried = next;
         let subgoal = match &out.logits {
             Some(logits) => {

@@ -193,10 +193,14 @@ pub fn run_supervised(args: RunArgs) -> Result<(), CliError> {
         output::json(&r.metrics)?;
     } else {
         output::stdout(&r.tables)?;
+        let record = if cfg.record.enabled {
+            format!(", {}", cfg.record.file.display())
+        } else {
+            String::new()
+        };
         output::stdout(&format!(
-            "\noutputs in {}: metrics.json, report.md, latency.png, maps/, {}\n",
+            "\noutputs in {}: metrics.json, report.md, latency.png, maps/{record}\n",
             run_dir.display(),
-            cfg.record.file.display()
         ))?;
     }
     let failed = report::failed_budgets(&r.metrics);
