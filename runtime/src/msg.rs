@@ -223,7 +223,7 @@ impl EpisodeStart {
 /// preallocated ring in shared memory, so recording never blocks the loop nor allocates.
 #[derive(Debug, Clone, Copy, ZeroCopySend)]
 #[repr(C)]
-#[type_name("robovln::TickRecord/v2")]
+#[type_name("robovln::TickRecord/v3")]
 pub struct TickRecord {
     /// [`VERSION`].
     pub version: u32,
@@ -258,7 +258,15 @@ pub struct TickRecord {
     pub source: u8,
     pub safety_flags: u8,
     pub fresh_subgoal: u8,
-    pub _pad: [u8; 2],
+    /// Whether `direct` holds a flat agent's command.
+    pub has_direct: u8,
+    pub _pad: u8,
+    /// The sub-goal's inputs to the low level, kept so that `robovln replay` can recompute a
+    /// learned agent's commands: a flat agent's raw `[v, ω, stop probability]`, and the
+    /// first `feature_len` global visual features.
+    pub direct: [f64; 3],
+    pub feature_len: u32,
+    pub features: [f32; MAX_FEATURES],
 }
 
 impl TickRecord {
@@ -283,7 +291,11 @@ impl TickRecord {
         source: 0,
         safety_flags: 0,
         fresh_subgoal: 0,
-        _pad: [0; 2],
+        has_direct: 0,
+        _pad: 0,
+        direct: [0.0; 3],
+        feature_len: 0,
+        features: [0.0; MAX_FEATURES],
     };
 }
 

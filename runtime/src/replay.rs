@@ -4,12 +4,15 @@
 use std::collections::BTreeMap;
 use std::path::Path;
 
+use base64::Engine as _;
+use base64::engine::general_purpose::STANDARD as BASE64;
 use mcap::read::{LinearReader, MessageStream, Options};
 use mcap::records::Record;
-use robovln_config::Config;
+use robovln_config::{AgentKind, Config};
 use serde_json::Value;
 
-use crate::roles::control::ControlStage;
+use crate::msg::{self, SubGoal};
+use crate::roles::control::{ControlStage, Goal};
 
 /// Why a record could not be read or replayed.
 #[derive(Debug, thiserror::Error)]
@@ -124,8 +127,10 @@ pub struct ReplayReport {
     pub unfinished: bool,
 }
 
-/// Feeds the recorded observations (with the expert paths of their episodes) to a fresh
-/// controller and compares its commands with the recorded ones, bit for bit.
+/// Feeds the recorded observations and sub-goals (with the expert paths of their episodes) to
+/// a fresh controller and compares its commands with the recorded ones, bit for bit. A learned
+/// low level reads each sub-goal's recorded visual features, and a flat agent's command its
+/// recorded raw (v, ω, stop), so every agent's controller replays; the reasoner does not run.
 pub fn replay(path: &Path) -> Result<ReplayReport, ReplayError> {
     let cfg = recorded_config(path)?;
     if cfg.run.mode == robovln_config::Mode::Realtime {
@@ -135,15 +140,6 @@ pub fn replay(path: &Path) -> Result<ReplayReport, ReplayError> {
             "{}: recorded in real-time mode (run.mode = \"realtime\"); only lockstep records \
              replay bit for bit",
             path.display()
-        )));
-    }
-    if cfg.agent.kind != robovln_config::AgentKind::Expert {
-        // The learned low level reads the sub-goals' visual features, which the record leaves
-        // out (512 floats a tick), so only the expert's commands can be recomputed from it.
-        return Err(ReplayError::BadInput(format!(
-            "{}: recorded with agent.kind = {}; replay recomputes the expert's commands only",
-            path.display(),
-            cfg.agent.kind.name()
         )));
     }
     let RecordContents {
@@ -182,7 +178,16 @@ pub fn replay(path: &Path) -> Result<ReplayReport, ReplayError> {
         )));
     }
     let bad = |what: &str| ReplayError::BadInput(format!("{}: {what}", path.display()));
+    let subgoals =
+        recorded_subgoals(channels.get("/subgoal").unwrap_or(&empty)).map_err(|e| bad(&e))?;
+    let reads_subgoals = cfg.agent.kind != AgentKind::Expert;
+    let needs_direct = cfg.agent.kind.is_flat();
+    let needs_features = reads_subgoals && !needs_direct;
+    let period = u64::from(cfg.agent.reasoner_period.max(1));
+    // A learned low level loads its weights from the recorded agent.weights_dir; its error
+    // names the file.
     let mut stage = ControlStage::new(&cfg).map_err(|e| bad(&e.to_string()))?;
+    let mut goal: Option<Goal> = None;
     let mut episode = None;
     let mut report = ReplayReport {
         commands: 0,
@@ -216,7 +221,37 @@ pub fn replay(path: &Path) -> Result<ReplayReport, ReplayError> {
                 "episode {id} tick {tick}: a pose is not [x, y, yaw]"
             )));
         };
-        let out = stage.tick([x, y, yaw]);
+        // As the lockstep loop does: a fresh sub-goal on the reasoner's ticks, held between.
+        if tick.is_multiple_of(period) {
+            goal = match subgoals.get(&(id, tick)) {
+                Some(g) if needs_features && g.feature_len == 0 => {
+                    return Err(bad(&format!(
+                        "episode {id} tick {tick}: the sub-goal holds no visual features, which \
+                         the {} low level reads (a record from before they were kept; record \
+                         the run again)",
+                        cfg.agent.kind.name()
+                    )));
+                }
+                Some(g) if needs_direct && g.has_direct == 0 => {
+                    return Err(bad(&format!(
+                        "episode {id} tick {tick}: the sub-goal holds no direct command, which \
+                         the {} agent sends (a record from before they were kept; record the \
+                         run again)",
+                        cfg.agent.kind.name()
+                    )));
+                }
+                Some(g) => Some(Goal::of(g)),
+                None if reads_subgoals => {
+                    return Err(bad(&format!(
+                        "episode {id} tick {tick}: no sub-goal recorded for agent.kind = {}",
+                        cfg.agent.kind.name()
+                    )));
+                }
+                None => None,
+            };
+        }
+        let raw = stage.policy([x, y, yaw], goal.as_ref());
+        let out = stage.safety(raw, true);
         let replayed = [out.linear, out.angular, f64::from(u8::from(out.stop))];
         let recorded = [
             c["v"].as_f64().unwrap_or(f64::NAN),
@@ -233,4 +268,65 @@ pub fn replay(path: &Path) -> Result<ReplayReport, ReplayError> {
         }
     }
     Ok(report)
+}
+
+/// The recorded sub-goals by (episode, tick), as the controller received them.
+fn recorded_subgoals(messages: &[Value]) -> Result<BTreeMap<(u64, u64), SubGoal>, String> {
+    let mut out = BTreeMap::new();
+    for m in messages {
+        let (Some(id), Some(tick)) = (m["episode_id"].as_u64(), m["tick"].as_u64()) else {
+            return Err("a sub-goal without episode_id or tick".into());
+        };
+        let at = |what: &str| format!("episode {id} tick {tick}: the sub-goal's {what}");
+        let mut g = SubGoal {
+            version: msg::VERSION,
+            subgoal: m["subgoal"]
+                .as_u64()
+                .and_then(|s| u32::try_from(s).ok())
+                .ok_or_else(|| at("label is missing"))?,
+            episode_id: id,
+            tick,
+            stamp_ns: 0,
+            probabilities: [0.0; 4],
+            has_direct: 0,
+            feature_len: 0,
+            direct: [0.0; 3],
+            features: [0.0; msg::MAX_FEATURES],
+        };
+        for (p, v) in g
+            .probabilities
+            .iter_mut()
+            .zip(m["probabilities"].as_array().into_iter().flatten())
+        {
+            *p = v
+                .as_f64()
+                .ok_or_else(|| at("probabilities are not numbers"))? as f32;
+        }
+        if let Some(direct) = m.get("direct") {
+            let d: Vec<f64> = direct
+                .as_array()
+                .into_iter()
+                .flatten()
+                .filter_map(Value::as_f64)
+                .collect();
+            g.direct = d[..]
+                .try_into()
+                .map_err(|_| at("direct command is not [v, ω, stop]"))?;
+            g.has_direct = 1;
+        }
+        if let Some(data) = m["features_f32le"].as_str() {
+            let bytes = BASE64
+                .decode(data)
+                .map_err(|e| at(&format!("features: {e}")))?;
+            if bytes.len() % 4 != 0 || bytes.len() / 4 > msg::MAX_FEATURES {
+                return Err(at(&format!("features are {} bytes", bytes.len())));
+            }
+            for (f, b) in g.features.iter_mut().zip(bytes.chunks_exact(4)) {
+                *f = f32::from_le_bytes([b[0], b[1], b[2], b[3]]);
+            }
+            g.feature_len = (bytes.len() / 4) as u32;
+        }
+        out.insert((id, tick), g);
+    }
+    Ok(out)
 }

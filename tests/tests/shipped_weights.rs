@@ -1,6 +1,7 @@
 //! The HCM weights shipped under `assets/small` are the default agent's: they load under the
 //! embedded default config, stay under the 10 MB the issue allows, and drive an episode
-//! through the three-process runtime without allocating in the control loop.
+//! through the three-process runtime without allocating in the control loop; the record of
+//! that run replays bit for bit.
 
 #![allow(clippy::unwrap_used)] // a test that cannot unwrap has failed
 
@@ -38,7 +39,14 @@ fn the_shipped_weights_are_small_and_record_the_default_agent() {
 fn the_default_agent_drives_with_the_shipped_weights() {
     let tmp = tempfile::tempdir().unwrap();
     let data = format!("dataset.dir={}", small_benchmark().display());
-    let weights = format!("agent.weights_dir={}", shipped().display());
+    // A copy, so that the replay below can be given another low level.
+    let copy = tmp.path().join("weights");
+    std::fs::create_dir(&copy).unwrap();
+    for f in std::fs::read_dir(shipped()).unwrap() {
+        let f = f.unwrap().path();
+        std::fs::copy(&f, copy.join(f.file_name().unwrap())).unwrap();
+    }
+    let weights = format!("agent.weights_dir={}", copy.display());
     let o = robovln(&[
         "run",
         "--split",
@@ -64,4 +72,35 @@ fn the_default_agent_drives_with_the_shipped_weights() {
     assert_eq!(m["allocations_after_warmup"], 0);
     assert!(m["ticks"].as_u64().unwrap() > 0, "{m}");
     assert!(m["training"]["steps_per_second"].as_f64().unwrap() > 0.0);
+
+    // The controller, fed the recorded observations and sub-goals (with their visual
+    // features), gives the recorded commands again ...
+    let record = tmp.path().join("run/run.mcap");
+    let replay = || robovln(&["replay", record.to_str().unwrap()]);
+    let r = replay();
+    assert!(r.status.success(), "{}", String::from_utf8_lossy(&r.stderr));
+    let said = String::from_utf8(r.stdout).unwrap();
+    let ticks = m["ticks"].as_u64().unwrap();
+    assert!(
+        said.contains(&format!(
+            "{ticks} commands replayed, every one bit-identical"
+        )),
+        "{said}"
+    );
+
+    // ... and tells when its low level is not the one recorded.
+    let low = copy.join("low_level.safetensors");
+    let mut file = robovln_policy::rt::weights::TensorFile::read(&low).unwrap();
+    for t in file.tensors.values_mut() {
+        t.values.iter_mut().for_each(|v| *v *= 0.5);
+    }
+    file.write(&low).unwrap();
+    let r = replay();
+    assert_eq!(
+        r.status.code(),
+        Some(1),
+        "{}",
+        String::from_utf8_lossy(&r.stderr)
+    );
+    assert!(String::from_utf8_lossy(&r.stderr).contains("replayed"));
 }

@@ -429,17 +429,22 @@ fn write_command(mcap: &mut Mcap, r: &TickRecord) -> Result<(), RoleError> {
         }),
     )?;
     if r.fresh_subgoal != 0 {
-        mcap.write(
-            "/subgoal",
-            t,
-            &json!({
-                "episode_id": r.episode_id,
-                "tick": r.tick,
-                "loop_tick": r.loop_tick,
-                "subgoal": r.subgoal,
-                "probabilities": r.probabilities,
-            }),
-        )?;
+        let n = (r.feature_len as usize).min(r.features.len());
+        let mut subgoal = json!({
+            "episode_id": r.episode_id,
+            "tick": r.tick,
+            "loop_tick": r.loop_tick,
+            "subgoal": r.subgoal,
+            "probabilities": r.probabilities,
+            // Bit-exact, so that a replay feeds the low level what it read.
+            "features_f32le": BASE64.encode(
+                r.features[..n].iter().flat_map(|x| x.to_le_bytes()).collect::<Vec<u8>>()
+            ),
+        });
+        if r.has_direct != 0 {
+            subgoal["direct"] = json!(r.direct);
+        }
+        mcap.write("/subgoal", t, &subgoal)?;
     }
     let us = r.stages_ns.map(|ns| ns as f64 / 1000.0);
     mcap.write(

@@ -124,7 +124,7 @@ pub struct Goal {
 }
 
 impl Goal {
-    fn of(g: &SubGoal) -> Self {
+    pub(crate) fn of(g: &SubGoal) -> Self {
         Self {
             episode_id: g.episode_id,
             stamp_ns: g.stamp_ns,
@@ -289,6 +289,13 @@ fn record(
         source: source as u8,
         safety_flags: out.safety_flags,
         fresh_subgoal: u8::from(fresh_subgoal),
+        has_direct: goal.map_or(0, |g| u8::from(g.has_direct != 0)),
+        direct: goal.map_or([0.0; 3], |g| g.direct),
+        feature_len: goal.map_or(0, |g| g.feature_len),
+        features: match goal {
+            Some(g) => g.features,
+            None => [0.0; crate::msg::MAX_FEATURES],
+        },
         ..TickRecord::EMPTY
     }
 }
