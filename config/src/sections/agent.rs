@@ -58,6 +58,10 @@ pub struct AgentConfig {
     /// stop phase for this many ticks in a row (the expert's stop phase lasts about 27); 0
     /// leaves stopping to the low level's stop head alone [ticks].
     pub stop_phase_ticks: u32,
+    /// A hierarchical agent's high level enters the stop phase only when it gives it at least
+    /// this probability; below, it takes the likeliest of the three moves. 0 takes the
+    /// likeliest sub-goal of all four [probability].
+    pub stop_phase_probability: f64,
     /// The HCM high level takes its previous sub-goal as an input, as the paper's does. Taught
     /// with the oracle's previous sub-goal, which repeats on 92% of the steps, it learns to copy
     /// it and then holds its own first choice; off, it must read the frames [bool].
@@ -184,6 +188,7 @@ impl Default for AgentConfig {
             subgoal_embedding_dim: 32,
             stop_probability: 0.5,
             stop_phase_ticks: 15,
+            stop_phase_probability: 0.0,
             feed_previous_subgoal: false,
             oracle_subgoals: false,
         }
@@ -229,6 +234,12 @@ impl AgentConfig {
             "must be above 0 and at most 1",
         )?;
         within_int("agent.stop_phase_ticks", self.stop_phase_ticks, 0, 100_000)?;
+        ensure(
+            (0.0..=1.0).contains(&self.stop_phase_probability),
+            "agent.stop_phase_probability",
+            self.stop_phase_probability,
+            "must be at least 0 and at most 1",
+        )?;
         within_int(
             "agent.subgoal_embedding_dim",
             self.subgoal_embedding_dim,

@@ -170,6 +170,8 @@ pub struct HcmReasoner {
     state: LSTMState,
     text: Option<Instruction>,
     previous: usize,
+    /// The least probability at which the stop phase is chosen.
+    stop_phase_probability: f32,
 }
 
 /// What the high level decides at one observation.
@@ -198,7 +200,13 @@ impl HcmReasoner {
             state,
             text: None,
             previous: NO_SUBGOAL,
+            stop_phase_probability: 0.0,
         })
+    }
+
+    /// Enters the stop phase only at probability `p` or more; below, the likeliest move.
+    pub fn set_stop_phase_probability(&mut self, p: f32) {
+        self.stop_phase_probability = p;
     }
 
     pub fn dims(&self) -> HighLevelDims {
@@ -234,7 +242,7 @@ impl HcmReasoner {
             .high
             .step(&mut self.state, text, &r, &d, self.previous)?;
         let probabilities = softmax4(&logits);
-        let subgoal = argmax(&probabilities);
+        let subgoal = choose(&probabilities, self.stop_phase_probability);
         self.previous = subgoal;
         let mut features = r.global.flatten_all()?.to_vec1::<f32>()?;
         features.extend(d.global.flatten_all()?.to_vec1::<f32>()?);
@@ -243,6 +251,18 @@ impl HcmReasoner {
             probabilities,
             features,
         })
+    }
+}
+
+/// The sub-goal to follow: the likeliest, unless that is the stop phase at a probability
+/// under `stop_phase_probability`, when it is the likeliest move.
+pub fn choose(p: &[f32; CHOICES], stop_phase_probability: f32) -> usize {
+    let best = argmax(p);
+    use crate::rt::low_level::STOP_PHASE;
+    if best == STOP_PHASE && p[STOP_PHASE] < stop_phase_probability {
+        argmax(&p[..STOP_PHASE])
+    } else {
+        best
     }
 }
 
@@ -363,5 +383,20 @@ impl Hcm {
                 low: Some(low_last),
             },
         ))
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::choose;
+
+    #[test]
+    fn an_unsure_stop_phase_gives_way_to_the_likeliest_move() {
+        let unsure = [0.05, 0.28, 0.27, 0.40];
+        assert_eq!(choose(&unsure, 0.0), 3, "0 keeps the plain argmax");
+        assert_eq!(choose(&unsure, 0.40), 3, "at the threshold it stops");
+        assert_eq!(choose(&unsure, 0.5), 1);
+        // Moves are never overridden, however unsure.
+        assert_eq!(choose(&[0.3, 0.2, 0.25, 0.25], 0.9), 0);
     }
 }

@@ -26,6 +26,8 @@ use super::weights::{TensorFile, WeightsError};
 pub const SUBGOALS: usize = 5;
 /// The embedding row for "no sub-goal yet".
 pub const NO_SUBGOAL: usize = 4;
+/// The high-level action "stop phase" (after forward 0, left 1 and right 2).
+pub const STOP_PHASE: usize = 3;
 
 /// The sizes and limits of a low-level policy.
 #[derive(Debug, Clone, PartialEq)]

@@ -224,7 +224,8 @@ fn load_learned(cfg: &Config) -> Result<HighLevel, RoleError> {
         let flat = FlatReasoner::from_file(&tensors).map_err(|e| bad(e.to_string()))?;
         return Ok(HighLevel::Flat(Box::new(flat)));
     }
-    let reasoner = HcmReasoner::from_file(&tensors).map_err(|e| bad(e.to_string()))?;
+    let mut reasoner = HcmReasoner::from_file(&tensors).map_err(|e| bad(e.to_string()))?;
+    reasoner.set_stop_phase_probability(cfg.agent.stop_phase_probability as f32);
     let dims = reasoner.dims();
     let a = &cfg.agent;
     if dims.rgb + dims.depth > msg::MAX_FEATURES

@@ -11,8 +11,7 @@ use robovln_policy::rt::safety::{Interventions, Safety, SafetyLimits};
 
 use super::Goal;
 
-/// The high level's stop-phase sub-goal.
-const STOP_PHASE: u32 = 3;
+const STOP_PHASE: u32 = robovln_policy::rt::low_level::STOP_PHASE as u32;
 use crate::msg::CommandSource;
 use crate::roles::RoleError;
 
