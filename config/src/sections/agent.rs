@@ -60,7 +60,8 @@ pub struct AgentConfig {
     pub stop_phase_ticks: u32,
     /// A hierarchical agent's high level enters the stop phase only when it gives it at least
     /// this probability; below, it takes the likeliest of the three moves. 0 takes the
-    /// likeliest sub-goal of all four [probability].
+    /// likeliest sub-goal of all four. 0.6 was the best on val_seen for the shipped weights
+    /// (docs/results.md) [probability].
     pub stop_phase_probability: f64,
     /// The HCM high level takes its previous sub-goal as an input, as the paper's does. Taught
     /// with the oracle's previous sub-goal, which repeats on 92% of the steps, it learns to copy
@@ -188,7 +189,7 @@ impl Default for AgentConfig {
             subgoal_embedding_dim: 32,
             stop_probability: 0.5,
             stop_phase_ticks: 15,
-            stop_phase_probability: 0.0,
+            stop_phase_probability: 0.6,
             feed_previous_subgoal: false,
             oracle_subgoals: false,
         }
