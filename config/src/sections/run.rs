@@ -45,6 +45,16 @@ pub enum Mode {
     Realtime,
 }
 
+impl Mode {
+    /// The name the config file uses.
+    pub fn name(self) -> &'static str {
+        match self {
+            Self::Lockstep => "lockstep",
+            Self::Realtime => "realtime",
+        }
+    }
+}
+
 impl Default for RunConfig {
     fn default() -> Self {
         Self {

@@ -139,11 +139,11 @@ pub fn execute(
         cancel: Arc::new(AtomicBool::new(false)),
     };
     tracing::info!(
-        "running {} episodes of {} with the {:?} agent in {:?} mode, {} ({}), into {}",
+        "running {} episodes of {} with the {} agent in {} mode, {} ({}), into {}",
         cfg.run.episodes,
         cfg.run.split,
-        cfg.agent.kind,
-        cfg.run.mode,
+        cfg.agent.kind.name(),
+        cfg.run.mode.name(),
         if cfg.run.in_process {
             "as threads"
         } else {

@@ -112,7 +112,7 @@ pub fn write(
     let metrics = json!({
         "agent": cfg.agent.kind.name(),
         "split": cfg.run.split,
-        "mode": format!("{:?}", cfg.run.mode).to_lowercase(),
+        "mode": cfg.run.mode.name(),
         "processes": if in_process { "threads" } else { "three processes" },
         "config_hash": hash.to_string(),
         "task": { "episodes": episodes, "mean": mean },
