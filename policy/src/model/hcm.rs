@@ -177,7 +177,8 @@ pub struct HcmReasoner {
 /// What the high level decides at one observation.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Decision {
-    /// The most probable sub-goal (0 forward, 1 left, 2 right, 3 stop phase).
+    /// The sub-goal chosen (0 forward, 1 left, 2 right, 3 stop phase): the most probable,
+    /// unless that is an unsure stop phase (see [`choose`]).
     pub subgoal: usize,
     pub probabilities: [f32; CHOICES],
     /// The global RGB then depth features, for the low level.
