@@ -258,8 +258,8 @@ impl HcmReasoner {
 /// The sub-goal to follow: the likeliest, unless that is the stop phase at a probability
 /// under `stop_phase_probability`, when it is the likeliest move.
 pub fn choose(p: &[f32; CHOICES], stop_phase_probability: f32) -> usize {
-    let best = argmax(p);
     use crate::rt::low_level::STOP_PHASE;
+    let best = argmax(p);
     if best == STOP_PHASE && p[STOP_PHASE] < stop_phase_probability {
         argmax(&p[..STOP_PHASE])
     } else {
