@@ -44,6 +44,25 @@ pub fn robovln(args: &[&str]) -> Output {
         .expect("the robovln binary starts")
 }
 
+/// Replays the lockstep `record` through a fresh controller and checks that it gave all
+/// `commands` recorded commands again, bit for bit.
+pub fn assert_replays_bit_for_bit(record: &Path, commands: u64) {
+    let r = robovln(&["replay", &record.to_string_lossy()]);
+    assert!(
+        r.status.success(),
+        "{}: {}",
+        record.display(),
+        String::from_utf8_lossy(&r.stderr)
+    );
+    let said = String::from_utf8_lossy(&r.stdout);
+    assert!(
+        said.contains(&format!(
+            "{commands} commands replayed, every one bit-identical"
+        )),
+        "{said}"
+    );
+}
+
 /// The repository's default `run.assets_dir`, where `scripts/test` fetches the optional assets
 /// before the tests run. Tests run in their crate's directory, so commands that read assets
 /// are given it with `--set run.assets_dir=…`.

@@ -9,7 +9,7 @@ use std::path::{Path, PathBuf};
 use std::sync::OnceLock;
 
 use robovln_policy::rt::low_level::LowLevelPolicy;
-use robovln_tests::{robovln, small_benchmark};
+use robovln_tests::{assert_replays_bit_for_bit, robovln, small_benchmark};
 use serde_json::Value;
 
 /// One train and one val_seen episode, collected once per test binary.
@@ -275,18 +275,7 @@ fn the_flat_agents_and_the_ablations_train_and_drive_without_allocating() {
         assert_eq!(m["allocations_after_warmup"], 0, "{agent}");
         // Its record replays bit for bit: it keeps a flat agent's raw commands and an
         // ablation's visual features.
-        let record = tmp.path().join(format!("run-{agent}/run.mcap"));
-        let r = robovln(&["replay", record.to_str().unwrap()]);
-        assert!(
-            r.status.success(),
-            "{agent}: {}",
-            String::from_utf8_lossy(&r.stderr)
-        );
-        let said = String::from_utf8(r.stdout).unwrap();
-        assert!(
-            said.contains("40 commands replayed, every one bit-identical"),
-            "{agent}: {said}"
-        );
+        assert_replays_bit_for_bit(&tmp.path().join(format!("run-{agent}/run.mcap")), 40);
     }
     // A run directory of one agent is no place to train another.
     let o = train(

@@ -6,7 +6,7 @@
 use std::path::Path;
 
 use robovln_runtime::replay::read_channels;
-use robovln_tests::{robovln, robovln_bin, small_benchmark};
+use robovln_tests::{assert_replays_bit_for_bit, robovln, robovln_bin, small_benchmark};
 use serde_json::Value;
 
 fn dataset() -> &'static Path {
@@ -106,19 +106,7 @@ fn two_runs_give_identical_task_metrics_and_the_expert_succeeds() {
     assert!(frames > 0 && frames == ra["/camera/depth"].len());
 
     // A fresh controller fed the recorded inputs answers with the recorded commands.
-    let replay = robovln(&["replay", a.join("run.mcap").to_str().unwrap()]);
-    assert!(
-        replay.status.success(),
-        "{}",
-        String::from_utf8_lossy(&replay.stderr)
-    );
-    let said = String::from_utf8(replay.stdout).unwrap();
-    assert!(
-        said.contains(&format!(
-            "{ticks} commands replayed, every one bit-identical"
-        )),
-        "{said}"
-    );
+    assert_replays_bit_for_bit(&a.join("run.mcap"), ticks);
 }
 
 #[test]

@@ -7,7 +7,7 @@
 
 use std::path::PathBuf;
 
-use robovln_tests::{robovln, small_benchmark};
+use robovln_tests::{assert_replays_bit_for_bit, robovln, small_benchmark};
 use serde_json::Value;
 
 fn shipped() -> PathBuf {
@@ -76,17 +76,7 @@ fn the_default_agent_drives_with_the_shipped_weights() {
     // The controller, fed the recorded observations and sub-goals (with their visual
     // features), gives the recorded commands again ...
     let record = tmp.path().join("run/run.mcap");
-    let replay = || robovln(&["replay", record.to_str().unwrap()]);
-    let r = replay();
-    assert!(r.status.success(), "{}", String::from_utf8_lossy(&r.stderr));
-    let said = String::from_utf8(r.stdout).unwrap();
-    let ticks = m["ticks"].as_u64().unwrap();
-    assert!(
-        said.contains(&format!(
-            "{ticks} commands replayed, every one bit-identical"
-        )),
-        "{said}"
-    );
+    assert_replays_bit_for_bit(&record, m["ticks"].as_u64().unwrap());
 
     // ... and tells when its low level is not the one recorded.
     let low = copy.join("low_level.safetensors");
@@ -95,7 +85,7 @@ fn the_default_agent_drives_with_the_shipped_weights() {
         t.values.iter_mut().for_each(|v| *v *= 0.5);
     }
     file.write(&low).unwrap();
-    let r = replay();
+    let r = robovln(&["replay", record.to_str().unwrap()]);
     assert_eq!(
         r.status.code(),
         Some(1),
