@@ -1,5 +1,6 @@
 //! `robovln collect`: expert demonstrations, the same bytes on any number of threads, that
-//! re-drive the dataset's ground truth exactly and refuse to pair with another dataset.
+//! re-drive the dataset's ground truth exactly and refuse to pair with another dataset; and
+//! `collect --along`, which adds an agent's recorded train episodes with the oracle's labels.
 
 #![allow(clippy::unwrap_used)] // a test that cannot unwrap has failed
 
@@ -123,4 +124,136 @@ fn demos_from_another_dataset_and_bad_splits_are_refused() {
     let o = robovln(&["collect", "--data", "/nonexistent", "--out", "/tmp/never"]);
     assert_eq!(o.status.code(), Some(2));
     assert!(String::from_utf8_lossy(&o.stderr).contains("/nonexistent"));
+}
+
+/// Runs the expert over the first episode of `split` in process, recording, and returns the
+/// record.
+fn record_run(dir: &Path, split: &str) -> std::path::PathBuf {
+    let data = format!("dataset.dir={}", small_benchmark().display());
+    let o = robovln(&[
+        "run",
+        "--agent",
+        "expert",
+        "--split",
+        split,
+        "--episodes",
+        "1",
+        "--in-process",
+        "--out",
+        dir.to_str().unwrap(),
+        "--set",
+        &data,
+        "--set",
+        "record.image_every=0",
+        "--set",
+        "record.maps=false",
+        "--set",
+        "run.assets_dir=/nonexistent",
+    ]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    dir.join("run.mcap")
+}
+
+fn along(demos: &Path, record: &Path) -> std::process::Output {
+    robovln(&[
+        "collect",
+        "--data",
+        &small_benchmark().display().to_string(),
+        "--out",
+        demos.to_str().unwrap(),
+        "--along",
+        record.to_str().unwrap(),
+        "--set",
+        "run.assets_dir=/nonexistent",
+    ])
+}
+
+#[test]
+fn a_recorded_run_adds_its_episodes_with_the_oracles_labels_and_no_low_level_targets() {
+    let tmp = tempfile::tempdir().unwrap();
+    let demos_dir = tmp.path().join("demos");
+    assert!(collect(&demos_dir, &["--split", "train"]).status.success());
+    let record = record_run(&tmp.path().join("run"), "train");
+    let o = along(&demos_dir, &record);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    assert!(String::from_utf8_lossy(&o.stdout).contains("driven by expert"));
+
+    let m = demos::open(&demos_dir, small_benchmark()).unwrap();
+    let train = &m.splits[0];
+    assert_eq!(train.episodes, 3, "two collected, one added");
+    assert_eq!(m.aggregated.len(), 1);
+    let added = &m.aggregated[0];
+    assert_eq!(added.chunks, ["train-learner-0000.safetensors.zst"]);
+    assert_eq!(train.chunks.last(), added.chunks.last());
+    let chunk = demos::read_chunk(&demos_dir, &added.chunks[0]).unwrap();
+    assert_eq!(chunk.steps() as u64, added.steps);
+    assert_eq!(
+        chunk.steps() as u64,
+        train.steps - {
+            let first = demos::read_chunk(&demos_dir, &train.chunks[0]).unwrap();
+            first.steps() as u64
+        }
+    );
+    assert!(chunk.expert.iter().all(|&e| e == 0), "the agent drove");
+
+    // One step per recorded command, labelled as the recorded observation was.
+    let channels = robovln_runtime::replay::read_channels(&record).unwrap();
+    let oracle: Vec<u8> = channels["/observation"]
+        .iter()
+        .map(|m| m["oracle"].as_u64().unwrap() as u8)
+        .collect();
+    assert_eq!(channels["/cmd"].len(), chunk.steps());
+    assert_eq!(chunk.subgoal, oracle);
+    let v: Vec<f32> = channels["/cmd"]
+        .iter()
+        .map(|m| m["v"].as_f64().unwrap() as f32)
+        .collect();
+    assert_eq!(chunk.action.iter().map(|a| a[0]).collect::<Vec<_>>(), v);
+
+    // Rendered from the same start as the expert's demonstration of the episode: the first
+    // frames agree, so poses and yaw mean the same in the record and in `collect`.
+    let expert = demos::read_chunk(&demos_dir, &train.chunks[0]).unwrap();
+    let id = chunk.episode_id[0];
+    let e = expert.episode_id.iter().position(|&x| x == id).unwrap();
+    let at = expert.offset[e] as usize;
+    let px = 64 * 64;
+    assert_eq!(
+        chunk.rgb[..px * 3],
+        expert.rgb[at * px * 3..(at + 1) * px * 3]
+    );
+    assert_eq!(
+        chunk.depth_mm[..px],
+        expert.depth_mm[at * px..(at + 1) * px]
+    );
+
+    // A second record goes into the next chunk and leaves the first alone.
+    let o = along(&demos_dir, &record);
+    assert!(o.status.success());
+    let m = demos::open(&demos_dir, small_benchmark()).unwrap();
+    assert_eq!(
+        m.aggregated[1].chunks,
+        ["train-learner-0001.safetensors.zst"]
+    );
+    assert_eq!(m.splits[0].episodes, 4);
+}
+
+#[test]
+fn a_record_of_another_split_or_no_demos_directory_exits_2() {
+    let tmp = tempfile::tempdir().unwrap();
+    let demos_dir = tmp.path().join("demos");
+    assert!(collect(&demos_dir, &["--split", "train"]).status.success());
+    let record = record_run(&tmp.path().join("run"), "val_seen");
+    let o = along(&demos_dir, &record);
+    assert_eq!(o.status.code(), Some(2));
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(
+        err.contains("run.mcap") && err.contains("val_seen split"),
+        "{err}"
+    );
+    let o = along(&tmp.path().join("none"), &record);
+    assert_eq!(o.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&o.stderr).contains("manifest.json"));
+    let o = along(&demos_dir, &tmp.path().join("missing.mcap"));
+    assert_eq!(o.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&o.stderr).contains("missing.mcap"));
 }

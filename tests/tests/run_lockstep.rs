@@ -69,6 +69,13 @@ fn two_runs_give_identical_task_metrics_and_the_expert_succeeds() {
     assert_eq!(ma["processes"], "three processes");
     assert_eq!(ma["allocations_after_warmup"], 0);
     assert_eq!(ma["allocations_counted"], true);
+    // The expert's sub-goals are the oracle's own: no choice of a high level to compare.
+    assert!(ma["subgoals"].is_null(), "{}", ma["subgoals"]);
+    assert!(
+        episodes
+            .iter()
+            .all(|e| e.get("subgoal_agreement").is_none())
+    );
     for stage in ["input", "policy", "safety", "publish", "obs_to_cmd"] {
         assert!(
             ma["latency_us"][stage]["count"].as_u64().unwrap() > 0,

@@ -73,9 +73,37 @@ fn the_default_agent_drives_with_the_shipped_weights() {
     assert!(m["ticks"].as_u64().unwrap() > 0, "{m}");
     assert!(m["training"]["steps_per_second"].as_f64().unwrap() > 0.0);
 
+    // The high level's agreement with the oracle is what the record shows: its sub-goal
+    // against the oracle's label of the observation it answered.
+    let record = tmp.path().join("run/run.mcap");
+    let channels = robovln_runtime::replay::read_channels(&record).unwrap();
+    let oracle: std::collections::BTreeMap<u64, u64> = channels["/observation"]
+        .iter()
+        .map(|o| (o["tick"].as_u64().unwrap(), o["oracle"].as_u64().unwrap()))
+        .collect();
+    let sent = &channels["/subgoal"];
+    let agreed = sent
+        .iter()
+        .filter(|g| oracle[&g["tick"].as_u64().unwrap()] == g["subgoal"].as_u64().unwrap())
+        .count();
+    let confusion: u64 = m["subgoals"]["confusion"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .flat_map(|r| r.as_array().unwrap())
+        .map(|n| n.as_u64().unwrap())
+        .sum();
+    assert_eq!(confusion, sent.len() as u64, "every decision counted once");
+    let share = agreed as f64 / sent.len() as f64;
+    assert!((m["subgoals"]["agreement"].as_f64().unwrap() - share).abs() < 1e-12);
+    assert_eq!(
+        m["task"]["episodes"][0]["subgoal_agreement"].as_f64(),
+        Some(share)
+    );
+    assert_eq!(m["task"]["mean"]["subgoal_agreement"].as_f64(), Some(share));
+
     // The controller, fed the recorded observations and sub-goals (with their visual
     // features), gives the recorded commands again ...
-    let record = tmp.path().join("run/run.mcap");
     assert_replays_bit_for_bit(&record, m["ticks"].as_u64().unwrap());
 
     // ... and tells when its low level is not the one recorded.

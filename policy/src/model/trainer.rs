@@ -51,6 +51,9 @@ pub struct Batch {
     pub progress: Vec<f32>,
     /// `[B·T]` 1 on a real step, 0 on padding.
     pub valid: Vec<f32>,
+    /// `[B·T]` 1 on a real step the expert drove, whose (v, ω), stop and progress are
+    /// targets; 0 where a learned agent drove (only its sub-goal is a target) and on padding.
+    pub expert: Vec<f32>,
     /// `[B]` the lane starts an episode here: its carried state is zeroed.
     pub starts: Vec<bool>,
 }
@@ -79,6 +82,32 @@ pub struct Losses {
     pub stop: f32,
     pub progress: f32,
     pub total: f32,
+}
+
+/// Steps that count toward a term of the loss.
+struct Mask {
+    /// 1 on a step that counts, 0 elsewhere.
+    weights: Tensor,
+    /// How many count (at least 1, so a term nothing counts toward is 0).
+    count: f64,
+}
+
+impl Mask {
+    fn new(
+        mask: &[f32],
+        shape: (usize, usize, usize),
+        device: &Device,
+    ) -> candle_core::Result<Self> {
+        Ok(Self {
+            weights: Tensor::from_slice(mask, shape, device)?,
+            count: f64::from(mask.iter().sum::<f32>().max(1.0)),
+        })
+    }
+
+    /// The mean of `x` over the steps that count.
+    fn mean(&self, x: &Tensor) -> candle_core::Result<Tensor> {
+        x.broadcast_mul(&self.weights)?.sum_all()? / self.count
+    }
 }
 
 /// Which agent a trainer trains, and its sizes.
@@ -264,11 +293,11 @@ impl Trainer {
                 .collect()
         };
         let subgoal = Tensor::from_slice(&batch.subgoal, (b, t), d)?;
-        let valid = Tensor::from_slice(&batch.valid, (b, t, 1), d)?;
-        let count = batch.valid.iter().sum::<f32>().max(1.0) as f64;
-        let masked_mean = |x: &Tensor| -> candle_core::Result<Tensor> {
-            x.broadcast_mul(&valid)?.sum_all()? / count
-        };
+        let valid = Mask::new(&batch.valid, (b, t, 1), d)?;
+        // The low level's terms count only where the expert drove.
+        let expert = Mask::new(&batch.expert, (b, t, 1), d)?;
+        let masked_mean = |x: &Tensor| valid.mean(x);
+        let expert_mean = |x: &Tensor| expert.mean(x);
         let zero = Tensor::zeros((), DType::F32, d)?;
         // Cross-entropy on the oracle's sub-goal.
         let subgoal_loss = match &out.logits {
@@ -281,7 +310,7 @@ impl Trainer {
         };
         // MSE on the normalised (v, ω), averaged over both.
         let target = Tensor::from_vec(norm(&batch.action), (b, t, 2), d)?;
-        let action_loss = (masked_mean(&(&out.action - &target)?.sqr()?)? / 2.0)?;
+        let action_loss = (expert_mean(&(&out.action - &target)?.sqr()?)? / 2.0)?;
         // BCE with logits, the positives weighted by w: with softplus in its stable form
         // sp(z) = max(z, 0) + log(1 + e^−|z|), it is (1 − y + w·y)·sp(z) − w·y·z.
         let w = self.settings.stop_positive_weight;
@@ -289,11 +318,11 @@ impl Trainer {
         let z = &out.stop;
         let softplus = (z.relu()? + (z.abs()?.neg()?.exp()? + 1.0)?.log()?)?;
         let bce = ((softplus * y.affine(w - 1.0, 1.0)?)? - (z * y.affine(w, 0.0)?)?)?;
-        let stop_loss = masked_mean(&bce)?;
+        let stop_loss = expert_mean(&bce)?;
         let progress_loss = match &out.progress {
             Some(p) => {
                 let target = Tensor::from_slice(&batch.progress, (b, t, 1), d)?;
-                masked_mean(&(p - target)?.sqr()?)?
+                expert_mean(&(p - target)?.sqr()?)?
             }
             None => zero,
         };
@@ -474,7 +503,12 @@ pub(crate) mod tests {
         for v in [&mut data.action, &mut data.previous_action] {
             v.truncate(t);
         }
-        for v in [&mut data.stop, &mut data.progress, &mut data.valid] {
+        for v in [
+            &mut data.stop,
+            &mut data.progress,
+            &mut data.valid,
+            &mut data.expert,
+        ] {
             v.truncate(t);
         }
         data.starts.truncate(1);
@@ -517,7 +551,7 @@ pub(crate) mod tests {
         let previous_action = (0..b * t)
             .map(|k| if shift(k) { action[k - 1] } else { [0.0; 2] })
             .collect();
-        let valid = (0..b * t)
+        let valid: Vec<f32> = (0..b * t)
             .map(|k| f32::from(k < t || k % t < t - 2))
             .collect();
         Batch {
@@ -539,6 +573,7 @@ pub(crate) mod tests {
             progress: (0..b * t)
                 .map(|i| (i % t) as f32 / (t - 1) as f32)
                 .collect(),
+            expert: valid.clone(),
             valid,
             starts: vec![true, true],
         }
@@ -574,6 +609,32 @@ pub(crate) mod tests {
         let la = trainer.evaluate(&a, &mut Carried::default()).unwrap();
         let lb = trainer.evaluate(&b, &mut Carried::default()).unwrap();
         assert_eq!(la, lb);
+    }
+
+    #[test]
+    fn where_a_learned_agent_drove_only_the_sub_goal_is_taught() {
+        let mut trainer = Trainer::new(DIMS, 2, SETTINGS).unwrap();
+        let mut a = batch(3);
+        // Lane 0's first three steps were the agent's.
+        for k in 0..3 {
+            a.expert[k] = 0.0;
+        }
+        let mut b = a.clone();
+        for k in 0..3 {
+            b.action[k] = [0.9, 0.9];
+            b.stop[k] = 1.0 - b.stop[k];
+            b.progress[k] = 1.0 - b.progress[k];
+        }
+        let la = trainer.evaluate(&a, &mut Carried::default()).unwrap();
+        assert_eq!(
+            la,
+            trainer.evaluate(&b, &mut Carried::default()).unwrap(),
+            "the agent's own commands are no targets"
+        );
+        // Its sub-goal labels still are.
+        b.subgoal[1] = 3 - b.subgoal[1];
+        let lb = trainer.evaluate(&b, &mut Carried::default()).unwrap();
+        assert_ne!(la.subgoal, lb.subgoal);
     }
 
     #[test]
@@ -784,6 +845,7 @@ pub(crate) mod tests {
         let mut trainer = Trainer::new(DIMS, 5, SETTINGS).unwrap();
         let mut whole = batch(6);
         whole.valid = vec![1.0; whole.valid.len()];
+        whole.expert = whole.valid.clone();
         let halves = |from: usize, to: usize, starts: bool| {
             let (t, px) = (whole.steps, whole.height * whole.width);
             let mut b = whole.clone();
@@ -806,6 +868,7 @@ pub(crate) mod tests {
             b.previous_action = rows.iter().map(|&r| whole.previous_action[r]).collect();
             b.stop = rows.iter().map(|&r| whole.stop[r]).collect();
             b.valid = vec![1.0; rows.len()];
+            b.expert = vec![1.0; rows.len()];
             b.starts = vec![starts; 2];
             b
         };

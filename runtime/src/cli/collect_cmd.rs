@@ -1,4 +1,5 @@
-//! `robovln collect`: expert demonstrations for imitation learning.
+//! `robovln collect`: expert demonstrations for imitation learning, and the train episodes a
+//! learned agent drove added to them (`--along`).
 
 use std::path::PathBuf;
 
@@ -7,6 +8,8 @@ use serde_json::json;
 
 use super::{CliError, ConfigSource, output};
 use crate::dataset::Split;
+use crate::demos::Manifest;
+use crate::demos::along::{AlongPlan, collect_along};
 use crate::demos::collect::{CollectPlan, collect};
 
 #[derive(Debug, Args)]
@@ -14,9 +17,18 @@ pub struct CollectArgs {
     /// The dataset directory (default: dataset.dir).
     #[arg(long, value_name = "DIR")]
     pub data: Option<PathBuf>,
-    /// The demos directory to write.
+    /// The demos directory to write (with --along: to add to).
     #[arg(long, value_name = "DEMOS")]
     pub out: PathBuf,
+    /// Instead of driving the expert, add the train episodes of this record (a `robovln eval
+    /// --split train --record` or `run` over train) to DEMOS: frames rendered along the
+    /// agent's poses, labelled with the oracle's sub-goals (DAgger); repeatable.
+    #[arg(
+        long,
+        value_name = "RECORD",
+        conflicts_with_all = ["splits", "episodes"]
+    )]
+    pub along: Vec<PathBuf>,
     /// Splits to collect, in order (default: train and val_seen).
     #[arg(long = "split", value_name = "SPLIT")]
     pub splits: Vec<String>,
@@ -32,6 +44,16 @@ pub struct CollectArgs {
 
 pub fn run(args: CollectArgs) -> Result<(), CliError> {
     let cfg = args.source.load(Vec::new())?;
+    let data = args.data.unwrap_or_else(|| cfg.dataset.dir.clone());
+    if !args.along.is_empty() {
+        let plan = AlongPlan {
+            data,
+            demos: args.out,
+            records: args.along,
+        };
+        let m = collect_along(&cfg, &plan)?;
+        return report(&m, &plan.demos, args.json);
+    }
     let names = if args.splits.is_empty() {
         vec!["train".to_owned(), "val_seen".to_owned()]
     } else {
@@ -49,13 +71,18 @@ pub fn run(args: CollectArgs) -> Result<(), CliError> {
         })
         .collect::<Result<Vec<_>, _>>()?;
     let plan = CollectPlan {
-        data: args.data.unwrap_or_else(|| cfg.dataset.dir.clone()),
+        data,
         out: args.out,
         splits,
         limit: args.episodes,
     };
     let m = collect(&cfg, &plan)?;
-    if args.json {
+    report(&m, &plan.out, args.json)
+}
+
+/// Prints what `out` now holds.
+fn report(m: &Manifest, out: &std::path::Path, json: bool) -> Result<(), CliError> {
+    if json {
         return output::json(&json!(m));
     }
     let mut text = String::new();
@@ -68,13 +95,23 @@ pub fn run(args: CollectArgs) -> Result<(), CliError> {
             s.chunks.len()
         ));
     }
+    for a in &m.aggregated {
+        text.push_str(&format!(
+            "  of which {:>6} episodes {:>9} steps {:>4} chunks driven by {} ({})\n",
+            a.episodes,
+            a.steps,
+            a.chunks.len(),
+            a.agent,
+            a.record.display()
+        ));
+    }
     text.push_str(&format!(
-        "{}×{} RGB-D at {} Hz, in {:.1} s, into {}\n",
+        "{}×{} RGB-D at {} Hz, collected in {:.1} s, in {}\n",
         m.width,
         m.height,
         m.rate_hz,
         m.seconds,
-        plan.out.display()
+        out.display()
     ));
     output::stdout(&text)
 }

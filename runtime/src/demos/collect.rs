@@ -46,16 +46,10 @@ fn collect_chunk(
     let episode_spec = EpisodeSpec::from_config(cfg);
     let expert = ExpertSpec::from_config(cfg);
     let mut chunk = Chunk::new(w, h);
-    let mut world: Option<(String, World)> = None;
-    let (mut rgb, mut depth) = (vec![0u8; w * h * 3], vec![0f32; w * h]);
+    let mut scenes = Scenes::new(cfg, data);
+    let mut frames = Frames::new(&camera);
     for e in episodes {
-        if world.as_ref().is_none_or(|(id, _)| *id != e.scene_id) {
-            drop(world.take());
-            world = Some((e.scene_id.clone(), World::load(cfg, data, &e.scene_id)?));
-        }
-        let Some((_, wd)) = world.as_mut() else {
-            return Err(DatasetError::Runtime("no scene loaded".into()));
-        };
+        let wd = scenes.get(&e.scene_id)?;
         let bad = |what: &str| {
             DatasetError::BadInput(format!(
                 "{}: episode {}: {what}",
@@ -81,24 +75,14 @@ fn collect_chunk(
         let steps = track.actions.len();
         for t in 0..steps {
             let (p, yaw) = (track.locations[t], track.headings[t]);
-            let view = camera.view(wd.scene.floor_z, p.x, p.y, yaw);
-            let mut frame = Frame::new(&camera, &mut rgb, &mut depth)
-                .map_err(|er| DatasetError::Runtime(er.to_string()))?;
-            wd.renderer
-                .render(&view, &mut frame)
-                .map_err(|er| DatasetError::Runtime(er.to_string()))?;
-            chunk.rgb.extend_from_slice(&rgb);
-            chunk.depth_mm.extend(
-                depth
-                    .iter()
-                    .map(|d| (d * 1000.0).round().clamp(0.0, 65535.0) as u16),
-            );
+            frames.push(&mut chunk, wd, p.x, p.y, yaw)?;
             chunk.subgoal.push(track.labels[t] as u8);
             chunk
                 .action
                 .push([track.actions[t][0] as f32, track.actions[t][1] as f32]);
             chunk.stop.push(u8::from(track.arrived && t + 1 == steps));
             chunk.pose.push([p.x as f32, p.y as f32, yaw as f32]);
+            chunk.expert.push(1);
         }
         chunk.episode_id.push(e.episode_id);
         chunk.offset.push(chunk.steps() as u64);
@@ -183,11 +167,82 @@ pub fn collect(cfg: &Config, plan: &CollectPlan) -> Result<Manifest, DatasetErro
         rate_hz: cfg.timing.rate_hz,
         splits,
         seconds: (clock.now_ns() - began) as f64 / 1e9,
+        aggregated: Vec::new(),
     };
-    let file = plan.out.join("manifest.json");
-    let text = serde_json::to_string_pretty(&manifest)
-        .map_err(|e| DatasetError::Runtime(format!("cannot encode the manifest: {e}")))?;
-    std::fs::write(&file, text + "\n")
-        .map_err(|e| DatasetError::Runtime(format!("{}: cannot write: {e}", file.display())))?;
+    super::write_manifest(&plan.out, &manifest)?;
     Ok(manifest)
+}
+
+/// The scenes of a run of episodes, each loaded when its first episode comes and dropped when
+/// another scene's does (episodes come grouped by scene).
+pub(super) struct Scenes<'a> {
+    cfg: &'a Config,
+    data: &'a Path,
+    loaded: Option<(String, World)>,
+}
+
+impl<'a> Scenes<'a> {
+    pub(super) fn new(cfg: &'a Config, data: &'a Path) -> Self {
+        Self {
+            cfg,
+            data,
+            loaded: None,
+        }
+    }
+
+    /// Scene `id`, loading it unless it is the one held.
+    pub(super) fn get(&mut self, id: &str) -> Result<&mut World, DatasetError> {
+        if self.loaded.as_ref().is_none_or(|(held, _)| held != id) {
+            drop(self.loaded.take());
+            self.loaded = Some((id.to_owned(), World::load(self.cfg, self.data, id)?));
+        }
+        match self.loaded.as_mut() {
+            Some((_, world)) => Ok(world),
+            None => Err(DatasetError::Runtime("no scene loaded".into())),
+        }
+    }
+}
+
+/// Renders views into a chunk's frames, through one pair of buffers.
+pub(super) struct Frames {
+    camera: Camera,
+    rgb: Vec<u8>,
+    depth: Vec<f32>,
+}
+
+impl Frames {
+    pub(super) fn new(camera: &Camera) -> Self {
+        let px = camera.width as usize * camera.height as usize;
+        Self {
+            camera: camera.clone(),
+            rgb: vec![0; px * 3],
+            depth: vec![0.0; px],
+        }
+    }
+
+    /// Renders the view from `(x, y)` facing `yaw` in `world` and appends it to `chunk`'s RGB
+    /// and depth (whole millimetres).
+    pub(super) fn push(
+        &mut self,
+        chunk: &mut Chunk,
+        world: &mut World,
+        x: f64,
+        y: f64,
+        yaw: f64,
+    ) -> Result<(), DatasetError> {
+        let view = self.camera.view(world.scene.floor_z, x, y, yaw);
+        let mut frame = Frame::new(&self.camera, &mut self.rgb, &mut self.depth)
+            .map_err(|er| DatasetError::Runtime(er.to_string()))?;
+        world
+            .renderer
+            .render(&view, &mut frame)
+            .map_err(|er| DatasetError::Runtime(er.to_string()))?;
+        chunk.rgb.extend_from_slice(&self.rgb);
+        chunk.depth_mm.extend(
+            self.depth
+                .iter()
+                .map(|d| (d * 1000.0).round().clamp(0.0, 65535.0) as u16),
+        );
+        Ok(())
+    }
 }

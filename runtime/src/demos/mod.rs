@@ -6,12 +6,15 @@
 //! shrink about 30×), each with per-step tensors: `rgb` (u8, `[T, H, W, 3]`),
 //! `depth_mm` (u16 millimetres, `[T, H, W]`), `subgoal` (u8, the oracle's label with the stop
 //! phase from the expert's stop on), `action` (f32 `[v, ω]`, `[T, 2]`), `stop` (u8, 1 on the
-//! step the expert declares done), `pose` (f32 `[x, y, yaw]`, `[T, 3]`), and per episode
-//! `episode_id` (u64, `[E]`) and `offset` (u64, `[E + 1]`, its first step). The manifest is
+//! step the expert declares done), `pose` (f32 `[x, y, yaw]`, `[T, 3]`), `expert` (u8, 1 where
+//! the expert drove, so `action` and `stop` are targets; 0 where a learned agent drove and only
+//! the sub-goal is, see [`along`]), and per episode `episode_id` (u64, `[E]`) and `offset`
+//! (u64, `[E + 1]`, its first step). A chunk without `expert` is the expert's. The manifest is
 //! written last, so a collection cut short is never taken for a whole one, and it records the
 //! SHA-256 of the dataset files it was made from, so demos are never trained against another
 //! dataset.
 
+pub mod along;
 pub mod collect;
 
 use std::path::{Path, PathBuf};
@@ -47,6 +50,23 @@ pub struct Manifest {
     pub splits: Vec<SplitDemos>,
     /// Seconds the collection took.
     pub seconds: f64,
+    /// Episodes a learned agent drove, added to the train split since (`collect --along`).
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub aggregated: Vec<Aggregated>,
+}
+
+/// One record's episodes, as driven by a learned agent, added to the train split.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Aggregated {
+    /// The record, as given.
+    pub record: PathBuf,
+    /// The agent that drove, and its weights directory, as the record's config names them.
+    pub agent: String,
+    pub weights: PathBuf,
+    pub episodes: u64,
+    pub steps: u64,
+    /// The chunks written, also listed in the train split.
+    pub chunks: Vec<String>,
 }
 
 /// One split's demonstrations.
@@ -72,6 +92,7 @@ pub struct Chunk {
     pub action: Vec<[f32; 2]>,
     pub stop: Vec<u8>,
     pub pose: Vec<[f32; 3]>,
+    pub expert: Vec<u8>,
     pub episode_id: Vec<u64>,
     pub offset: Vec<u64>,
 }
@@ -93,6 +114,7 @@ impl Chunk {
             action: Vec::new(),
             stop: Vec::new(),
             pose: Vec::new(),
+            expert: Vec::new(),
             episode_id: Vec::new(),
             offset: vec![0],
         }
@@ -117,6 +139,7 @@ impl Chunk {
             ("action", Dtype::F32, vec![t, 2], flat(&action)),
             ("stop", Dtype::U8, vec![t], self.stop.clone()),
             ("pose", Dtype::F32, vec![t, 3], flat(&pose)),
+            ("expert", Dtype::U8, vec![t], self.expert.clone()),
             (
                 "episode_id",
                 Dtype::U64,
@@ -180,15 +203,23 @@ impl Chunk {
         };
         let action = floats(get("action", Dtype::F32)?.1);
         let pose = floats(get("pose", Dtype::F32)?.1);
+        let subgoal = get("subgoal", Dtype::U8)?.1.to_vec();
+        // Chunks from before learner-driven ones existed are all the expert's.
+        let expert = if st.tensor("expert").is_ok() {
+            get("expert", Dtype::U8)?.1.to_vec()
+        } else {
+            vec![1; subgoal.len()]
+        };
         let chunk = Self {
             width,
             height,
             rgb: rgb.to_vec(),
             depth_mm: words(get("depth_mm", Dtype::U16)?.1),
-            subgoal: get("subgoal", Dtype::U8)?.1.to_vec(),
+            subgoal,
             action: action.chunks_exact(2).map(|c| [c[0], c[1]]).collect(),
             stop: get("stop", Dtype::U8)?.1.to_vec(),
             pose: pose.chunks_exact(3).map(|c| [c[0], c[1], c[2]]).collect(),
+            expert,
             episode_id: longs(get("episode_id", Dtype::U64)?.1),
             offset: longs(get("offset", Dtype::U64)?.1),
         };
@@ -198,6 +229,7 @@ impl Chunk {
             && chunk.action.len() == t
             && chunk.stop.len() == t
             && chunk.pose.len() == t
+            && chunk.expert.len() == t
             && chunk.offset.len() == chunk.episode_id.len() + 1
             && chunk.offset.last().copied() == Some(t as u64);
         if !consistent {
@@ -263,6 +295,18 @@ pub fn open(demos: &Path, data: &Path) -> Result<Manifest, DatasetError> {
         )));
     }
     Ok(m)
+}
+
+/// Writes `manifest.json` into `demos` through a temporary file, so a crash leaves the old
+/// manifest or the new one, never half of one.
+pub fn write_manifest(demos: &Path, manifest: &Manifest) -> Result<(), DatasetError> {
+    let file = demos.join("manifest.json");
+    let tmp = demos.join(".manifest.json.partial");
+    let text = serde_json::to_string_pretty(manifest)
+        .map_err(|e| DatasetError::Runtime(format!("cannot encode the manifest: {e}")))?;
+    std::fs::write(&tmp, text + "\n")
+        .and_then(|()| std::fs::rename(&tmp, &file))
+        .map_err(|e| DatasetError::Runtime(format!("{}: cannot write: {e}", file.display())))
 }
 
 /// zstd level of the chunks: fast, and rendered frames compress well at any level.

@@ -213,14 +213,16 @@ fn write(report: &EvalReport, out: &Path) -> Result<(), RunError> {
     std::fs::write(&file, md).map_err(|e| fail(format!("{}: {e}", file.display())))
 }
 
-/// The columns of the table, as (heading, `mean` key).
-const COLUMNS: [(&str, &str); 6] = [
+/// The columns of the table, as (heading, `mean` key). The last is the high level's
+/// agreement with the oracle, blank for agents that choose no sub-goals.
+const COLUMNS: [(&str, &str); 7] = [
     ("SR", "success_paper"),
     ("SR strict", "success_strict"),
     ("SPL", "spl"),
     ("nDTW", "ndtw"),
     ("TL m", "tl"),
     ("NE m", "ne"),
+    ("sub-goal acc", report::SUBGOAL_AGREEMENT),
 ];
 
 /// The paper-style table as Markdown: a row per agent and split.
@@ -238,8 +240,12 @@ pub fn markdown(reports: &[EvalReport]) -> String {
         for s in &r.splits {
             let _ = write!(t, "| {} | {} | {} |", r.agent, s.split, s.episodes.len());
             for (_, k) in COLUMNS {
-                let v = s.mean.get(k).and_then(Value::as_f64).unwrap_or(f64::NAN);
-                let _ = write!(t, " {v:.3} |");
+                match s.mean.get(k).and_then(Value::as_f64) {
+                    Some(v) => {
+                        let _ = write!(t, " {v:.3} |");
+                    }
+                    None => t.push_str(" – |"),
+                }
             }
             t.push('\n');
         }
@@ -251,15 +257,21 @@ pub fn markdown(reports: &[EvalReport]) -> String {
 pub fn text(reports: &[EvalReport]) -> String {
     let mut t = format!("{:<18} {:<12} {:>8}", "agent", "split", "episodes");
     for (h, _) in COLUMNS {
-        let _ = write!(t, " {h:>10}");
+        let _ = write!(t, " {h:>12}");
     }
     t.push('\n');
     for r in reports {
         for s in &r.splits {
             let _ = write!(t, "{:<18} {:<12} {:>8}", r.agent, s.split, s.episodes.len());
             for (_, k) in COLUMNS {
-                let v = s.mean.get(k).and_then(Value::as_f64).unwrap_or(f64::NAN);
-                let _ = write!(t, " {v:>10.3}");
+                match s.mean.get(k).and_then(Value::as_f64) {
+                    Some(v) => {
+                        let _ = write!(t, " {v:>12.3}");
+                    }
+                    None => {
+                        let _ = write!(t, " {:>12}", "–");
+                    }
+                }
             }
             t.push('\n');
         }

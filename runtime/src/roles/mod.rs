@@ -6,6 +6,7 @@
 //! Today the roles run in lockstep: the sim publishes observation k and waits for command k;
 //! the reasoner answers every `agent.reasoner_period` ticks; the controller answers every tick.
 
+pub mod agreement;
 pub mod control;
 pub mod reason;
 pub mod record;

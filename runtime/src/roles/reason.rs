@@ -10,7 +10,8 @@ use rand::{RngExt, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use robovln_config::{AgentKind, Config};
 
-use super::{RoleContext, RoleError, await_answer, next_observation, topic};
+use super::agreement::Agreement;
+use super::{RoleContext, RoleError, await_answer, next_observation, topic, write_summary};
 use crate::clock::{Clock, MonotonicClock};
 use crate::ipc::Domain;
 use crate::msg::{self, EpisodeEnd, EpisodeStart, Observation, SubGoal};
@@ -118,19 +119,21 @@ impl HighLevel {
         }
     }
 
-    fn decide(&mut self, o: &Observation) -> Result<SubGoal, RoleError> {
+    /// The sub-goal to send for `o`, and the high level's own choice among the four (none
+    /// for the oracle itself and for agents that make none).
+    fn decide(&mut self, o: &Observation) -> Result<(SubGoal, Option<usize>), RoleError> {
         match self {
             Self::Oracle => {
                 let label = usize::from(o.oracle.min(3));
                 let mut p = [0.0f32; 4];
                 p[label] = 1.0;
-                Ok(subgoal(o, label, p))
+                Ok((subgoal(o, label, p), None))
             }
             Self::Random(r) => {
                 let mut g = subgoal(o, NO_CHOICE, [0.25; 4]);
                 g.has_direct = 1;
                 g.direct = r.command(o.tick);
-                Ok(g)
+                Ok((g, None))
             }
             #[cfg(feature = "model")]
             Self::Hcm(h, oracle) => {
@@ -147,7 +150,7 @@ impl HighLevel {
                 let n = d.features.len().min(msg::MAX_FEATURES);
                 g.features[..n].copy_from_slice(&d.features[..n]);
                 g.feature_len = n as u32;
-                Ok(g)
+                Ok((g, Some(d.subgoal)))
             }
             #[cfg(feature = "model")]
             Self::Flat(f) => {
@@ -164,7 +167,7 @@ impl HighLevel {
                 let mut g = subgoal(o, label, p);
                 g.has_direct = 1;
                 g.direct = d.command.map(f64::from);
-                Ok(g)
+                Ok((g, d.subgoal))
             }
         }
     }
@@ -250,7 +253,9 @@ pub fn check(cfg: &Config) -> Result<(), RoleError> {
     HighLevel::load(cfg).map(drop)
 }
 
-/// Runs the reasoner until the sim's last episode ends. Returns the sub-goals sent.
+/// Runs the reasoner until the sim's last episode ends, and writes `reasoner.json`: the
+/// sub-goals sent, and how the high level's own choices compare with the oracle's labels.
+/// Returns the sub-goals sent.
 pub fn run(ctx: &RoleContext) -> Result<u64, RoleError> {
     let cfg = &ctx.cfg;
     let mut high = HighLevel::load(cfg)?;
@@ -267,6 +272,7 @@ pub fn run(ctx: &RoleContext) -> Result<u64, RoleError> {
     let mut last: Option<(u64, u64)> = None;
     let mut episode: Option<u64> = None;
     let mut sent = 0u64;
+    let mut agreement = Agreement::default();
     while let Some(obs) = next_observation(ctx, &obs_rx, &end_rx, last)? {
         let o = obs.payload();
         last = Some((o.episode_id, o.tick));
@@ -278,10 +284,18 @@ pub fn run(ctx: &RoleContext) -> Result<u64, RoleError> {
         if !o.tick.is_multiple_of(period) {
             continue;
         }
-        let mut g = high.decide(o)?;
+        let (mut g, chosen) = high.decide(o)?;
         g.stamp_ns = clock.now_ns();
         subgoal_tx.send(g)?;
         sent += 1;
+        if let Some(c) = chosen {
+            agreement.count(o.episode_id, usize::from(o.oracle), c);
+        }
     }
+    write_summary(
+        ctx,
+        "reasoner.json",
+        &serde_json::json!({ "sent": sent, "subgoals": agreement.to_json() }),
+    )?;
     Ok(sent)
 }

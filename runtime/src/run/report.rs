@@ -61,16 +61,45 @@ pub const TASK_METRICS: [&str; 10] = [
     "steps",
 ];
 
-/// The mean of each of [`TASK_METRICS`] over per-episode rows.
+/// The per-episode share of the high level's sub-goals that matched the oracle's label, for
+/// agents that choose sub-goals.
+pub const SUBGOAL_AGREEMENT: &str = "subgoal_agreement";
+
+/// The mean of each of [`TASK_METRICS`] over per-episode rows, and of
+/// [`SUBGOAL_AGREEMENT`] over the rows that have it, when any do.
 pub fn task_mean(episodes: &[Value]) -> serde_json::Map<String, Value> {
     let n = episodes.len().max(1) as f64;
-    TASK_METRICS
+    let mut mean: serde_json::Map<String, Value> = TASK_METRICS
         .iter()
         .map(|key| {
             let sum: f64 = episodes.iter().filter_map(|e| e[*key].as_f64()).sum();
             ((*key).to_owned(), json!(sum / n))
         })
-        .collect()
+        .collect();
+    let agreed: Vec<f64> = episodes
+        .iter()
+        .filter_map(|e| e[SUBGOAL_AGREEMENT].as_f64())
+        .collect();
+    if !agreed.is_empty() {
+        mean.insert(
+            SUBGOAL_AGREEMENT.into(),
+            json!(agreed.iter().sum::<f64>() / agreed.len() as f64),
+        );
+    }
+    mean
+}
+
+/// `reasoner.json`'s sub-goal counts over the whole run, without the per-episode ones (the
+/// episode rows carry those); null for agents that choose no sub-goals.
+fn subgoal_summary(subgoals: &Value) -> Value {
+    if subgoals["agreement"].is_null() {
+        return Value::Null;
+    }
+    let mut s = subgoals.clone();
+    if let Some(o) = s.as_object_mut() {
+        o.remove("episodes");
+    }
+    s
 }
 
 /// Writes the outputs of the run in `dir`.
@@ -82,6 +111,14 @@ pub fn write(
 ) -> Result<RunReport, RunError> {
     let sim = read(dir, "sim.json")?;
     let control = read(dir, "controller.json")?;
+    // A reasoner that failed may have written nothing; the run's other outputs still stand.
+    let reasoner = read(dir, "reasoner.json").unwrap_or(Value::Null);
+    let agreement: std::collections::BTreeMap<u64, Value> = reasoner["subgoals"]["episodes"]
+        .as_array()
+        .into_iter()
+        .flatten()
+        .filter_map(|e| Some((e["episode_id"].as_u64()?, e["agreement"].clone())))
+        .collect();
     let episodes: Vec<Value> = sim["episodes"]
         .as_array()
         .cloned()
@@ -96,6 +133,9 @@ pub fn write(
             if let (Some(row), Some(m)) = (row.as_object_mut(), e["metrics"].as_object()) {
                 for (k, v) in m {
                     row.insert(k.clone(), v.clone());
+                }
+                if let Some(a) = e["episode_id"].as_u64().and_then(|id| agreement.get(&id)) {
+                    row.insert(SUBGOAL_AGREEMENT.into(), a.clone());
                 }
             }
             row
@@ -125,6 +165,7 @@ pub fn write(
         "stale_ticks": control["stale_ticks"],
         "realtime_setup": control["realtime_setup"],
         "safety": control["safety"],
+        "subgoals": subgoal_summary(&reasoner["subgoals"]),
         "wall_seconds": wall_seconds,
         "real_time_factor": if wall_seconds > 0.0 { sim_seconds / wall_seconds } else { 0.0 },
         "episodes_per_minute": episodes.len() as f64 * 60.0 / wall_seconds.max(1e-9),
@@ -225,6 +266,45 @@ fn training(cfg: &Config) -> Value {
     })
 }
 
+/// One line on how the high level's sub-goals compared with the oracle's: overall, and the
+/// share of each label's steps it got right.
+fn subgoal_line(subgoals: &Value) -> Option<String> {
+    let agreement = subgoals["agreement"].as_f64()?;
+    let rows = subgoals["confusion"].as_array()?;
+    let total: u64 = rows
+        .iter()
+        .flat_map(|r| r.as_array().into_iter().flatten())
+        .filter_map(Value::as_u64)
+        .sum();
+    let mut line = format!(
+        "sub-goals: {:.1}% of {total} matched the oracle's label (by label:",
+        100.0 * agreement
+    );
+    for (k, (row, name)) in rows
+        .iter()
+        .zip(crate::roles::agreement::CLASSES)
+        .enumerate()
+    {
+        let row: Vec<u64> = row
+            .as_array()
+            .into_iter()
+            .flatten()
+            .filter_map(Value::as_u64)
+            .collect();
+        let n: u64 = row.iter().sum();
+        match row.get(k) {
+            Some(&hit) if n > 0 => {
+                let _ = write!(line, " {name} {:.0}%", 100.0 * hit as f64 / n as f64);
+            }
+            _ => {
+                let _ = write!(line, " {name} -");
+            }
+        }
+    }
+    line.push(')');
+    Some(line)
+}
+
 /// Each stage's p99 against its warn and fail budgets from `[timing.budget]`.
 fn budgets(cfg: &Config, latency: &Value) -> Value {
     let mut out = serde_json::Map::new();
@@ -275,6 +355,9 @@ pub fn tables(metrics: &Value) -> String {
         let _ = write!(s, " {:>9.3}", mean[key].as_f64().unwrap_or(f64::NAN));
     }
     let _ = writeln!(s, "\n");
+    if let Some(line) = subgoal_line(&metrics["subgoals"]) {
+        let _ = writeln!(s, "{line}\n");
+    }
     let _ = writeln!(
         s,
         "{:<12} {:>9} {:>9} {:>9} {:>9} {:>9}  {:<6} (µs, after warm-up)",

@@ -138,6 +138,7 @@ impl<'a> Lanes<'a> {
             stop: vec![0.0; b * steps],
             progress: vec![0.0; b * steps],
             valid: vec![0.0; b * steps],
+            expert: vec![0.0; b * steps],
             starts,
         };
         for (lane, slot) in self.lanes.iter_mut().enumerate() {
@@ -158,6 +159,7 @@ impl<'a> Lanes<'a> {
                 batch.stop[dst] = f32::from(c.stop[src]);
                 batch.progress[dst] = (src - p.from) as f32 / last;
                 batch.valid[dst] = 1.0;
+                batch.expert[dst] = f32::from(c.expert[src]);
                 if src > p.from {
                     batch.previous_subgoal[dst] = u32::from(c.subgoal[src - 1]);
                     batch.previous_action[dst] = c.action[src - 1];

@@ -1,0 +1,278 @@
+//! `robovln collect --along RECORD`: adds the train episodes a learned agent drove, as its
+//! record holds them, to a demos directory (dataset aggregation, DAgger).
+//!
+//! Taught only along the expert's path, the high level never sees the states its own mistakes
+//! lead to, and on its own trajectories it keeps the wrong side once it has drifted. Along the
+//! agent's trajectory the oracle still labels every pose with its sub-goal, so those steps
+//! teach the high level to recover. The low level's targets there are not the expert's (the
+//! commands are the agent's own), so the chunks mark them `expert = 0` and training leaves
+//! the (v, ω) and stop terms out on them. Frames are rendered again from the recorded poses,
+//! so a record needs no images.
+
+use std::collections::BTreeMap;
+use std::path::{Path, PathBuf};
+
+use rayon::prelude::*;
+use serde_json::Value;
+
+use robovln_config::Config;
+use robovln_sim::episode::Episode;
+use robovln_sim::sensor::Camera;
+
+use super::collect::{Frames, Scenes};
+use super::{Aggregated, Chunk, EPISODES_PER_CHUNK, Manifest, write_chunk, write_manifest};
+use crate::dataset::check::load_split;
+use crate::dataset::{DatasetError, Split};
+use crate::replay::{read_channels, recorded_config};
+
+/// The chunk-name prefix of the agent-driven train episodes.
+pub const PREFIX: &str = "train-learner";
+
+/// What to add.
+#[derive(Debug, Clone)]
+pub struct AlongPlan {
+    /// The dataset directory.
+    pub data: PathBuf,
+    /// The demos directory to add to (it must exist, collected from `data`).
+    pub demos: PathBuf,
+    /// Records of runs over the train split, in order.
+    pub records: Vec<PathBuf>,
+}
+
+/// One recorded tick of an episode.
+#[derive(Debug, Clone, Copy, PartialEq)]
+struct Tick {
+    pose: [f64; 3],
+    oracle: u8,
+    command: [f32; 2],
+    stop: bool,
+}
+
+/// One episode as the agent drove it.
+#[derive(Debug, Clone)]
+struct Driven {
+    id: u64,
+    ticks: Vec<Tick>,
+}
+
+/// Adds the episodes of every record of `plan` to its demos directory, and rewrites the
+/// manifest last.
+pub fn collect_along(cfg: &Config, plan: &AlongPlan) -> Result<Manifest, DatasetError> {
+    let mut manifest = super::open(&plan.demos, &plan.data)?;
+    let manifest_file = plan.demos.join("manifest.json");
+    let camera = Camera::from_config(cfg);
+    if (camera.width, camera.height) != (manifest.width, manifest.height) {
+        return Err(DatasetError::BadInput(format!(
+            "{}: frames of {}×{}, but sensor.width × sensor.height is {}×{}",
+            manifest_file.display(),
+            manifest.width,
+            manifest.height,
+            camera.width,
+            camera.height
+        )));
+    }
+    let Some(train_at) = manifest.splits.iter().position(|s| s.split == "train") else {
+        return Err(DatasetError::BadInput(format!(
+            "{}: no train split to add to",
+            manifest_file.display()
+        )));
+    };
+    let train = load_split(&plan.data, Split::Train)?;
+    let episodes: BTreeMap<u64, &Episode> = train
+        .episodes
+        .episodes
+        .iter()
+        .map(|e| (e.episode_id, e))
+        .collect();
+    let mut index: usize = manifest.aggregated.iter().map(|a| a.chunks.len()).sum();
+    let threads = crate::run::threads(cfg);
+    let pool = rayon::ThreadPoolBuilder::new()
+        .num_threads(threads)
+        .build()
+        .map_err(|e| DatasetError::Runtime(format!("cannot start {threads} threads: {e}")))?;
+    for record in &plan.records {
+        let bad = |what: String| DatasetError::BadInput(format!("{}: {what}", record.display()));
+        let recorded = recorded_config(record).map_err(|e| bad(e.to_string()))?;
+        if recorded.run.split != Split::Train.name() {
+            return Err(bad(format!(
+                "drove the {} split; only train episodes may be added (val_seen chooses the \
+                 epoch to keep, and the rest are for evaluation)",
+                recorded.run.split
+            )));
+        }
+        let channels = read_channels(record).map_err(|e| bad(e.to_string()))?;
+        let driven = driven_episodes(&channels).map_err(bad)?;
+        check_same_episodes(&channels, &episodes).map_err(bad)?;
+        let steps: usize = driven.iter().map(|d| d.ticks.len()).sum();
+        let bar = crate::progress::bar(driven.len() as u64, "episodes", "rendering");
+        let groups: Vec<&[Driven]> = driven.chunks(EPISODES_PER_CHUNK).collect();
+        let written: Vec<Result<String, DatasetError>> = pool.install(|| {
+            groups
+                .par_iter()
+                .enumerate()
+                .map(|(k, group)| {
+                    let chunk = render(cfg, &plan.data, &camera, &episodes, group)?;
+                    bar.inc(group.len() as u64);
+                    write_chunk(&plan.demos, PREFIX, index + k, &chunk)
+                })
+                .collect()
+        });
+        bar.finish_and_clear();
+        let chunks = written.into_iter().collect::<Result<Vec<_>, _>>()?;
+        index += chunks.len();
+        let split = &mut manifest.splits[train_at];
+        split.episodes += driven.len() as u64;
+        split.steps += steps as u64;
+        split.chunks.extend(chunks.iter().cloned());
+        manifest.aggregated.push(Aggregated {
+            record: record.clone(),
+            agent: recorded.agent.kind.name().to_owned(),
+            weights: recorded.agent.weights_dir.clone(),
+            episodes: driven.len() as u64,
+            steps: steps as u64,
+            chunks,
+        });
+    }
+    write_manifest(&plan.demos, &manifest)?;
+    Ok(manifest)
+}
+
+/// Renders `group`'s episodes along their recorded poses into one chunk.
+fn render(
+    cfg: &Config,
+    data: &Path,
+    camera: &Camera,
+    episodes: &BTreeMap<u64, &Episode>,
+    group: &[Driven],
+) -> Result<Chunk, DatasetError> {
+    let mut chunk = Chunk::new(camera.width as usize, camera.height as usize);
+    let mut scenes = Scenes::new(cfg, data);
+    let mut frames = Frames::new(camera);
+    for d in group {
+        let Some(e) = episodes.get(&d.id) else {
+            return Err(DatasetError::BadInput(format!(
+                "episode {} is not in the train split",
+                d.id
+            )));
+        };
+        let world = scenes.get(&e.scene_id)?;
+        for t in &d.ticks {
+            let [x, y, yaw] = t.pose;
+            frames.push(&mut chunk, world, x, y, yaw)?;
+            chunk.subgoal.push(t.oracle);
+            chunk.action.push(t.command);
+            chunk.stop.push(u8::from(t.stop));
+            chunk.pose.push([x as f32, y as f32, yaw as f32]);
+            chunk.expert.push(0);
+        }
+        chunk.episode_id.push(d.id);
+        chunk.offset.push(chunk.steps() as u64);
+    }
+    Ok(chunk)
+}
+
+/// The episodes of a record's `/observation` and `/cmd` channels, in the order they ran, each
+/// with the ticks that have both an observation and the command that answered it.
+fn driven_episodes(channels: &BTreeMap<String, Vec<Value>>) -> Result<Vec<Driven>, String> {
+    let empty = Vec::new();
+    let field = |m: &Value, topic: &str, key: &str| -> Result<Value, String> {
+        m.get(key)
+            .cloned()
+            .ok_or_else(|| format!("a message on {topic} has no {key:?}"))
+    };
+    let number = |m: &Value, topic: &str, key: &str| -> Result<f64, String> {
+        field(m, topic, key)?
+            .as_f64()
+            .ok_or_else(|| format!("{topic}: {key:?} is not a number"))
+    };
+    let mut commands: BTreeMap<(u64, u64), ([f32; 2], bool)> = BTreeMap::new();
+    for m in channels.get("/cmd").unwrap_or(&empty) {
+        let key = (
+            number(m, "/cmd", "episode_id")? as u64,
+            number(m, "/cmd", "tick")? as u64,
+        );
+        let command = [
+            number(m, "/cmd", "v")? as f32,
+            number(m, "/cmd", "omega")? as f32,
+        ];
+        let stop = field(m, "/cmd", "stop")?.as_bool().unwrap_or(false);
+        commands.insert(key, (command, stop));
+    }
+    let mut order: Vec<u64> = Vec::new();
+    let mut ticks: BTreeMap<u64, BTreeMap<u64, Tick>> = BTreeMap::new();
+    for m in channels.get("/observation").unwrap_or(&empty) {
+        let id = number(m, "/observation", "episode_id")? as u64;
+        let tick = number(m, "/observation", "tick")? as u64;
+        let pose = field(m, "/observation", "pose")?;
+        let pose: Vec<f64> = pose
+            .as_array()
+            .map(|p| p.iter().filter_map(Value::as_f64).collect())
+            .unwrap_or_default();
+        let [x, y, yaw] = pose[..] else {
+            return Err("/observation: \"pose\" is not [x, y, yaw]".into());
+        };
+        let oracle = number(m, "/observation", "oracle")?;
+        let Some(&(command, stop)) = commands.get(&(id, tick)) else {
+            continue;
+        };
+        if !ticks.contains_key(&id) {
+            order.push(id);
+        }
+        ticks.entry(id).or_default().insert(
+            tick,
+            Tick {
+                pose: [x, y, yaw],
+                oracle: oracle.clamp(0.0, 3.0) as u8,
+                command,
+                stop,
+            },
+        );
+    }
+    if order.is_empty() {
+        return Err(
+            "no episode with both /observation and /cmd messages (was it recorded with \
+             record.enabled = true?)"
+                .into(),
+        );
+    }
+    Ok(order
+        .into_iter()
+        .map(|id| Driven {
+            id,
+            ticks: ticks
+                .remove(&id)
+                .unwrap_or_default()
+                .into_values()
+                .collect(),
+        })
+        .collect())
+}
+
+/// Every episode a record started must be the dataset's train episode of that id, with the same
+/// instruction: a record of another dataset would teach wrong labels.
+fn check_same_episodes(
+    channels: &BTreeMap<String, Vec<Value>>,
+    episodes: &BTreeMap<u64, &Episode>,
+) -> Result<(), String> {
+    for m in channels.get("/episode").into_iter().flatten() {
+        if m.get("event").and_then(Value::as_str) != Some("start") {
+            continue;
+        }
+        let id = m
+            .get("episode_id")
+            .and_then(Value::as_u64)
+            .unwrap_or(u64::MAX);
+        let said = m.get("instruction").and_then(Value::as_str).unwrap_or("");
+        match episodes.get(&id) {
+            None => return Err(format!("episode {id} is not in the dataset's train split")),
+            Some(e) if e.instruction_text != said => {
+                return Err(format!(
+                    "episode {id}'s instruction differs from the dataset's: recorded on \
+                     another dataset"
+                ));
+            }
+            Some(_) => {}
+        }
+    }
+    Ok(())
+}
