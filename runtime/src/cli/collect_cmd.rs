@@ -97,16 +97,18 @@ fn report(m: &Manifest, out: &std::path::Path, json: bool) -> Result<(), CliErro
     }
     for a in &m.aggregated {
         text.push_str(&format!(
-            "  of which {:>6} episodes {:>9} steps {:>4} chunks driven by {} ({})\n",
+            "  of which {:>6} episodes {:>9} steps {:>4} chunks driven by {} ({}, added in \
+             {:.1} s)\n",
             a.episodes,
             a.steps,
             a.chunks.len(),
             a.agent,
-            a.record.display()
+            a.record.display(),
+            a.seconds
         ));
     }
     text.push_str(&format!(
-        "{}×{} RGB-D at {} Hz, collected in {:.1} s, in {}\n",
+        "{}×{} RGB-D at {} Hz, the expert's collected in {:.1} s, in {}\n",
         m.width,
         m.height,
         m.rate_hz,

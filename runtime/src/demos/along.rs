@@ -21,6 +21,7 @@ use robovln_sim::sensor::Camera;
 
 use super::collect::{Frames, Scenes};
 use super::{Aggregated, Chunk, EPISODES_PER_CHUNK, Manifest, write_chunk, write_manifest};
+use crate::clock::{Clock, MonotonicClock};
 use crate::dataset::check::load_split;
 use crate::dataset::{DatasetError, Split};
 use crate::replay::{read_channels, recorded_config};
@@ -90,7 +91,9 @@ pub fn collect_along(cfg: &Config, plan: &AlongPlan) -> Result<Manifest, Dataset
         .num_threads(threads)
         .build()
         .map_err(|e| DatasetError::Runtime(format!("cannot start {threads} threads: {e}")))?;
+    let clock = MonotonicClock;
     for record in &plan.records {
+        let began = clock.now_ns();
         let bad = |what: String| DatasetError::BadInput(format!("{}: {what}", record.display()));
         let recorded = recorded_config(record).map_err(|e| bad(e.to_string()))?;
         if recorded.run.split != Split::Train.name() {
@@ -131,6 +134,7 @@ pub fn collect_along(cfg: &Config, plan: &AlongPlan) -> Result<Manifest, Dataset
             episodes: driven.len() as u64,
             steps: steps as u64,
             chunks,
+            seconds: (clock.now_ns() - began) as f64 / 1e9,
         });
     }
     write_manifest(&plan.demos, &manifest)?;

@@ -67,6 +67,8 @@ pub struct Aggregated {
     pub steps: u64,
     /// The chunks written, also listed in the train split.
     pub chunks: Vec<String>,
+    /// Seconds reading the record and rendering its episodes took.
+    pub seconds: f64,
 }
 
 /// One split's demonstrations.
