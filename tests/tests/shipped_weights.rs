@@ -101,6 +101,15 @@ fn the_default_agent_drives_with_the_shipped_weights() {
         Some(share)
     );
     assert_eq!(m["task"]["mean"]["subgoal_agreement"].as_f64(), Some(share));
+    let report = std::fs::read_to_string(tmp.path().join("run/report.md")).unwrap();
+    assert!(
+        report.contains(&format!(
+            "sub-goals: {:.1}% of {} matched the oracle's label",
+            100.0 * share,
+            sent.len()
+        )),
+        "{report}"
+    );
 
     // The controller, fed the recorded observations and sub-goals (with their visual
     // features), gives the recorded commands again ...

@@ -108,12 +108,12 @@ fn report(m: &Manifest, out: &std::path::Path, json: bool) -> Result<(), CliErro
         ));
     }
     text.push_str(&format!(
-        "{}×{} RGB-D at {} Hz, the expert's collected in {:.1} s, in {}\n",
+        "{}×{} RGB-D at {} Hz in {} (the expert's episodes collected in {:.1} s)\n",
         m.width,
         m.height,
         m.rate_hz,
-        m.seconds,
-        out.display()
+        out.display(),
+        m.seconds
     ));
     output::stdout(&text)
 }
