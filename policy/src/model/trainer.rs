@@ -296,21 +296,19 @@ impl Trainer {
         let valid = Mask::new(&batch.valid, (b, t, 1), d)?;
         // The low level's terms count only where the expert drove.
         let expert = Mask::new(&batch.expert, (b, t, 1), d)?;
-        let masked_mean = |x: &Tensor| valid.mean(x);
-        let expert_mean = |x: &Tensor| expert.mean(x);
         let zero = Tensor::zeros((), DType::F32, d)?;
         // Cross-entropy on the oracle's sub-goal.
         let subgoal_loss = match &out.logits {
             Some(logits) => {
                 let log_p = candle_nn::ops::log_softmax(logits, D::Minus1)?;
                 let picked = log_p.gather(&subgoal.unsqueeze(2)?, 2)?;
-                masked_mean(&picked.neg()?)?
+                valid.mean(&picked.neg()?)?
             }
             None => zero.clone(),
         };
         // MSE on the normalised (v, ω), averaged over both.
         let target = Tensor::from_vec(norm(&batch.action), (b, t, 2), d)?;
-        let action_loss = (expert_mean(&(&out.action - &target)?.sqr()?)? / 2.0)?;
+        let action_loss = (expert.mean(&(&out.action - &target)?.sqr()?)? / 2.0)?;
         // BCE with logits, the positives weighted by w: with softplus in its stable form
         // sp(z) = max(z, 0) + log(1 + e^−|z|), it is (1 − y + w·y)·sp(z) − w·y·z.
         let w = self.settings.stop_positive_weight;
@@ -318,11 +316,11 @@ impl Trainer {
         let z = &out.stop;
         let softplus = (z.relu()? + (z.abs()?.neg()?.exp()? + 1.0)?.log()?)?;
         let bce = ((softplus * y.affine(w - 1.0, 1.0)?)? - (z * y.affine(w, 0.0)?)?)?;
-        let stop_loss = expert_mean(&bce)?;
+        let stop_loss = expert.mean(&bce)?;
         let progress_loss = match &out.progress {
             Some(p) => {
                 let target = Tensor::from_slice(&batch.progress, (b, t, 1), d)?;
-                expert_mean(&(p - target)?.sqr()?)?
+                expert.mean(&(p - target)?.sqr()?)?
             }
             None => zero,
         };

@@ -7,8 +7,7 @@ use std::collections::BTreeMap;
 
 use serde_json::{Value, json};
 
-/// The sub-goal classes, in label order.
-pub const CLASSES: [&str; 4] = ["forward", "left", "right", "stop"];
+use crate::dataset::stats::ACTIONS as CLASSES;
 
 /// Decisions counted by the oracle's label (rows) and the high level's choice (columns).
 pub type Confusion = [[u64; 4]; 4];

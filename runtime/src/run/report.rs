@@ -280,11 +280,7 @@ fn subgoal_line(subgoals: &Value) -> Option<String> {
         "sub-goals: {:.1}% of {total} matched the oracle's label (by label:",
         100.0 * agreement
     );
-    for (k, (row, name)) in rows
-        .iter()
-        .zip(crate::roles::agreement::CLASSES)
-        .enumerate()
-    {
+    for (k, (row, name)) in rows.iter().zip(crate::dataset::stats::ACTIONS).enumerate() {
         let row: Vec<u64> = row
             .as_array()
             .into_iter()
