@@ -5,11 +5,11 @@
 
 use rand::{RngExt, SeedableRng};
 use rand_chacha::ChaCha8Rng;
-use robovln_config::{Config, WgpuBackend};
+use robovln_config::{Config, Renderer as RendererChoice, WgpuBackend};
 use robovln_sim::Scene;
 use robovln_sim::robot::RobotSpec;
 use robovln_sim::scene::{procedural, sh3d};
-use robovln_sim::sensor::{Camera, CpuRenderer, Frame, GpuRenderer, Renderer};
+use robovln_sim::sensor::{Camera, CpuRenderer, Frame, GpuRenderer, Renderer, open};
 use robovln_tests::sweethome3d_homes;
 
 /// Shares of pixels whose depth agrees within 1 cm and whose colour is identical, over 20
@@ -131,4 +131,48 @@ fn a_door_in_the_map_is_an_opening_in_the_view() {
         seen >= 1,
         "no door of procedural-7 looked like an opening in a wall"
     );
+}
+
+#[test]
+fn an_adapter_that_refuses_the_pipeline_is_an_error_and_auto_falls_back_to_the_cpu() {
+    // GL on llvmpipe (any machine without Mesa's Vulkan driver, where `cargo run` first
+    // runs) offers an adapter and then refuses the depth target's format. That was a panic
+    // inside wgpu; now `wgpu` by name reports it and `auto` draws with the ray caster, the
+    // same frame the ray caster draws.
+    let mut cfg = Config::default();
+    cfg.sensor.wgpu_backend = WgpuBackend::Gl;
+    cfg.sensor.renderer = RendererChoice::Auto;
+    let scene = procedural::generate(11, &cfg.scene).unwrap();
+    let camera = Camera::from_config(&cfg);
+    let view = camera.view(scene.floor_z, 0.0, 0.0, 0.3);
+    let draw = |r: &mut dyn Renderer| {
+        let (mut rgb, mut depth) = (vec![0; camera.pixels() * 3], vec![0.0; camera.pixels()]);
+        r.render(
+            &view,
+            &mut Frame::new(&camera, &mut rgb, &mut depth).unwrap(),
+        )
+        .map(|()| (rgb, depth))
+    };
+    let mut chosen = open(&scene, &cfg).unwrap();
+    let frame = draw(chosen.as_mut()).unwrap();
+    match GpuRenderer::new(&scene, camera.clone(), WgpuBackend::Gl, "test") {
+        Ok(mut gl) => {
+            // This machine's GL takes the pipeline: then `auto` chose it and it draws.
+            assert_eq!(chosen.info().backend, "wgpu");
+            draw(&mut gl).unwrap();
+        }
+        Err(e) => {
+            assert_eq!(chosen.info().backend, "cpu", "{e}");
+            assert!(
+                chosen.info().reason.contains(&e.to_string()),
+                "{}",
+                chosen.info().reason
+            );
+            let mut cpu = CpuRenderer::new(&scene, camera.clone(), 2, "test");
+            assert!(
+                draw(&mut cpu).unwrap() == frame,
+                "the fallback is the ray caster"
+            );
+        }
+    }
 }

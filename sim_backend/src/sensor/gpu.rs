@@ -104,6 +104,22 @@ fn find_adapter(order: &[wgpu::Backends]) -> Result<wgpu::Adapter, RenderError> 
     )))
 }
 
+/// An error's causes: wgpu's own message is only "Validation Error", and its sources say
+/// what failed ("Format R32Float is not renderable").
+fn error_text(e: &wgpu::Error) -> String {
+    let mut causes = Vec::new();
+    let mut source = std::error::Error::source(e);
+    while let Some(s) = source {
+        causes.push(s.to_string());
+        source = s.source();
+    }
+    if causes.is_empty() {
+        e.to_string()
+    } else {
+        causes.join(": ")
+    }
+}
+
 impl GpuRenderer {
     /// Opens an adapter the choice allows and uploads `scene` to it.
     pub fn new(
@@ -120,6 +136,12 @@ impl GpuRenderer {
             ..Default::default()
         }))
         .map_err(|e| RenderError::NoAdapter(format!("{}: no device: {e}", adapter_info.name)))?;
+        // wgpu's default answer to an error outside a scope is a panic. Every call here and in
+        // `render` runs inside one and reports its error; this only logs what escapes them.
+        device.on_uncaptured_error(Arc::new(|e| tracing::error!("wgpu: {e}")));
+        // An adapter can exist and still refuse this pipeline (GL on llvmpipe, without Mesa's
+        // Vulkan driver, does): that is an error `auto` falls back from, not a panic.
+        let scope = device.push_error_scope(wgpu::ErrorFilter::Validation);
 
         let colours = shaded_colours(scene);
         let mut mesh: Vec<Vertex> = Vec::with_capacity(scene.mesh.triangles.len() * 3);
@@ -259,6 +281,14 @@ impl GpuRenderer {
                 mapped_at_creation: false,
             })
         };
+        if let Some(e) = pollster::block_on(scope.pop()) {
+            return Err(RenderError::NoAdapter(format!(
+                "{} ({:?}) cannot build the sensor's pipeline: {}",
+                adapter_info.name,
+                adapter_info.backend,
+                error_text(&e)
+            )));
+        }
         let info = RendererInfo {
             backend: "wgpu",
             device: format!(
@@ -349,6 +379,7 @@ impl Renderer for GpuRenderer {
 
     fn render(&mut self, view: &View, frame: &mut Frame<'_>) -> Result<(), RenderError> {
         frame.fits(&self.camera)?;
+        let scope = self.device.push_error_scope(wgpu::ErrorFilter::Validation);
         self.queue.write_buffer(
             &self.uniform,
             0,
@@ -403,6 +434,9 @@ impl Renderer for GpuRenderer {
         self.copy_back(&mut encoder, &self.colour, &self.colour_readback);
         self.copy_back(&mut encoder, &self.depth_out, &self.depth_readback);
         let submission = self.queue.submit([encoder.finish()]);
+        if let Some(e) = pollster::block_on(scope.pop()) {
+            return Err(RenderError::Device(error_text(&e)));
+        }
 
         self.mapped.store(0, Ordering::Release);
         for (buffer, bit) in [(&self.colour_readback, 1u8), (&self.depth_readback, 2u8)] {
