@@ -33,9 +33,22 @@ const STAGES: [(usize, usize, usize, usize); 7] = [
 /// Convolution, BatchNorm (inference statistics) and, unless linear, ReLU6.
 #[derive(Debug, Clone)]
 struct ConvBn {
-    conv: Conv2d,
+    conv: Conv,
     bn: BatchNorm,
     relu: bool,
+}
+
+/// A dense convolution, or a 3×3 depthwise one (as many groups as channels), which runs its
+/// own loop: candle runs a grouped convolution as one convolution per group, and that made
+/// the whole network 80 ms a 64² frame on two cores.
+#[derive(Debug, Clone)]
+enum Conv {
+    Dense(Conv2d),
+    Depthwise {
+        /// `[C, 3, 3]`, row-major.
+        weight: Vec<f32>,
+        stride: usize,
+    },
 }
 
 impl ConvBn {
@@ -50,23 +63,81 @@ impl ConvBn {
         groups: usize,
         relu: bool,
     ) -> candle_core::Result<Self> {
-        let cfg = Conv2dConfig {
-            padding: kernel / 2,
-            stride,
-            groups,
-            ..Default::default()
+        let conv = if groups > 1 && groups == inputs && inputs == outputs && kernel == 3 {
+            Conv::Depthwise {
+                weight: vb_conv
+                    .get((outputs, 1, 3, 3), "weight")?
+                    .flatten_all()?
+                    .to_vec1::<f32>()?,
+                stride,
+            }
+        } else {
+            let cfg = Conv2dConfig {
+                padding: kernel / 2,
+                stride,
+                groups,
+                ..Default::default()
+            };
+            Conv::Dense(candle_nn::conv2d_no_bias(
+                inputs, outputs, kernel, cfg, vb_conv,
+            )?)
         };
         Ok(Self {
-            conv: candle_nn::conv2d_no_bias(inputs, outputs, kernel, cfg, vb_conv)?,
+            conv,
             bn: candle_nn::batch_norm(outputs, 1e-5, vb_bn)?,
             relu,
         })
     }
 
     fn forward(&self, x: &Tensor) -> candle_core::Result<Tensor> {
-        let y = self.bn.forward_t(&self.conv.forward(x)?, false)?;
+        let y = match &self.conv {
+            Conv::Dense(c) => c.forward(x)?,
+            Conv::Depthwise { weight, stride } => depthwise3x3(x, weight, *stride)?,
+        };
+        let y = self.bn.forward_t(&y, false)?;
         if self.relu { y.clamp(0.0, 6.0) } else { Ok(y) }
     }
+}
+
+/// A 3×3 convolution of each channel of `[N, C, H, W]` with its own filter (`weight`
+/// `[C, 3, 3]`), padding 1, at `stride`: what PyTorch's `Conv2d(C, C, 3, stride, 1,
+/// groups=C, bias=False)` computes.
+fn depthwise3x3(x: &Tensor, weight: &[f32], stride: usize) -> candle_core::Result<Tensor> {
+    let (n, c, h, w) = x.dims4()?;
+    if weight.len() != c * 9 {
+        candle_core::bail!(
+            "depthwise filters for {} channels, input has {c}",
+            weight.len() / 9
+        );
+    }
+    let (oh, ow) = ((h - 1) / stride + 1, (w - 1) / stride + 1);
+    let input = x.flatten_all()?.to_vec1::<f32>()?;
+    let mut out = vec![0f32; n * c * oh * ow];
+    for (plane, (src, dst)) in input
+        .chunks_exact(h * w)
+        .zip(out.chunks_exact_mut(oh * ow))
+        .enumerate()
+    {
+        let k = &weight[(plane % c) * 9..(plane % c) * 9 + 9];
+        for oy in 0..oh {
+            for ox in 0..ow {
+                let mut acc = 0f32;
+                for ky in 0..3 {
+                    let Some(iy) = (oy * stride + ky).checked_sub(1).filter(|&y| y < h) else {
+                        continue;
+                    };
+                    for kx in 0..3 {
+                        let Some(ix) = (ox * stride + kx).checked_sub(1).filter(|&v| v < w) else {
+                            continue;
+                        };
+                        acc += k[ky * 3 + kx] * src[iy * w + ix];
+                    }
+                }
+                dst[oy * ow + ox] = acc;
+            }
+        }
+    }
+    Tensor::from_vec(out, (n, c, oh, ow), x.device())
 }
 
 /// One inverted residual block: expand (1×1), depthwise (3×3), project (1×1, linear).
@@ -241,6 +312,45 @@ mod tests {
     #![allow(clippy::unwrap_used)]
 
     use super::*;
+
+    #[test]
+    fn the_depthwise_loop_equals_candles_grouped_convolution() {
+        let dev = Device::Cpu;
+        let (n, c, h, w) = (2, 5, 7, 6);
+        let x = Tensor::arange(0f32, (n * c * h * w) as f32, &dev)
+            .unwrap()
+            .affine(0.37, -3.0)
+            .unwrap()
+            .sin()
+            .unwrap()
+            .reshape((n, c, h, w))
+            .unwrap();
+        let k = Tensor::arange(0f32, (c * 9) as f32, &dev)
+            .unwrap()
+            .affine(0.11, 0.5)
+            .unwrap()
+            .cos()
+            .unwrap()
+            .reshape((c, 1, 3, 3))
+            .unwrap();
+        let weight = k.flatten_all().unwrap().to_vec1::<f32>().unwrap();
+        for stride in [1, 2] {
+            let want = x.conv2d(&k, 1, stride, 1, c).unwrap();
+            let got = depthwise3x3(&x, &weight, stride).unwrap();
+            assert_eq!(got.dims(), want.dims(), "stride {stride}");
+            let diff = (got - want)
+                .unwrap()
+                .abs()
+                .unwrap()
+                .flatten_all()
+                .unwrap()
+                .max(0)
+                .unwrap()
+                .to_scalar::<f32>()
+                .unwrap();
+            assert!(diff < 1e-5, "stride {stride}: {diff}");
+        }
+    }
 
     #[test]
     fn adaptive_pooling_averages_each_cell_as_pytorch_does() {
