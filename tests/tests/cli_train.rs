@@ -9,7 +9,8 @@ use std::path::{Path, PathBuf};
 use std::sync::OnceLock;
 
 use robovln_policy::rt::low_level::LowLevelPolicy;
-use robovln_tests::{assert_replays_bit_for_bit, robovln, small_benchmark};
+use robovln_policy::rt::weights::TensorFile;
+use robovln_tests::{assert_replays_bit_for_bit, assets_dir, robovln, small_benchmark};
 use serde_json::Value;
 
 /// One train and one val_seen episode, collected once per test binary.
@@ -295,5 +296,131 @@ fn the_flat_agents_and_the_ablations_train_and_drive_without_allocating() {
     assert!(
         err.contains("high_level.safetensors") && err.contains("\"cma\" agent"),
         "{err}"
+    );
+}
+
+#[test]
+fn the_hcm_trains_and_drives_over_frozen_mobilenet_and_minilm_and_bad_encoder_settings_exit_2() {
+    let tmp = tempfile::tempdir().unwrap();
+    let assets = format!("run.assets_dir={}", assets_dir().display());
+    let rgb = ["--set", "agent.rgb_encoder=mobilenet_v2", "--set", &assets];
+    let text = ["--set", "agent.text_encoder=minilm"];
+    let w = tmp.path().join("w");
+    let mut args = vec!["--agent", "hcm", "--max-steps", "2"];
+    args.extend_from_slice(&rgb);
+    args.extend_from_slice(&text);
+    log_of(&train(&w, &args));
+    // The high level names its encoders and the side MobileNetV2 took frames at. It holds
+    // the learned projections of MobileNetV2's 1280 channels and of MiniLM's 384, and none
+    // of either network's own weights, nor the CNN's or the word embeddings they replace.
+    let high = TensorFile::read(&w.join("high_level.safetensors")).unwrap();
+    assert_eq!(high.metadata["rgb_encoder"], "mobilenet_v2");
+    assert_eq!(high.metadata["rgb_input_px"], "64");
+    assert_eq!(high.metadata["text_encoder"], "minilm");
+    for (name, shape) in [
+        ("rgb_encoder.global.weight", [128, 1280]),
+        ("high.rgb_cells.weight", [128, 1280]),
+        ("high.text_projection.weight", [128, 384]),
+    ] {
+        high.get_shaped(name, &shape).unwrap();
+    }
+    for absent in [
+        "features.",
+        "rgb_encoder.conv",
+        "high.words",
+        "encoder.layer",
+        "embeddings.",
+    ] {
+        assert!(
+            !high.tensors.keys().any(|k| k.starts_with(absent)),
+            "{absent}"
+        );
+    }
+
+    let mut drive = vec![
+        "--set",
+        "agent.stop_probability=1",
+        "--set",
+        "agent.stop_phase_ticks=0",
+        "--set",
+        "eval.max_steps=40",
+        "--set",
+        "timing.strict_alloc=true",
+    ];
+    drive.extend_from_slice(&rgb);
+    drive.extend_from_slice(&text);
+    let m = log_of(&run_hcm(&tmp.path().join("run"), &w, &drive));
+    assert_eq!(m["ticks"], 40, "{m}");
+    assert_eq!(m["allocations_after_warmup"], 0);
+
+    let refused = |o: std::process::Output, words: &[&str]| {
+        assert_eq!(
+            o.status.code(),
+            Some(2),
+            "{}",
+            String::from_utf8_lossy(&o.stderr)
+        );
+        let err = String::from_utf8_lossy(&o.stderr);
+        assert!(words.iter().all(|w| err.contains(w)), "{words:?}: {err}");
+    };
+    // Weights over one encoder are refused under a config naming the other, both ways.
+    refused(
+        run_hcm(&tmp.path().join("a"), &w, &[]),
+        &[
+            "high_level.safetensors",
+            "rgb_encoder mobilenet_v2; agent.rgb_encoder is cnn",
+        ],
+    );
+    refused(
+        run_hcm(&tmp.path().join("b"), &w, &rgb),
+        &["text_encoder minilm; agent.text_encoder is learned"],
+    );
+    refused(
+        run_hcm(&tmp.path().join("c"), smoke_weights(), &rgb),
+        &["rgb_encoder cnn; agent.rgb_encoder is mobilenet_v2"],
+    );
+    // A missing asset names the command that fetches it.
+    let none = format!("run.assets_dir={}", tmp.path().join("none").display());
+    for (encoder, file) in [
+        ("agent.rgb_encoder=mobilenet_v2", "mobilenet_v2.safetensors"),
+        ("agent.text_encoder=minilm", "config.json"),
+    ] {
+        refused(
+            train(
+                &tmp.path().join("d"),
+                &[
+                    "--agent",
+                    "hcm",
+                    "--max-steps",
+                    "2",
+                    "--set",
+                    encoder,
+                    "--set",
+                    &none,
+                ],
+            ),
+            &[file, "robovln assets fetch"],
+        );
+    }
+    // A flat agent takes neither; a grid of another size is not built: refused, not quietly
+    // replaced.
+    for encoder in [
+        "agent.rgb_encoder=mobilenet_v2",
+        "agent.text_encoder=minilm",
+    ] {
+        refused(
+            train(
+                &tmp.path().join("e"),
+                &["--agent", "seq2seq", "--set", encoder, "--set", &assets],
+            ),
+            &["only the HCM agents", "seq2seq"],
+        );
+    }
+    refused(
+        train(
+            &tmp.path().join("g"),
+            &["--agent", "hcm", "--set", "agent.visual_grid=8"],
+        ),
+        &["agent.visual_grid = 8", "4×4"],
     );
 }

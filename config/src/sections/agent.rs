@@ -19,17 +19,25 @@ pub struct AgentConfig {
     pub weights_dir: PathBuf,
     /// The reasoner answers once every this many control ticks [ticks].
     pub reasoner_period: u32,
-    /// Instruction text encoder [choice].
+    /// Instruction text encoder of the HCM agents: `learned` word embeddings over the
+    /// dataset's vocabulary, or `minilm`, frozen all-MiniLM-L6-v2 (`robovln assets fetch`)
+    /// over the instruction's WordPiece ids, its 384-wide token features projected to
+    /// `d_model`. Weights record theirs and must match; the flat agents take `learned`
+    /// only [choice].
     pub text_encoder: TextEncoder,
-    /// RGB encoder [choice].
+    /// RGB encoder of the HCM agents: `cnn` is trained with the agent; `mobilenet_v2` is
+    /// frozen ImageNet MobileNetV2 (`robovln assets fetch`) run on every frame, whose
+    /// 1280-channel grid the cross-attention reads. Weights record theirs and must match;
+    /// the flat agents take `cnn` only [choice].
     pub rgb_encoder: RgbEncoder,
-    /// Side of the square image the RGB encoder takes; frames are resized to it [px].
+    /// Side of the square image frozen MobileNetV2 takes; frames are resized to it (the
+    /// small CNN takes 64² frames) [px].
     pub rgb_input_px: u32,
-    /// Side of the square image the depth encoder takes; frames are resized to it [px].
+    /// Side of the square image the depth encoder takes; the small CNN takes 64 only [px].
     pub depth_input_px: u32,
     /// Instruction tokens kept; longer instructions are cut [tokens].
     pub max_instruction_tokens: u32,
-    /// Side of the square spatial grid the visual encoders pool to [cells].
+    /// Side of the square spatial grid the visual encoders pool to; 4 only, for now [cells].
     pub visual_grid: u32,
     /// Width of the cross-modal transformer [features].
     pub d_model: u32,

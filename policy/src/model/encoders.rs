@@ -6,9 +6,18 @@
 //! per frame to train on two cores (candle's CPU convolution backward is about 6× its
 //! forward), which put one epoch of the default benchmark at three hours; at 32² it costs
 //! 0.9 ms, and a 4×4 grid cannot use the detail it loses.
+//!
+//! With `agent.rgb_encoder = "mobilenet_v2"` the RGB encoder is frozen MobileNetV2 instead
+//! (see [`RgbEncoder`]); depth keeps its CNN. With `agent.text_encoder = "minilm"` the high
+//! level reads the instruction through frozen MiniLM (see [`Frozen`]).
+
+use std::sync::Arc;
 
 use candle_core::{Module, Result, Tensor};
 use candle_nn::{Conv2d, Conv2dConfig, Linear, VarBuilder, conv2d, linear};
+
+use super::pretrained::minilm::MiniLm;
+use super::pretrained::mobilenet::{self, MobileNetV2};
 
 /// The side of the frames the small encoders take [px].
 pub const FRAME_PX: usize = 64;
@@ -68,18 +77,86 @@ impl SmallCnn {
     }
 }
 
+/// The frozen pretrained encoders an agent may take, loaded once and shared: MobileNetV2 for
+/// RGB and MiniLM for the instruction. Neither is trained, and neither is in the agent's
+/// weights files, which record only that they were used.
+#[derive(Debug, Clone, Default)]
+pub struct Frozen {
+    pub rgb: Option<FrozenRgb>,
+    pub text: Option<Arc<MiniLm>>,
+}
+
+/// Frozen MobileNetV2 as the RGB encoder, with the side it takes frames at.
+#[derive(Debug, Clone)]
+pub struct FrozenRgb {
+    pub net: Arc<MobileNetV2>,
+    pub input_px: usize,
+}
+
+/// The RGB encoder: the small CNN, trained with the agent; or frozen MobileNetV2, whose
+/// pooled grid (1280 channels a cell) the cross-attention reads and whose global mean a
+/// learned layer projects to the features the low level takes.
+#[derive(Debug, Clone)]
+pub enum RgbEncoder {
+    Cnn(SmallCnn),
+    Frozen { net: FrozenRgb, global: Linear },
+}
+
+impl RgbEncoder {
+    /// Encodes `[N, 3, 64, 64]` frames in [0, 1].
+    pub fn forward(&self, frames: &Tensor) -> Result<Encoded> {
+        match self {
+            Self::Cnn(cnn) => cnn.forward(frames),
+            Self::Frozen { net, global } => {
+                let f = net.net.encode_frames(frames, net.input_px, GRID_SIDE)?;
+                Ok(Encoded {
+                    grid: f.grid.detach(),
+                    global: global.forward(&f.global.detach())?.relu()?,
+                })
+            }
+        }
+    }
+
+    /// Channels of its grid's cells.
+    pub fn cell_channels(pretrained: bool) -> usize {
+        if pretrained {
+            mobilenet::FEATURES
+        } else {
+            GRID_CHANNELS
+        }
+    }
+}
+
 /// RGB and depth encoders.
 #[derive(Debug, Clone)]
 pub struct VisualEncoder {
-    pub rgb: SmallCnn,
+    pub rgb: RgbEncoder,
     pub depth: SmallCnn,
 }
 
 impl VisualEncoder {
-    /// Encoders giving `rgb_features` and `depth_features` global features.
-    pub fn new(rgb_features: usize, depth_features: usize, vb: VarBuilder<'_>) -> Result<Self> {
+    /// Encoders giving `rgb_features` and `depth_features` global features; RGB through
+    /// `frozen` when given, else through a small CNN. The parameters are `rgb_encoder.*` and
+    /// `depth_encoder.*` (frozen MobileNetV2's own are not among them).
+    pub fn new(
+        rgb_features: usize,
+        depth_features: usize,
+        frozen: Option<&FrozenRgb>,
+        vb: VarBuilder<'_>,
+    ) -> Result<Self> {
+        let rgb = match frozen {
+            None => RgbEncoder::Cnn(SmallCnn::new(3, rgb_features, vb.pp("rgb_encoder"))?),
+            Some(net) => RgbEncoder::Frozen {
+                net: net.clone(),
+                global: linear(
+                    mobilenet::FEATURES,
+                    rgb_features,
+                    vb.pp("rgb_encoder").pp("global"),
+                )?,
+            },
+        };
         Ok(Self {
-            rgb: SmallCnn::new(3, rgb_features, vb.pp("rgb_encoder"))?,
+            rgb,
             depth: SmallCnn::new(1, depth_features, vb.pp("depth_encoder"))?,
         })
     }

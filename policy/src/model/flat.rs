@@ -212,11 +212,11 @@ impl Flat {
                 first: lstm(visual + 2, hidden, f.pp("state"))?,
                 second: lstm(4 * hidden + 2, hidden, f.pp("decoder"))?,
             })),
-            FlatKind::HcmFlat => Body::Hcm(Box::new(HighLevel::new(h, f.pp("high"))?)),
+            FlatKind::HcmFlat => Body::Hcm(Box::new(HighLevel::new(h, None, f.pp("high"))?)),
         };
         Ok(Self {
             dims,
-            encoder: VisualEncoder::new(h.rgb, h.depth, vb.clone())?,
+            encoder: VisualEncoder::new(h.rgb, h.depth, None, vb.clone())?,
             body,
             head: linear(hidden + 2, 3, f.pp("head"))?,
             progress: match dims.kind {

@@ -12,7 +12,7 @@ use candle_nn::VarBuilder;
 use candle_nn::rnn::LSTMState;
 
 use super::attention::Dropout;
-use super::encoders::{Encoded, VisualEncoder};
+use super::encoders::{Encoded, Frozen, FrozenRgb, VisualEncoder};
 use super::high_level::{CHOICES, HighLevel, HighLevelDims, Instruction};
 use super::low_level::{CandleLowLevel, CandleState, LowLevelDims};
 use crate::rt::low_level::NO_SUBGOAL;
@@ -58,11 +58,23 @@ pub fn depth_tensor(
 }
 
 impl Hcm {
-    pub fn new(dims: HcmDims, vb: VarBuilder<'_>, device: &Device) -> Result<Self> {
+    /// The agent of `dims`, taking from `frozen` the pretrained encoders its high level
+    /// reads (which then must be there).
+    pub fn new(
+        dims: HcmDims,
+        frozen: &Frozen,
+        vb: VarBuilder<'_>,
+        device: &Device,
+    ) -> Result<Self> {
         Ok(Self {
             dims,
-            encoder: VisualEncoder::new(dims.low.rgb, dims.low.depth, vb.clone())?,
-            high: HighLevel::new(dims.high, vb.pp("high"))?,
+            encoder: VisualEncoder::new(
+                dims.low.rgb,
+                dims.low.depth,
+                frozen_rgb_for(&dims.high, frozen)?,
+                vb.clone(),
+            )?,
+            high: HighLevel::new(dims.high, frozen.text.as_ref(), vb.pp("high"))?,
             low: CandleLowLevel::build(&dims.low, vb, device)?,
         })
     }
@@ -82,6 +94,30 @@ pub fn is_reasoner_parameter(name: &str) -> bool {
         || name.starts_with("depth_encoder.")
         || name.starts_with("high.")
 }
+
+/// Frozen MobileNetV2 when `dims` take its grid; an error when they do and it is missing.
+fn frozen_rgb_for<'a>(dims: &HighLevelDims, frozen: &'a Frozen) -> Result<Option<&'a FrozenRgb>> {
+    match (dims.pretrained_rgb, frozen.rgb.as_ref()) {
+        (true, None) => Err(candle_core::Error::Msg(
+            "the high level takes frozen MobileNetV2's grid and none was loaded".into(),
+        )),
+        (true, Some(f)) => Ok(Some(f)),
+        (false, _) => Ok(None),
+    }
+}
+
+/// The metadata key naming a high level's RGB encoder, and its values; files without it
+/// took the small CNN's grid.
+pub const RGB_ENCODER_KEY: &str = "rgb_encoder";
+pub const RGB_ENCODER_CNN: &str = "cnn";
+pub const RGB_ENCODER_MOBILENET: &str = "mobilenet_v2";
+/// The metadata key of the side frozen MobileNetV2 took frames at.
+pub const RGB_INPUT_PX_KEY: &str = "rgb_input_px";
+/// The metadata key naming a high level's text encoder, and its values; files without it
+/// took learned word embeddings.
+pub const TEXT_ENCODER_KEY: &str = "text_encoder";
+pub const TEXT_ENCODER_LEARNED: &str = "learned";
+pub const TEXT_ENCODER_MINILM: &str = "minilm";
 
 /// The metadata keys a high-level file records its sizes under.
 const META: [&str; 11] = [
@@ -116,6 +152,30 @@ pub fn write_high_metadata(file: &mut TensorFile, dims: &HighLevelDims) {
     for (k, v) in META.iter().zip(values) {
         file.metadata.insert((*k).to_owned(), v.to_string());
     }
+    let rgb = if dims.pretrained_rgb {
+        RGB_ENCODER_MOBILENET
+    } else {
+        RGB_ENCODER_CNN
+    };
+    file.metadata.insert(RGB_ENCODER_KEY.into(), rgb.into());
+    let text = if dims.pretrained_text {
+        TEXT_ENCODER_MINILM
+    } else {
+        TEXT_ENCODER_LEARNED
+    };
+    file.metadata.insert(TEXT_ENCODER_KEY.into(), text.into());
+}
+
+/// Whether metadata `key` names `yes` (true) or `no` (false, also when absent).
+fn named(file: &TensorFile, key: &str, no: &str, yes: &str) -> Result<bool> {
+    match file.metadata.get(key).map(String::as_str) {
+        None => Ok(false),
+        Some(v) if v == no => Ok(false),
+        Some(v) if v == yes => Ok(true),
+        Some(other) => Err(candle_core::Error::Msg(format!(
+            "metadata {key} = {other:?}: neither {no:?} nor {yes:?}"
+        ))),
+    }
 }
 
 /// The sizes [`write_high_metadata`] wrote.
@@ -137,6 +197,18 @@ pub fn read_high_metadata(file: &TensorFile) -> Result<HighLevelDims> {
         // Files from before the ablation have separate blocks.
         early_fusion: file.metadata.contains_key(META[9]) && get(META[9])? != 0,
         feeds_previous: !file.metadata.contains_key(META[10]) || get(META[10])? != 0,
+        pretrained_rgb: named(
+            file,
+            RGB_ENCODER_KEY,
+            RGB_ENCODER_CNN,
+            RGB_ENCODER_MOBILENET,
+        )?,
+        pretrained_text: named(
+            file,
+            TEXT_ENCODER_KEY,
+            TEXT_ENCODER_LEARNED,
+            TEXT_ENCODER_MINILM,
+        )?,
     })
 }
 
@@ -186,13 +258,19 @@ pub struct Decision {
 }
 
 impl HcmReasoner {
-    /// From the tensors and metadata of a `high_level.safetensors` file.
-    pub fn from_file(file: &TensorFile) -> Result<Self> {
+    /// From the tensors and metadata of a `high_level.safetensors` file, and the frozen
+    /// encoders the file's high level reads (see [`read_high_metadata`]).
+    pub fn from_file(file: &TensorFile, frozen: &Frozen) -> Result<Self> {
         let device = Device::Cpu;
         let dims = read_high_metadata(file)?;
         let vb = VarBuilder::from_tensors(file_tensors(file, &device)?, DType::F32, &device);
-        let encoder = VisualEncoder::new(dims.rgb, dims.depth, vb.clone())?;
-        let high = HighLevel::new(dims, vb.pp("high"))?;
+        let encoder = VisualEncoder::new(
+            dims.rgb,
+            dims.depth,
+            frozen_rgb_for(&dims, frozen)?,
+            vb.clone(),
+        )?;
+        let high = HighLevel::new(dims, frozen.text.as_ref(), vb.pp("high"))?;
         let state = high.zero_state(1)?;
         Ok(Self {
             encoder,

@@ -7,12 +7,15 @@
 //! previous sub-goal only. With early fusion (the `hcm_early_fusion` ablation) each grid cell's
 //! RGB and depth channels become one key, and one block attends to the fused grid.
 
+use std::sync::Arc;
+
 use candle_core::{D, Result, Tensor};
 use candle_nn::rnn::{LSTM, LSTMConfig, LSTMState, RNN};
 use candle_nn::{Embedding, Linear, Module, VarBuilder, embedding, linear};
 
 use super::attention::{CrossAttentionBlock, Dropout, masked_mean, position_code};
-use super::encoders::{Encoded, GRID_CHANNELS, GRID_SIDE};
+use super::encoders::{Encoded, GRID_CHANNELS, GRID_SIDE, RgbEncoder};
+use super::pretrained::minilm::{self, MiniLm};
 use crate::rt::low_level::{NO_SUBGOAL, SUBGOALS};
 
 /// The four sub-goals the high level chooses among: forward, left, right, stop phase.
@@ -42,6 +45,11 @@ pub struct HighLevelDims {
     /// before on 92% of the steps, the high level learns to copy it, and driving on its own
     /// choices it then holds one forever; without it the high level must look.
     pub feeds_previous: bool,
+    /// The RGB grid is frozen MobileNetV2's (1280 channels a cell), not the small CNN's.
+    pub pretrained_rgb: bool,
+    /// The instruction is read through frozen MiniLM (its WordPiece ids in, its 384-wide
+    /// token features projected to `d_model`), not through learned word embeddings.
+    pub pretrained_text: bool,
 }
 
 /// The instruction encoded once per episode: `[B, L, d]` features and the `[B, L]` token
@@ -56,12 +64,24 @@ pub struct Instruction {
 #[derive(Debug, Clone)]
 pub struct HighLevel {
     dims: HighLevelDims,
-    words: Embedding,
+    text: Text,
     grids: Grids,
     cell_code: Tensor,
     previous: Embedding,
     lstm: LSTM,
     head: Linear,
+}
+
+/// What turns the instruction's ids into token features.
+#[derive(Debug, Clone)]
+enum Text {
+    /// Word embeddings over the dataset's vocabulary.
+    Learned(Embedding),
+    /// Frozen MiniLM over WordPiece ids, and a learned projection of its features.
+    Frozen {
+        minilm: Arc<MiniLm>,
+        projection: Linear,
+    },
 }
 
 /// The grid cells as keys, and the blocks that attend to them.
@@ -80,7 +100,13 @@ enum Grids {
 }
 
 impl HighLevel {
-    pub fn new(dims: HighLevelDims, vb: VarBuilder<'_>) -> Result<Self> {
+    /// The high level of `dims`, reading the instruction through `minilm` when the dims say
+    /// so (which then must be given).
+    pub fn new(
+        dims: HighLevelDims,
+        minilm: Option<&Arc<MiniLm>>,
+        vb: VarBuilder<'_>,
+    ) -> Result<Self> {
         let d = dims.d_model;
         let cells = GRID_SIDE * GRID_SIDE;
         let contexts = if dims.early_fusion { 1 } else { 2 };
@@ -89,23 +115,37 @@ impl HighLevel {
         } else {
             d + dims.embedding
         };
+        let rgb_channels = RgbEncoder::cell_channels(dims.pretrained_rgb);
         let block = |name: &str| CrossAttentionBlock::new(d, dims.heads, dims.ff, vb.pp(name));
         let grids = if dims.early_fusion {
             Grids::Fused {
-                cells: linear(2 * GRID_CHANNELS, d, vb.pp("fused_cells"))?,
+                cells: linear(rgb_channels + GRID_CHANNELS, d, vb.pp("fused_cells"))?,
                 block: block("fused_attention")?,
             }
         } else {
             Grids::Separate {
-                rgb_cells: linear(GRID_CHANNELS, d, vb.pp("rgb_cells"))?,
+                rgb_cells: linear(rgb_channels, d, vb.pp("rgb_cells"))?,
                 depth_cells: linear(GRID_CHANNELS, d, vb.pp("depth_cells"))?,
                 rgb_block: block("rgb_attention")?,
                 depth_block: block("depth_attention")?,
             }
         };
+        let text = match (dims.pretrained_text, minilm) {
+            (false, _) => Text::Learned(embedding(dims.vocabulary, d, vb.pp("words"))?),
+            (true, Some(m)) => Text::Frozen {
+                minilm: Arc::clone(m),
+                projection: linear(minilm::FEATURES, d, vb.pp("text_projection"))?,
+            },
+            (true, None) => {
+                return Err(candle_core::Error::Msg(
+                    "the high level reads the instruction through MiniLM and none was loaded"
+                        .into(),
+                ));
+            }
+        };
         Ok(Self {
             dims,
-            words: embedding(dims.vocabulary, d, vb.pp("words"))?,
+            text,
             grids,
             cell_code: vb.get((cells, d), "cell_code")?,
             previous: embedding(SUBGOALS, dims.embedding, vb.pp("previous_subgoal"))?,
@@ -118,16 +158,24 @@ impl HighLevel {
         self.dims
     }
 
-    /// Encodes `tokens` `[B, L]` (0 is padding; indices past the vocabulary read as unknown).
+    /// Encodes `tokens` `[B, L]`, 0 being padding: the dataset's word indices (those past the
+    /// vocabulary read as unknown), or MiniLM's WordPiece ids when it reads the instruction.
     pub fn instruction(&self, tokens: &Tensor) -> Result<Instruction> {
         let (_, l) = tokens.dims2()?;
-        let ids = super::known_tokens(tokens, self.dims.vocabulary)?;
-        let scale = (self.dims.d_model as f64).sqrt();
-        let features = (self.words.forward(&ids)? * scale)?.broadcast_add(&position_code(
-            l,
-            self.dims.d_model,
-            tokens.device(),
-        )?)?;
+        let (ids, features) = match &self.text {
+            Text::Learned(words) => {
+                let ids = super::known_tokens(tokens, self.dims.vocabulary)?;
+                let scale = (self.dims.d_model as f64).sqrt();
+                let features = (words.forward(&ids)? * scale)?;
+                (ids, features)
+            }
+            Text::Frozen { minilm, projection } => {
+                let features = minilm.batch_features(tokens)?.detach();
+                (tokens.clone(), projection.forward(&features)?)
+            }
+        };
+        let features =
+            features.broadcast_add(&position_code(l, self.dims.d_model, tokens.device())?)?;
         let mask = ids.ne(0u32)?.to_dtype(candle_core::DType::F32)?;
         Ok(Instruction { features, mask })
     }

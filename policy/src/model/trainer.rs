@@ -16,10 +16,11 @@ use rand::{RngExt, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 
 use super::attention::Dropout;
+use super::encoders::{Frozen, RgbEncoder};
 use super::flat::{Flat, FlatDims, write_flat_metadata};
 use super::hcm::{
-    Carried, Hcm, HcmDims, WindowInputs, WindowOutputs, is_reasoner_parameter, rgb_tensor,
-    write_high_metadata,
+    Carried, Hcm, HcmDims, RGB_INPUT_PX_KEY, WindowInputs, WindowOutputs, is_reasoner_parameter,
+    rgb_tensor, write_high_metadata,
 };
 use crate::rt::weights::TensorFile;
 
@@ -180,12 +181,23 @@ impl Trainer {
         seed: u64,
         settings: TrainSettings,
     ) -> candle_core::Result<Self> {
+        Self::with_frozen(dims, seed, settings, &Frozen::default())
+    }
+
+    /// As [`Trainer::new`], an HCM agent whose high level reads pretrained encoders taking
+    /// them from `frozen`; they are not trained.
+    pub fn with_frozen(
+        dims: impl Into<AgentDims>,
+        seed: u64,
+        settings: TrainSettings,
+        frozen: &Frozen,
+    ) -> candle_core::Result<Self> {
         let dims = dims.into();
         let device = Device::Cpu;
         let varmap = VarMap::new();
         let vb = VarBuilder::from_varmap(&varmap, DType::F32, &device);
         let model = match dims {
-            AgentDims::Hcm(d) => Model::Hcm(Box::new(Hcm::new(d, vb, &device)?)),
+            AgentDims::Hcm(d) => Model::Hcm(Box::new(Hcm::new(d, frozen, vb, &device)?)),
             AgentDims::Flat(d) => Model::Flat(Box::new(Flat::new(d, vb)?)),
         };
         let mut rng = ChaCha8Rng::seed_from_u64(seed);
@@ -371,6 +383,12 @@ impl Trainer {
             AgentDims::Hcm(d) => {
                 let mut file = self.export(is_reasoner_parameter)?;
                 write_high_metadata(&mut file, &d.high);
+                if let Model::Hcm(m) = &self.model
+                    && let RgbEncoder::Frozen { net, .. } = &m.encoder.rgb
+                {
+                    file.metadata
+                        .insert(RGB_INPUT_PX_KEY.into(), net.input_px.to_string());
+                }
                 file.metadata.insert("agent".into(), agent.to_owned());
                 file
             }
@@ -466,6 +484,8 @@ pub(crate) mod tests {
             vision: true,
             early_fusion: false,
             feeds_previous: true,
+            pretrained_rgb: false,
+            pretrained_text: false,
         },
         low: LowLevelDims {
             rgb: 16,
@@ -770,7 +790,7 @@ pub(crate) mod tests {
         let t = data.steps;
         // The reasoner feeds back its own choice; teach it the one it will make.
         let file = trainer.export_high_level("hcm", "test").unwrap();
-        let mut reasoner = HcmReasoner::from_file(&file).unwrap();
+        let mut reasoner = HcmReasoner::from_file(&file, &Frozen::default()).unwrap();
         assert_eq!(reasoner.dims(), dims.high);
         // An empty instruction, or one of padding only, is no error.
         for tokens in [&[][..], &[0, 0][..]] {

@@ -54,7 +54,16 @@ enum HighLevel {
     /// The HCM high level; with `agent.oracle_subgoals`, sending the oracle's sub-goal with
     /// its own features.
     #[cfg(feature = "model")]
-    Hcm(Box<robovln_policy::model::hcm::HcmReasoner>, bool),
+    Hcm {
+        reasoner: Box<robovln_policy::model::hcm::HcmReasoner>,
+        /// `agent.oracle_subgoals`.
+        oracle: bool,
+        /// MiniLM and the token limit, when the high level reads WordPiece ids.
+        wordpiece: Option<(
+            std::sync::Arc<robovln_policy::model::pretrained::minilm::MiniLm>,
+            usize,
+        )>,
+    },
     #[cfg(feature = "model")]
     Flat(Box<robovln_policy::model::flat::FlatReasoner>),
 }
@@ -109,9 +118,26 @@ impl HighLevel {
                 Ok(())
             }
             #[cfg(feature = "model")]
-            Self::Hcm(h, _) => h
-                .start_episode(words(start))
-                .map_err(|e| RoleError::Runtime(format!("high level: {e}"))),
+            Self::Hcm {
+                reasoner,
+                wordpiece,
+                ..
+            } => {
+                let failed = |e: String| RoleError::Runtime(format!("high level: {e}"));
+                let ids;
+                let tokens = match wordpiece {
+                    Some((m, max)) => {
+                        ids = m
+                            .tokens(start.text(), *max)
+                            .map_err(|e| failed(e.to_string()))?;
+                        &ids[..]
+                    }
+                    None => words(start),
+                };
+                reasoner
+                    .start_episode(tokens)
+                    .map_err(|e| failed(e.to_string()))
+            }
             #[cfg(feature = "model")]
             Self::Flat(f) => f
                 .start_episode(words(start))
@@ -136,9 +162,11 @@ impl HighLevel {
                 Ok((g, None))
             }
             #[cfg(feature = "model")]
-            Self::Hcm(h, oracle) => {
+            Self::Hcm {
+                reasoner, oracle, ..
+            } => {
                 let (rgb, depth, hh, w) = frame(o);
-                let d = h
+                let d = reasoner
                     .observe(rgb, depth, hh, w)
                     .map_err(|e| RoleError::Runtime(format!("high level: {e}")))?;
                 let label = if *oracle {
@@ -223,11 +251,13 @@ fn load_learned(cfg: &Config) -> Result<HighLevel, RoleError> {
             cfg.sensor.width, cfg.sensor.height
         )));
     }
+    crate::train::check_encoders(cfg)?;
     if cfg.agent.kind.is_flat() {
         let flat = FlatReasoner::from_file(&tensors).map_err(|e| bad(e.to_string()))?;
         return Ok(HighLevel::Flat(Box::new(flat)));
     }
-    let mut reasoner = HcmReasoner::from_file(&tensors).map_err(|e| bad(e.to_string()))?;
+    let frozen = frozen_for(cfg, &tensors, &bad)?;
+    let mut reasoner = HcmReasoner::from_file(&tensors, &frozen).map_err(|e| bad(e.to_string()))?;
     reasoner.set_stop_phase_probability(cfg.agent.stop_phase_probability as f32);
     let dims = reasoner.dims();
     let a = &cfg.agent;
@@ -245,7 +275,61 @@ fn load_learned(cfg: &Config) -> Result<HighLevel, RoleError> {
             msg::MAX_FEATURES
         )));
     }
-    Ok(HighLevel::Hcm(Box::new(reasoner), a.oracle_subgoals))
+    Ok(HighLevel::Hcm {
+        reasoner: Box::new(reasoner),
+        oracle: a.oracle_subgoals,
+        wordpiece: frozen.text.map(|m| (m, a.max_instruction_tokens as usize)),
+    })
+}
+
+/// The frozen encoders the weights' high level reads, MobileNetV2 at the side it was trained
+/// at; `agent.rgb_encoder` and `agent.text_encoder` must name the encoders the weights were
+/// trained over.
+#[cfg(feature = "model")]
+fn frozen_for(
+    cfg: &Config,
+    tensors: &robovln_policy::rt::weights::TensorFile,
+    bad: &dyn Fn(String) -> RoleError,
+) -> Result<robovln_policy::model::encoders::Frozen, RoleError> {
+    use robovln_config::{RgbEncoder, TextEncoder};
+    use robovln_policy::model::hcm::{
+        RGB_ENCODER_CNN, RGB_ENCODER_KEY, RGB_ENCODER_MOBILENET, RGB_INPUT_PX_KEY,
+        TEXT_ENCODER_KEY, TEXT_ENCODER_LEARNED, TEXT_ENCODER_MINILM,
+    };
+    let a = &cfg.agent;
+    let asked = [
+        (
+            RGB_ENCODER_KEY,
+            RGB_ENCODER_CNN,
+            match a.rgb_encoder {
+                RgbEncoder::Cnn => RGB_ENCODER_CNN,
+                RgbEncoder::MobilenetV2 => RGB_ENCODER_MOBILENET,
+            },
+        ),
+        (
+            TEXT_ENCODER_KEY,
+            TEXT_ENCODER_LEARNED,
+            match a.text_encoder {
+                TextEncoder::Learned => TEXT_ENCODER_LEARNED,
+                TextEncoder::Minilm => TEXT_ENCODER_MINILM,
+            },
+        ),
+    ];
+    for (key, absent, asked) in asked {
+        let trained = tensors.metadata.get(key).map_or(absent, String::as_str);
+        if trained != asked {
+            return Err(bad(format!(
+                "a high level trained with {key} {trained}; agent.{key} is {asked}"
+            )));
+        }
+    }
+    let mut frozen = crate::train::frozen_encoders(cfg)?;
+    if let Some(rgb) = &mut frozen.rgb {
+        rgb.input_px = tensors
+            .meta::<usize>(RGB_INPUT_PX_KEY)
+            .map_err(|e| bad(e.to_string()))?;
+    }
+    Ok(frozen)
 }
 
 /// Loads the high level `cfg` names, as the role will, and drops it: a check before a run.

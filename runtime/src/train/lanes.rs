@@ -7,6 +7,7 @@ use std::collections::{BTreeMap, VecDeque};
 use std::path::Path;
 use std::rc::Rc;
 
+use robovln_policy::model::pretrained::minilm::MiniLm;
 use robovln_policy::model::trainer::Batch;
 use robovln_policy::rt::low_level::NO_SUBGOAL;
 
@@ -172,11 +173,13 @@ impl<'a> Lanes<'a> {
 }
 
 /// The instruction tokens of every episode of a dataset split, cut to `max_tokens`, and the
-/// size of the vocabulary they index.
+/// size of the dataset's vocabulary: its word indices, or with `wordpiece` MiniLM's ids of the
+/// instruction's text.
 pub fn split_tokens(
     data: &Path,
     split: crate::dataset::Split,
     max_tokens: usize,
+    wordpiece: Option<&MiniLm>,
 ) -> Result<(Tokens, usize), DatasetError> {
     let loaded = crate::dataset::check::load_split(data, split)?;
     let vocabulary = loaded.episodes.vocabulary.as_ref().map_or(0, |v| v.len());
@@ -185,6 +188,21 @@ pub fn split_tokens(
             "{}: no vocabulary; rebuild the dataset with `robovln dataset build`",
             loaded.file.display()
         )));
+    }
+    if let Some(m) = wordpiece {
+        let tokens = loaded
+            .episodes
+            .episodes
+            .iter()
+            .map(|e| {
+                m.tokens(&e.instruction_text, max_tokens)
+                    .map(|t| (e.episode_id, t))
+                    .map_err(|err| {
+                        DatasetError::Runtime(format!("episode {}: {err}", e.episode_id))
+                    })
+            })
+            .collect::<Result<_, _>>()?;
+        return Ok((tokens, vocabulary));
     }
     let tokens = loaded
         .episodes

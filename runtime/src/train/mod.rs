@@ -11,15 +11,19 @@ mod curve;
 mod lanes;
 
 use std::path::{Path, PathBuf};
+use std::sync::Arc;
 
 use rand::SeedableRng;
 use rand::seq::SliceRandom;
 use rand_chacha::ChaCha8Rng;
-use robovln_config::{AgentKind, Config};
+use robovln_config::{AgentKind, Config, RgbEncoder, TextEncoder};
+use robovln_policy::model::encoders::{Frozen, FrozenRgb, GRID_SIDE};
 use robovln_policy::model::flat::{FlatDims, FlatKind};
 use robovln_policy::model::hcm::{Carried, HcmDims};
 use robovln_policy::model::high_level::HighLevelDims;
 use robovln_policy::model::low_level::LowLevelDims;
+use robovln_policy::model::pretrained::minilm::{self, MiniLm};
+use robovln_policy::model::pretrained::mobilenet::{self, MobileNetV2};
 use robovln_policy::model::trainer::{AgentDims, Losses, TrainSettings, Trainer};
 use serde::{Deserialize, Serialize};
 
@@ -147,9 +151,11 @@ pub fn train(cfg: &Config, plan: &TrainPlan) -> Result<TrainLog, DatasetError> {
     std::fs::create_dir_all(&plan.out)
         .map_err(|e| fail(format!("{}: cannot create: {e}", plan.out.display())))?;
 
+    let frozen = frozen_encoders(cfg)?;
     let max_tokens = cfg.agent.max_instruction_tokens as usize;
-    let (train_tokens, vocabulary) = split_tokens(&plan.data, Split::Train, max_tokens)?;
-    let (val_tokens, _) = split_tokens(&plan.data, Split::ValSeen, max_tokens)?;
+    let wordpiece = frozen.text.as_deref();
+    let (train_tokens, vocabulary) = split_tokens(&plan.data, Split::Train, max_tokens, wordpiece)?;
+    let (val_tokens, _) = split_tokens(&plan.data, Split::ValSeen, max_tokens, wordpiece)?;
     let dims = agent_dims(cfg, vocabulary)?;
     let t = &cfg.train;
     let settings = TrainSettings {
@@ -160,7 +166,7 @@ pub fn train(cfg: &Config, plan: &TrainPlan) -> Result<TrainLog, DatasetError> {
         progress_loss_weight: t.progress_loss_weight,
         dropout: cfg.agent.dropout as f32,
     };
-    let mut trainer = Trainer::new(dims, t.seed, settings).map_err(fail)?;
+    let mut trainer = Trainer::with_frozen(dims, t.seed, settings, &frozen).map_err(fail)?;
     let log_file = plan.out.join("train.json");
     let checkpoint = plan.out.join("checkpoint.safetensors");
     let mut log = match resume(&log_file, &manifest, t.seed, cfg.agent.kind.name())? {
@@ -322,6 +328,7 @@ fn resume(
 /// that does not train is bad input.
 fn agent_dims(cfg: &Config, vocabulary: usize) -> Result<AgentDims, DatasetError> {
     let kind = cfg.agent.kind;
+    check_encoders(cfg)?;
     let hcm = hcm_dims(cfg, vocabulary);
     let flat = |kind| {
         AgentDims::Flat(FlatDims {
@@ -360,6 +367,70 @@ fn agent_dims(cfg: &Config, vocabulary: usize) -> Result<AgentDims, DatasetError
     })
 }
 
+/// Refuses encoder settings no agent honours, so that a run never quietly uses others in
+/// their place: the pretrained encoders for a flat agent (only the HCM agents take them), and
+/// a depth input or a grid other than the small encoders' fixed 64² and 4×4.
+pub fn check_encoders(cfg: &Config) -> Result<(), DatasetError> {
+    let a = &cfg.agent;
+    let refuse = |why: String| Err(DatasetError::BadInput(why));
+    if a.kind.is_flat() {
+        if a.rgb_encoder == RgbEncoder::MobilenetV2 {
+            return refuse(format!(
+                "agent.rgb_encoder = mobilenet_v2: only the HCM agents take it, not {}",
+                a.kind.name()
+            ));
+        }
+        if a.text_encoder == TextEncoder::Minilm {
+            return refuse(format!(
+                "agent.text_encoder = minilm: only the HCM agents take it, not {}",
+                a.kind.name()
+            ));
+        }
+    }
+    if a.depth_input_px != FRAME_PX {
+        return refuse(format!(
+            "agent.depth_input_px = {}: the depth encoder takes {FRAME_PX}² frames",
+            a.depth_input_px
+        ));
+    }
+    if a.visual_grid as usize != GRID_SIDE {
+        return refuse(format!(
+            "agent.visual_grid = {}: the encoders pool to {GRID_SIDE}×{GRID_SIDE}",
+            a.visual_grid
+        ));
+    }
+    Ok(())
+}
+
+/// The frozen encoders `agent.rgb_encoder` and `agent.text_encoder` ask for, from the assets
+/// directory (MobileNetV2 at `agent.rgb_input_px`); a missing asset is bad input that names
+/// `robovln assets fetch`.
+pub fn frozen_encoders(cfg: &Config) -> Result<Frozen, DatasetError> {
+    let a = &cfg.agent;
+    let assets = &cfg.run.assets_dir;
+    let rgb = match a.rgb_encoder {
+        RgbEncoder::Cnn => None,
+        RgbEncoder::MobilenetV2 => {
+            let net = MobileNetV2::load(&assets.join(mobilenet::DIR)).map_err(|e| {
+                DatasetError::BadInput(format!("agent.rgb_encoder = mobilenet_v2: {e}"))
+            })?;
+            Some(FrozenRgb {
+                net: Arc::new(net),
+                input_px: a.rgb_input_px as usize,
+            })
+        }
+    };
+    let text = match a.text_encoder {
+        TextEncoder::Learned => None,
+        TextEncoder::Minilm => {
+            let m = MiniLm::load(&assets.join(minilm::DIR))
+                .map_err(|e| DatasetError::BadInput(format!("agent.text_encoder = minilm: {e}")))?;
+            Some(Arc::new(m))
+        }
+    };
+    Ok(Frozen { rgb, text })
+}
+
 /// The sizes of the HCM agent `cfg` describes, over a vocabulary of `vocabulary` words.
 fn hcm_dims(cfg: &Config, vocabulary: usize) -> HcmDims {
     let a = &cfg.agent;
@@ -376,6 +447,8 @@ fn hcm_dims(cfg: &Config, vocabulary: usize) -> HcmDims {
             vision: true,
             early_fusion: false,
             feeds_previous: a.feed_previous_subgoal,
+            pretrained_rgb: a.rgb_encoder == RgbEncoder::MobilenetV2,
+            pretrained_text: a.text_encoder == TextEncoder::Minilm,
         },
         low: LowLevelDims {
             rgb: a.rgb_feature_dim as usize,

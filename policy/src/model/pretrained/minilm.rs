@@ -91,6 +91,13 @@ impl MiniLm {
         Ok(self.model.forward(&input, &types, None)?)
     }
 
+    /// Per-token features `[B, L, 384]` of `B` rows of WordPiece ids `[B, L]` padded with 0
+    /// (`[PAD]`), which no token attends to.
+    pub fn batch_features(&self, ids: &Tensor) -> candle_core::Result<Tensor> {
+        let mask = ids.ne(0u32)?.to_dtype(DType::F32)?;
+        self.model.forward(ids, &ids.zeros_like()?, Some(&mask))
+    }
+
     /// The sentence embedding sentence-transformers gives: the token features' mean, unit
     /// length.
     pub fn sentence_embedding(&self, text: &str) -> Result<Vec<f32>, PretrainedError> {

@@ -263,8 +263,18 @@ impl MobileNetV2 {
         input_px: usize,
         grid: usize,
     ) -> Result<MobileNetFeatures, PretrainedError> {
-        let x = crate::model::hcm::rgb_tensor(rgb, n, h, w, &self.device)?
-            .upsample_nearest2d(input_px, input_px)?;
+        let x = crate::model::hcm::rgb_tensor(rgb, n, h, w, &self.device)?;
+        Ok(self.encode_frames(&x, input_px, grid)?)
+    }
+
+    /// As [`MobileNetV2::encode`], from `[N, 3, H, W]` frames in [0, 1].
+    pub fn encode_frames(
+        &self,
+        frames: &Tensor,
+        input_px: usize,
+        grid: usize,
+    ) -> candle_core::Result<MobileNetFeatures> {
+        let x = frames.upsample_nearest2d(input_px, input_px)?;
         let mean = Tensor::from_slice(&MEAN, (1, 3, 1, 1), &self.device)?;
         let std = Tensor::from_slice(&STD, (1, 3, 1, 1), &self.device)?;
         let mut x = x.broadcast_sub(&mean)?.broadcast_div(&std)?;
