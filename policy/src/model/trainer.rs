@@ -777,20 +777,53 @@ pub(crate) mod tests {
             ..DIMS.high
         };
         for high in [DIMS.high, fused, blind, own_eyes] {
-            reasoner_decides_as_trained(HcmDims { high, ..DIMS });
+            reasoner_decides_as_trained(HcmDims { high, ..DIMS }, &Frozen::default());
         }
     }
 
-    fn reasoner_decides_as_trained(dims: HcmDims) {
+    #[test]
+    fn the_reasoner_decides_as_the_high_level_trained_over_the_frozen_encoders() {
+        // The trainer sees a padded batch of ids, the reasoner one instruction at a time, and
+        // frozen MiniLM must give the same token features in both. Needs the assets, which
+        // `scripts/test` fetches first (`robovln assets fetch`).
+        use crate::model::encoders::FrozenRgb;
+        use crate::model::pretrained::{minilm, mobilenet};
+        let assets = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../.robovln/assets");
+        let fetched = |e: &dyn std::fmt::Display| {
+            format!("{e} (run `robovln assets fetch` from the workspace first)")
+        };
+        let frozen = Frozen {
+            rgb: Some(FrozenRgb {
+                net: std::sync::Arc::new(
+                    mobilenet::MobileNetV2::load(&assets.join(mobilenet::DIR))
+                        .unwrap_or_else(|e| panic!("{}", fetched(&e))),
+                ),
+                input_px: 64,
+            }),
+            text: Some(std::sync::Arc::new(
+                minilm::MiniLm::load(&assets.join(minilm::DIR))
+                    .unwrap_or_else(|e| panic!("{}", fetched(&e))),
+            )),
+        };
+        let high = HighLevelDims {
+            pretrained_rgb: true,
+            pretrained_text: true,
+            feeds_previous: false,
+            ..DIMS.high
+        };
+        reasoner_decides_as_trained(HcmDims { high, ..DIMS }, &frozen);
+    }
+
+    fn reasoner_decides_as_trained(dims: HcmDims, frozen: &Frozen) {
         use crate::model::hcm::HcmReasoner;
-        let mut trainer = Trainer::new(dims, 4, SETTINGS).unwrap();
+        let mut trainer = Trainer::with_frozen(dims, 4, SETTINGS, frozen).unwrap();
         let data = batch(5);
         trainer.step(&data, &mut Carried::default()).unwrap();
         let mut data = first_lane(data);
         let t = data.steps;
         // The reasoner feeds back its own choice; teach it the one it will make.
         let file = trainer.export_high_level("hcm", "test").unwrap();
-        let mut reasoner = HcmReasoner::from_file(&file, &Frozen::default()).unwrap();
+        let mut reasoner = HcmReasoner::from_file(&file, frozen).unwrap();
         assert_eq!(reasoner.dims(), dims.high);
         // An empty instruction, or one of padding only, is no error.
         for tokens in [&[][..], &[0, 0][..]] {
