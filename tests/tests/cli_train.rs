@@ -235,6 +235,19 @@ fn missing_weights_and_another_profile_exit_2_naming_the_file() {
     );
 }
 
+/// Settings under which an agent, however little trained, drives exactly 40 ticks, with the
+/// loop's allocations counted.
+const DRIVE_40_TICKS: [&str; 8] = [
+    "--set",
+    "agent.stop_probability=1",
+    "--set",
+    "agent.stop_phase_ticks=0",
+    "--set",
+    "eval.max_steps=40",
+    "--set",
+    "timing.strict_alloc=true",
+];
+
 #[test]
 fn the_flat_agents_and_the_ablations_train_and_drive_without_allocating() {
     let tmp = tempfile::tempdir().unwrap();
@@ -259,16 +272,7 @@ fn the_flat_agents_and_the_ablations_train_and_drive_without_allocating() {
             agent,
             &tmp.path().join(format!("run-{agent}")),
             &w,
-            &[
-                "--set",
-                "agent.stop_probability=1",
-                "--set",
-                "agent.stop_phase_ticks=0",
-                "--set",
-                "eval.max_steps=40",
-                "--set",
-                "timing.strict_alloc=true",
-            ],
+            &DRIVE_40_TICKS,
         );
         let m = log_of(&o);
         assert_eq!(m["agent"], agent);
@@ -337,16 +341,7 @@ fn the_hcm_trains_and_drives_over_frozen_mobilenet_and_minilm_and_bad_encoder_se
         );
     }
 
-    let mut drive = vec![
-        "--set",
-        "agent.stop_probability=1",
-        "--set",
-        "agent.stop_phase_ticks=0",
-        "--set",
-        "eval.max_steps=40",
-        "--set",
-        "timing.strict_alloc=true",
-    ];
+    let mut drive = DRIVE_40_TICKS.to_vec();
     drive.extend_from_slice(&rgb);
     drive.extend_from_slice(&text);
     let m = log_of(&run_hcm(&tmp.path().join("run"), &w, &drive));
