@@ -7,6 +7,7 @@
 //!
 //! Both arrive with the issues that build them (`DESIGN.md` §4).
 
+pub mod feature_maps;
 pub mod rt;
 
 #[cfg(feature = "model")]

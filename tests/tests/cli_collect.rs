@@ -11,7 +11,7 @@ use robovln_runtime::demos;
 use robovln_sim::episode::GroundTruthActions;
 use robovln_sim::episode::vlnce::read_ground_truth;
 use robovln_sim::oracle::HighLevelAction;
-use robovln_tests::{robovln, small_benchmark};
+use robovln_tests::{assets_dir, robovln, small_benchmark};
 
 fn collect(out: &Path, extra: &[&str]) -> std::process::Output {
     let data = small_benchmark().display().to_string();
@@ -155,17 +155,24 @@ fn record_run(dir: &Path, split: &str) -> std::path::PathBuf {
 }
 
 fn along(demos: &Path, record: &Path) -> std::process::Output {
-    robovln(&[
+    along_with(demos, record, &[])
+}
+
+fn along_with(demos: &Path, record: &Path, extra: &[&str]) -> std::process::Output {
+    let data = small_benchmark().display().to_string();
+    let mut args = vec![
         "collect",
         "--data",
-        &small_benchmark().display().to_string(),
+        &data,
         "--out",
         demos.to_str().unwrap(),
         "--along",
         record.to_str().unwrap(),
         "--set",
         "run.assets_dir=/nonexistent",
-    ])
+    ];
+    args.extend_from_slice(extra);
+    robovln(&args)
 }
 
 #[test]
@@ -256,4 +263,67 @@ fn a_record_of_another_split_or_no_demos_directory_exits_2() {
     let o = along(&demos_dir, &tmp.path().join("missing.mcap"));
     assert_eq!(o.status.code(), Some(2));
     assert!(String::from_utf8_lossy(&o.stderr).contains("missing.mcap"));
+}
+
+#[test]
+fn demos_that_cache_mobilenet_maps_take_a_record_only_with_the_same_encoder_and_cache_its_maps() {
+    let tmp = tempfile::tempdir().unwrap();
+    let demos_dir = tmp.path().join("demos");
+    let assets = format!("run.assets_dir={}", assets_dir().display());
+    let rgb = ["--set", "agent.rgb_encoder=mobilenet_v2", "--set", &assets];
+    let o = collect(&demos_dir, &[&["--split", "train"][..], &rgb].concat());
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    assert!(String::from_utf8_lossy(&o.stdout).contains("mobilenet_v2 feature map cached"));
+    let record = record_run(&tmp.path().join("run"), "train");
+
+    // Frames without their maps would leave the cache with holes: refused, naming the fix.
+    for extra in [
+        &[][..],
+        &[&rgb[..], &["--set", "agent.rgb_input_px=128"]].concat(),
+    ] {
+        let o = along_with(&demos_dir, &record, extra);
+        assert_eq!(
+            o.status.code(),
+            Some(2),
+            "{}",
+            String::from_utf8_lossy(&o.stderr)
+        );
+        let err = String::from_utf8_lossy(&o.stderr);
+        assert!(
+            err.contains("manifest.json")
+                && err.contains("agent.rgb_encoder = mobilenet_v2 and agent.rgb_input_px = 64"),
+            "{err}"
+        );
+    }
+
+    let o = along_with(&demos_dir, &record, &rgb);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let m = demos::open(&demos_dir, small_benchmark()).unwrap();
+    let chunk = demos::read_chunk(&demos_dir, &m.aggregated[0].chunks[0]).unwrap();
+    let maps = chunk.rgb_map.as_ref().unwrap();
+    assert_eq!(maps.len(), chunk.steps());
+    // Each map is MobileNetV2's on the chunk's own frame, in half precision.
+    use robovln_policy::model::pretrained::mobilenet::{DIR, MobileNetV2};
+    let net = MobileNetV2::load(&assets_dir().join(DIR)).unwrap();
+    let last = chunk.steps() - 1;
+    for k in [0, last] {
+        let frame = &chunk.rgb[k * 64 * 64 * 3..(k + 1) * 64 * 64 * 3];
+        let x = robovln_policy::model::hcm::rgb_tensor(frame, 1, 64, 64, &candle_core::Device::Cpu)
+            .unwrap();
+        let want: Vec<f32> = net
+            .feature_map(&x, 64)
+            .unwrap()
+            .flatten_all()
+            .unwrap()
+            .to_vec1()
+            .unwrap();
+        let got = maps.map(k);
+        assert_eq!(got.len(), want.len());
+        for (g, w) in got.iter().zip(&want) {
+            assert!(
+                (g.to_f32() - w).abs() <= 1e-3 * w.abs().max(1.0),
+                "step {k}: {g} {w}"
+            );
+        }
+    }
 }

@@ -13,31 +13,42 @@ use robovln_policy::rt::weights::TensorFile;
 use robovln_tests::{assert_replays_bit_for_bit, assets_dir, robovln, small_benchmark};
 use serde_json::Value;
 
+/// Collects one train and one val_seen episode into `out`.
+fn collect(out: &Path, extra: &[&str]) {
+    let data = small_benchmark().display().to_string();
+    let mut args = vec![
+        "collect",
+        "--data",
+        &data,
+        "--out",
+        out.to_str().unwrap(),
+        "--episodes",
+        "1",
+    ];
+    args.extend_from_slice(extra);
+    let o = robovln(&args);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+}
+
 /// One train and one val_seen episode, collected once per test binary.
 fn demos() -> &'static Path {
     static DIR: OnceLock<(tempfile::TempDir, PathBuf)> = OnceLock::new();
     &DIR.get_or_init(|| {
         let tmp = tempfile::tempdir().unwrap();
         let out = tmp.path().join("demos");
-        let data = small_benchmark().display().to_string();
-        let o = robovln(&[
-            "collect",
-            "--data",
-            &data,
-            "--out",
-            out.to_str().unwrap(),
-            "--episodes",
-            "1",
-        ]);
-        assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+        collect(&out, &[]);
         (tmp, out)
     })
     .1
 }
 
 fn train(out: &Path, extra: &[&str]) -> std::process::Output {
+    train_on(demos(), out, extra)
+}
+
+fn train_on(demos: &Path, out: &Path, extra: &[&str]) -> std::process::Output {
     let data = small_benchmark().display().to_string();
-    let demos = demos().display().to_string();
+    let demos = demos.display().to_string();
     let mut args = vec![
         "train",
         "--data",
@@ -417,5 +428,93 @@ fn the_hcm_trains_and_drives_over_frozen_mobilenet_and_minilm_and_bad_encoder_se
             &["--agent", "hcm", "--set", "agent.visual_grid=8"],
         ),
         &["agent.visual_grid = 8", "4×4"],
+    );
+}
+
+#[test]
+fn mobilenet_feature_maps_cached_at_collection_train_as_the_frames_they_were_computed_from() {
+    let tmp = tempfile::tempdir().unwrap();
+    let assets = format!("run.assets_dir={}", assets_dir().display());
+    let rgb = ["--set", "agent.rgb_encoder=mobilenet_v2", "--set", &assets];
+    let cached = tmp.path().join("cached");
+    collect(&cached, &rgb);
+    let m = robovln_runtime::demos::open(&cached, small_benchmark()).unwrap();
+    let c = m.rgb_features.clone().unwrap();
+    assert_eq!(
+        (
+            c.encoder.as_str(),
+            c.input_px,
+            c.channels,
+            c.height,
+            c.width
+        ),
+        ("mobilenet_v2", 64, 1280, 2, 2)
+    );
+    let chunk = robovln_runtime::demos::read_chunk(&cached, &m.splits[0].chunks[0]).unwrap();
+    let maps = chunk.rgb_map.as_ref().unwrap();
+    assert_eq!(maps.len(), chunk.steps());
+    // The same frames as demos collected without the cache.
+    let plain = robovln_runtime::demos::open(demos(), small_benchmark()).unwrap();
+    assert!(plain.rgb_features.is_none());
+    let plain_chunk = robovln_runtime::demos::read_chunk(demos(), &plain.splits[0].chunks[0]);
+    assert_eq!(plain_chunk.unwrap().rgb, chunk.rgb);
+
+    // Two optimiser steps on the cached maps and two on MobileNetV2 run over the frames end
+    // level, up to the maps' half precision.
+    let args = [
+        "--agent",
+        "hcm",
+        "--max-steps",
+        "2",
+        "--set",
+        "train.val_chunks=1",
+    ];
+    let with = |demos: &Path, out: &str| {
+        let mut a = args.to_vec();
+        a.extend_from_slice(&rgb);
+        train_on(demos, &tmp.path().join(out), &a)
+    };
+    let from_cache = with(&cached, "a");
+    assert!(
+        String::from_utf8_lossy(&from_cache.stderr).contains("feature maps cached in"),
+        "{}",
+        String::from_utf8_lossy(&from_cache.stderr)
+    );
+    let from_cache = log_of(&from_cache)["epochs"][0].clone();
+    let from_frames = log_of(&with(demos(), "b"))["epochs"][0].clone();
+    for key in ["train_loss", "val_seen_loss"] {
+        let (a, b) = (
+            from_cache[key].as_f64().unwrap(),
+            from_frames[key].as_f64().unwrap(),
+        );
+        assert!(
+            (a - b).abs() <= 1e-3 * b.abs(),
+            "{key}: {a} cached, {b} computed"
+        );
+    }
+
+    // The small CNN reads frames, not maps; a chunk that lacks the maps its manifest promises
+    // is refused.
+    log_of(&train_on(&cached, &tmp.path().join("c"), &args));
+    let broken = tmp.path().join("broken");
+    std::fs::create_dir(&broken).unwrap();
+    for f in std::fs::read_dir(demos()).unwrap() {
+        let f = f.unwrap().path();
+        std::fs::copy(&f, broken.join(f.file_name().unwrap())).unwrap();
+    }
+    let mut promised = plain.clone();
+    promised.rgb_features = Some(c);
+    robovln_runtime::demos::write_manifest(&broken, &promised).unwrap();
+    let o = with(&broken, "d");
+    assert_eq!(
+        o.status.code(),
+        Some(2),
+        "{}",
+        String::from_utf8_lossy(&o.stderr)
+    );
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(
+        err.contains("train-0000.safetensors.zst") && err.contains("caches no RGB feature maps"),
+        "{err}"
     );
 }

@@ -117,6 +117,26 @@ impl RgbEncoder {
         }
     }
 
+    /// Encodes frames whose frozen MobileNetV2 feature maps `[N, 1280, h, w]` were cached at
+    /// collection (see [`mobilenet::MobileNetV2::feature_map`]), as [`Self::forward`] would
+    /// from the frames; the small CNN has no such maps and refuses them.
+    pub fn forward_map(&self, map: &Tensor) -> Result<Encoded> {
+        match self {
+            Self::Cnn(_) => Err(candle_core::Error::Msg(
+                "cached MobileNetV2 feature maps given to an agent whose RGB encoder is the \
+                 small CNN"
+                    .into(),
+            )),
+            Self::Frozen { global, .. } => {
+                let f = mobilenet::MobileNetFeatures::from_map(&map.detach(), GRID_SIDE)?;
+                Ok(Encoded {
+                    grid: f.grid,
+                    global: global.forward(&f.global)?.relu()?,
+                })
+            }
+        }
+    }
+
     /// Channels of its grid's cells.
     pub fn cell_channels(pretrained: bool) -> usize {
         if pretrained {

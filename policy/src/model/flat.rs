@@ -266,7 +266,10 @@ impl Flat {
         dropout: &mut Dropout<'_>,
     ) -> Result<(WindowOutputs, Carried)> {
         let (b, t) = x.subgoal.dims2()?;
-        let rgb = self.encoder.rgb.forward(x.rgb)?;
+        let rgb = match x.rgb_map {
+            Some(map) => self.encoder.rgb.forward_map(map)?,
+            None => self.encoder.rgb.forward(x.rgb)?,
+        };
         let depth = self.encoder.depth.forward(x.depth)?;
         let visual = Tensor::cat(&[&rgb.global, &depth.global], 1)?.reshape((b, t, ()))?;
         let first = carried.low.as_ref().and_then(|s| s.first());
@@ -487,6 +490,7 @@ impl FlatReasoner {
         let inputs = WindowInputs {
             rgb: &rgb_tensor(rgb, 1, h, w, d)?,
             depth: &depth_tensor(depth_m, 1, h, w, d)?,
+            rgb_map: None,
             tokens,
             subgoal: &sub,
             previous_subgoal: &sub,

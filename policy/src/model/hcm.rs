@@ -79,12 +79,19 @@ impl Hcm {
         })
     }
 
-    /// Both encoders on `N` frames.
-    pub fn encode(&self, rgb: &Tensor, depth: &Tensor) -> Result<(Encoded, Encoded)> {
-        Ok((
-            self.encoder.rgb.forward(rgb)?,
-            self.encoder.depth.forward(depth)?,
-        ))
+    /// Both encoders on `N` frames; RGB from `rgb_map`, frozen MobileNetV2's cached feature
+    /// maps of the frames, when given.
+    pub fn encode(
+        &self,
+        rgb: &Tensor,
+        depth: &Tensor,
+        rgb_map: Option<&Tensor>,
+    ) -> Result<(Encoded, Encoded)> {
+        let rgb = match rgb_map {
+            Some(map) => self.encoder.rgb.forward_map(map)?,
+            None => self.encoder.rgb.forward(rgb)?,
+        };
+        Ok((rgb, self.encoder.depth.forward(depth)?))
     }
 }
 
@@ -415,6 +422,9 @@ pub struct WindowInputs<'a> {
     /// `[B·T, 3, H, W]` and `[B·T, 1, H, W]`.
     pub rgb: &'a Tensor,
     pub depth: &'a Tensor,
+    /// `[B·T, 1280, h, w]` frozen MobileNetV2's feature maps of `rgb`, cached at collection;
+    /// `None` computes what the RGB encoder needs from `rgb`.
+    pub rgb_map: Option<&'a Tensor>,
     /// `[B, L]`.
     pub tokens: &'a Tensor,
     /// `[B, T]` the oracle's sub-goal and the one before it.
@@ -433,7 +443,7 @@ impl Hcm {
         dropout: &mut Dropout<'_>,
     ) -> Result<(WindowOutputs, Carried)> {
         let (b, t) = x.subgoal.dims2()?;
-        let (rgb, depth) = self.encode(x.rgb, x.depth)?;
+        let (rgb, depth) = self.encode(x.rgb, x.depth, x.rgb_map)?;
         let text = self.high.instruction(x.tokens)?;
         let (logits, high_last) = self.high.forward_sequence(
             &text,

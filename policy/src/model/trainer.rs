@@ -22,6 +22,7 @@ use super::hcm::{
     Carried, Hcm, HcmDims, RGB_INPUT_PX_KEY, WindowInputs, WindowOutputs, is_reasoner_parameter,
     rgb_tensor, write_high_metadata,
 };
+use crate::feature_maps::FeatureMaps;
 use crate::rt::weights::TensorFile;
 
 /// A window of `B` lanes of `T` steps of `H × W` frames. Lanes whose episode ends early are
@@ -36,6 +37,9 @@ pub struct Batch {
     pub rgb: Vec<u8>,
     /// `[B·T·H·W]` millimetres.
     pub depth_mm: Vec<u16>,
+    /// Frozen MobileNetV2's feature maps of `rgb`, cached at collection (padding zero); `None`
+    /// has the RGB encoder compute what it needs from `rgb`.
+    pub rgb_maps: Option<FeatureMaps>,
     /// `[B·L]` instruction tokens, 0-padded, and `L`.
     pub tokens: Vec<u32>,
     pub token_len: usize,
@@ -276,9 +280,19 @@ impl Trainer {
             rate: self.settings.dropout,
             rng: learn.then_some(&mut self.rng),
         };
+        let rgb_map = batch.rgb_maps.as_ref().map(|m| m.tensor(d)).transpose()?;
+        if let Some(m) = &rgb_map
+            && m.dim(0)? != n
+        {
+            return Err(candle_core::Error::Msg(format!(
+                "{} cached feature maps for a window of {n} steps",
+                m.dim(0)?
+            )));
+        }
         let inputs = WindowInputs {
             rgb: &rgb,
             depth: &depth,
+            rgb_map: rgb_map.as_ref(),
             tokens: &tokens,
             subgoal: &subgoal,
             previous_subgoal: &previous_subgoal,
@@ -581,6 +595,7 @@ pub(crate) mod tests {
             depth_mm: (0..b * t * h * w)
                 .map(|_| rng.random_range(0..5000))
                 .collect(),
+            rgb_maps: None,
             tokens: vec![2, 3, 4, 0, 5, 6, 7, 8],
             token_len: 4,
             subgoal,
@@ -856,7 +871,7 @@ pub(crate) mod tests {
             .map(|&mm| f32::from(mm) / 1000.0 / crate::model::hcm::DEPTH_SCALE_M)
             .collect();
         let depth = Tensor::from_vec(depth, (t, 1, 64, 64), &d).unwrap();
-        let (r, dd) = m.encode(&rgb, &depth).unwrap();
+        let (r, dd) = m.encode(&rgb, &depth, None).unwrap();
         let text = m
             .high
             .instruction(&Tensor::from_slice(&data.tokens, (1, 4), &d).unwrap())

@@ -8,9 +8,9 @@ use serde_json::json;
 
 use super::{CliError, ConfigSource, output};
 use crate::dataset::Split;
-use crate::demos::Manifest;
 use crate::demos::along::{AlongPlan, collect_along};
 use crate::demos::collect::{CollectPlan, collect};
+use crate::demos::{FrameEncoder, Manifest};
 
 #[derive(Debug, Args)]
 pub struct CollectArgs {
@@ -45,13 +45,15 @@ pub struct CollectArgs {
 pub fn run(args: CollectArgs) -> Result<(), CliError> {
     let cfg = args.source.load(Vec::new())?;
     let data = args.data.unwrap_or_else(|| cfg.dataset.dir.clone());
+    let encoder = frame_encoder(&cfg)?;
+    let encoder = encoder.as_deref();
     if !args.along.is_empty() {
         let plan = AlongPlan {
             data,
             demos: args.out,
             records: args.along,
         };
-        let m = collect_along(&cfg, &plan)?;
+        let m = collect_along(&cfg, &plan, encoder)?;
         return report(&m, &plan.demos, args.json);
     }
     let names = if args.splits.is_empty() {
@@ -76,8 +78,26 @@ pub fn run(args: CollectArgs) -> Result<(), CliError> {
         splits,
         limit: args.episodes,
     };
-    let m = collect(&cfg, &plan)?;
+    let m = collect(&cfg, &plan, encoder)?;
     report(&m, &plan.out, args.json)
+}
+
+/// Frozen MobileNetV2, whose feature maps the demos then cache, when `agent.rgb_encoder`
+/// asks for it.
+fn frame_encoder(cfg: &robovln_config::Config) -> Result<Option<Box<dyn FrameEncoder>>, CliError> {
+    #[cfg(feature = "model")]
+    return Ok(crate::train::frozen_rgb(cfg)?.map(|net| {
+        Box::new(crate::train::frame_maps::MobileNetMaps(net)) as Box<dyn FrameEncoder>
+    }));
+    #[cfg(not(feature = "model"))]
+    match cfg.agent.rgb_encoder {
+        robovln_config::RgbEncoder::Cnn => Ok(None),
+        robovln_config::RgbEncoder::MobilenetV2 => Err(CliError::BadInput(
+            "agent.rgb_encoder = mobilenet_v2: this robovln was built without the `model` \
+             feature, which runs MobileNetV2 to cache its feature maps; collect from a full build"
+                .into(),
+        )),
+    }
 }
 
 /// Prints what `out` now holds.
@@ -105,6 +125,12 @@ fn report(m: &Manifest, out: &std::path::Path, json: bool) -> Result<(), CliErro
             a.agent,
             a.record.display(),
             a.seconds
+        ));
+    }
+    if let Some(c) = &m.rgb_features {
+        text.push_str(&format!(
+            "each frame's {} feature map cached ({}×{}×{} of {}² frames, f16)\n",
+            c.encoder, c.channels, c.height, c.width, c.input_px
         ));
     }
     text.push_str(&format!(

@@ -20,7 +20,9 @@ use robovln_sim::episode::Episode;
 use robovln_sim::sensor::Camera;
 
 use super::collect::{Frames, Scenes};
-use super::{Aggregated, Chunk, EPISODES_PER_CHUNK, Manifest, write_chunk, write_manifest};
+use super::{
+    Aggregated, Chunk, EPISODES_PER_CHUNK, FrameEncoder, Manifest, write_chunk, write_manifest,
+};
 use crate::clock::{Clock, MonotonicClock};
 use crate::dataset::check::load_split;
 use crate::dataset::{DatasetError, Split};
@@ -57,8 +59,13 @@ struct Driven {
 }
 
 /// Adds the episodes of every record of `plan` to its demos directory, and rewrites the
-/// manifest last.
-pub fn collect_along(cfg: &Config, plan: &AlongPlan) -> Result<Manifest, DatasetError> {
+/// manifest last. Where the directory caches feature maps, `encoder` must compute the same
+/// ones, and the new chunks cache them too.
+pub fn collect_along(
+    cfg: &Config,
+    plan: &AlongPlan,
+    encoder: Option<&dyn FrameEncoder>,
+) -> Result<Manifest, DatasetError> {
     let mut manifest = super::open(&plan.demos, &plan.data)?;
     let manifest_file = plan.demos.join("manifest.json");
     let camera = Camera::from_config(cfg);
@@ -72,6 +79,23 @@ pub fn collect_along(cfg: &Config, plan: &AlongPlan) -> Result<Manifest, Dataset
             camera.height
         )));
     }
+    let encoder = match &manifest.rgb_features {
+        None => None,
+        Some(c) => match encoder {
+            Some(e) if e.cached() == *c => Some(e),
+            _ => {
+                return Err(DatasetError::BadInput(format!(
+                    "{}: its chunks cache {} feature maps of {}² frames; add to it with \
+                     agent.rgb_encoder = {} and agent.rgb_input_px = {}",
+                    manifest_file.display(),
+                    c.encoder,
+                    c.input_px,
+                    c.encoder,
+                    c.input_px
+                )));
+            }
+        },
+    };
     let Some(train_at) = manifest.splits.iter().position(|s| s.split == "train") else {
         return Err(DatasetError::BadInput(format!(
             "{}: no train split to add to",
@@ -114,7 +138,15 @@ pub fn collect_along(cfg: &Config, plan: &AlongPlan) -> Result<Manifest, Dataset
                 .par_iter()
                 .enumerate()
                 .map(|(k, group)| {
-                    let chunk = render(cfg, &plan.data, &camera, &episodes, group)?;
+                    let mut chunk = render(cfg, &plan.data, &camera, &episodes, group)?;
+                    if let Some(e) = encoder {
+                        chunk.encode_frames(e).map_err(|why| {
+                            DatasetError::Runtime(format!(
+                                "chunk {}: cannot encode its frames: {why}",
+                                index + k
+                            ))
+                        })?;
+                    }
                     bar.inc(group.len() as u64);
                     write_chunk(&plan.demos, PREFIX, index + k, &chunk)
                 })

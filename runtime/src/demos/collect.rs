@@ -13,7 +13,10 @@ use robovln_sim::episode::generate::EpisodeSpec;
 use robovln_sim::nav::GeodesicField;
 use robovln_sim::sensor::{Camera, Frame};
 
-use super::{Chunk, EPISODES_PER_CHUNK, FORMAT, Manifest, SplitDemos, dataset_sha256, write_chunk};
+use super::{
+    Chunk, EPISODES_PER_CHUNK, FORMAT, FrameEncoder, Manifest, SplitDemos, dataset_sha256,
+    write_chunk,
+};
 use crate::clock::{Clock, MonotonicClock};
 use crate::dataset::check::load_split;
 use crate::dataset::expert::{ExpertSpec, drive};
@@ -92,8 +95,12 @@ fn collect_chunk(
 }
 
 /// Collects the demonstrations of `plan`, a chunk per thread at a time (`run.threads`), and
-/// writes their manifest last.
-pub fn collect(cfg: &Config, plan: &CollectPlan) -> Result<Manifest, DatasetError> {
+/// writes their manifest last. With `encoder`, every chunk also caches its feature maps.
+pub fn collect(
+    cfg: &Config,
+    plan: &CollectPlan,
+    encoder: Option<&dyn FrameEncoder>,
+) -> Result<Manifest, DatasetError> {
     let clock = MonotonicClock;
     let began = clock.now_ns();
     let sha = dataset_sha256(&plan.data, &plan.splits)?;
@@ -138,7 +145,15 @@ pub fn collect(cfg: &Config, plan: &CollectPlan) -> Result<Manifest, DatasetErro
                 .par_iter()
                 .enumerate()
                 .map(|(index, group)| {
-                    let chunk = collect_chunk(cfg, &plan.data, &l.file, group, &bar)?;
+                    let mut chunk = collect_chunk(cfg, &plan.data, &l.file, group, &bar)?;
+                    if let Some(e) = encoder {
+                        chunk.encode_frames(e).map_err(|why| {
+                            DatasetError::Runtime(format!(
+                                "{} chunk {index}: cannot encode its frames: {why}",
+                                split.name()
+                            ))
+                        })?;
+                    }
                     let name = write_chunk(&plan.out, split.name(), index, &chunk)?;
                     Ok((name, chunk.steps() as u64))
                 })
@@ -168,6 +183,7 @@ pub fn collect(cfg: &Config, plan: &CollectPlan) -> Result<Manifest, DatasetErro
         splits,
         seconds: (clock.now_ns() - began) as f64 / 1e9,
         aggregated: Vec::new(),
+        rgb_features: encoder.map(|e| e.cached()),
     };
     super::write_manifest(&plan.out, &manifest)?;
     Ok(manifest)

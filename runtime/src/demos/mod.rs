@@ -9,7 +9,10 @@
 //! step the expert declares done), `pose` (f32 `[x, y, yaw]`, `[T, 3]`), `expert` (u8, 1 where
 //! the expert drove, so `action` and `stop` are targets; 0 where a learned agent drove and only
 //! the sub-goal is, see [`along`]), and per episode `episode_id` (u64, `[E]`) and `offset`
-//! (u64, `[E + 1]`, its first step). A chunk without `expert` is the expert's. The manifest is
+//! (u64, `[E + 1]`, its first step). A chunk without `expert` is the expert's. Collected for an
+//! agent whose RGB encoder is frozen MobileNetV2, a chunk also holds `rgb_map` (f16,
+//! `[T, 1280, h, w]`), the network's last feature map of each frame, so training need not run
+//! the network again; the manifest's `rgb_features` says at what input size. The manifest is
 //! written last, so a collection cut short is never taken for a whole one, and it records the
 //! SHA-256 of the dataset files it was made from, so demos are never trained against another
 //! dataset.
@@ -23,6 +26,8 @@ use safetensors::tensor::TensorView;
 use safetensors::{Dtype, SafeTensors};
 use serde::{Deserialize, Serialize};
 use sha2::{Digest, Sha256};
+
+use robovln_policy::feature_maps::FeatureMaps;
 
 use crate::dataset::{DatasetError, Split, split_file, split_gt_file};
 
@@ -53,6 +58,30 @@ pub struct Manifest {
     /// Episodes a learned agent drove, added to the train split since (`collect --along`).
     #[serde(default, skip_serializing_if = "Vec::is_empty")]
     pub aggregated: Vec<Aggregated>,
+    /// The frozen encoder whose feature maps every chunk caches; absent when none do.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub rgb_features: Option<CachedRgb>,
+}
+
+/// A frozen RGB encoder's feature maps as cached in every chunk.
+#[derive(Debug, Clone, PartialEq, Eq, Serialize, Deserialize)]
+pub struct CachedRgb {
+    /// `mobilenet_v2`.
+    pub encoder: String,
+    /// The side frames were resized to before the encoder [px] (`agent.rgb_input_px`).
+    pub input_px: u32,
+    /// Each map's channels, rows and columns.
+    pub channels: u32,
+    pub height: u32,
+    pub width: u32,
+}
+
+/// Computes the feature maps a demos directory caches, a chunk's frames at a time.
+pub trait FrameEncoder: Sync {
+    /// What it computes.
+    fn cached(&self) -> CachedRgb;
+    /// The maps of `n` interleaved `h × w × 3` byte frames.
+    fn maps(&self, rgb: &[u8], n: usize, h: usize, w: usize) -> Result<FeatureMaps, String>;
 }
 
 /// One record's episodes, as driven by a learned agent, added to the train split.
@@ -97,6 +126,8 @@ pub struct Chunk {
     pub expert: Vec<u8>,
     pub episode_id: Vec<u64>,
     pub offset: Vec<u64>,
+    /// A frozen encoder's feature map of every frame, when cached.
+    pub rgb_map: Option<FeatureMaps>,
 }
 
 impl Chunk {
@@ -119,7 +150,38 @@ impl Chunk {
             expert: Vec::new(),
             episode_id: Vec::new(),
             offset: vec![0],
+            rgb_map: None,
         }
+    }
+
+    /// Computes and holds the feature maps of its frames with `encoder`, a few frames at a
+    /// time so the encoder's activations stay small.
+    pub fn encode_frames(&mut self, encoder: &dyn FrameEncoder) -> Result<(), String> {
+        const FRAMES_AT_ONCE: usize = 64;
+        let c = encoder.cached();
+        let (channels, height, width) = (c.channels as usize, c.height as usize, c.width as usize);
+        let mut all = FeatureMaps::new(channels, height, width);
+        let frame = self.width * self.height * 3;
+        for (k, frames) in self.rgb.chunks(FRAMES_AT_ONCE * frame).enumerate() {
+            let n = frames.len() / frame;
+            let maps = encoder.maps(frames, n, self.height, self.width)?;
+            if (maps.channels, maps.height, maps.width, maps.len()) != (channels, height, width, n)
+            {
+                return Err(format!(
+                    "the encoder gave {} maps of {}×{}×{} for frames {}..{}, expected {n} of \
+                     {channels}×{height}×{width}",
+                    maps.len(),
+                    maps.channels,
+                    maps.height,
+                    maps.width,
+                    k * FRAMES_AT_ONCE,
+                    k * FRAMES_AT_ONCE + n
+                ));
+            }
+            all.values.extend_from_slice(&maps.values);
+        }
+        self.rgb_map = Some(all);
+        Ok(())
     }
 
     /// Encodes the chunk as safetensors.
@@ -129,7 +191,7 @@ impl Chunk {
         let flat = |v: &[f32]| -> Vec<u8> { v.iter().flat_map(|x| x.to_le_bytes()).collect() };
         let action: Vec<f32> = self.action.iter().flatten().copied().collect();
         let pose: Vec<f32> = self.pose.iter().flatten().copied().collect();
-        let tensors: Vec<(&str, Dtype, Vec<usize>, Vec<u8>)> = vec![
+        let mut tensors: Vec<(&str, Dtype, Vec<usize>, Vec<u8>)> = vec![
             ("rgb", Dtype::U8, vec![t, h, w, 3], self.rgb.clone()),
             (
                 "depth_mm",
@@ -158,6 +220,14 @@ impl Chunk {
                 self.offset.iter().flat_map(|x| x.to_le_bytes()).collect(),
             ),
         ];
+        if let Some(m) = &self.rgb_map {
+            tensors.push((
+                "rgb_map",
+                Dtype::F16,
+                vec![m.len(), m.channels, m.height, m.width],
+                m.values.iter().flat_map(|x| x.to_le_bytes()).collect(),
+            ));
+        }
         let views: Vec<(&str, TensorView<'_>)> = tensors
             .iter()
             .map(|(name, dtype, shape, bytes)| {
@@ -212,6 +282,32 @@ impl Chunk {
         } else {
             vec![1; subgoal.len()]
         };
+        let rgb_map = match st.tensor("rgb_map") {
+            Err(_) => None,
+            Ok(_) => {
+                let (shape, bytes) = get("rgb_map", Dtype::F16)?;
+                let [n, channels, h, w] = shape[..] else {
+                    return Err(format!(
+                        "tensor rgb_map: shape {shape:?}, expected [T, C, H, W]"
+                    ));
+                };
+                if n != subgoal.len() {
+                    return Err(format!(
+                        "tensor rgb_map: {n} maps for {} steps",
+                        subgoal.len()
+                    ));
+                }
+                Some(FeatureMaps {
+                    channels,
+                    height: h,
+                    width: w,
+                    values: bytes
+                        .chunks_exact(2)
+                        .map(|c| half::f16::from_le_bytes([c[0], c[1]]))
+                        .collect(),
+                })
+            }
+        };
         let chunk = Self {
             width,
             height,
@@ -224,6 +320,7 @@ impl Chunk {
             expert,
             episode_id: longs(get("episode_id", Dtype::U64)?.1),
             offset: longs(get("offset", Dtype::U64)?.1),
+            rgb_map,
         };
         let t = chunk.steps();
         let consistent = chunk.rgb.len() == t * height * width * 3
@@ -342,4 +439,45 @@ pub fn write_chunk(
         .and_then(|()| std::fs::rename(&tmp, &file))
         .map_err(|e| fail(format!("cannot write: {e}")))?;
     Ok(name)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_chunk_with_cached_feature_maps_reads_back_as_written() {
+        let mut c = Chunk::new(2, 1);
+        for t in 0..3u8 {
+            c.rgb.extend([t; 6]);
+            c.depth_mm.extend([u16::from(t); 2]);
+            c.subgoal.push(t);
+            c.action.push([0.1, -0.2]);
+            c.stop.push(0);
+            c.pose.push([1.0, 2.0, 3.0]);
+            c.expert.push(1);
+        }
+        c.episode_id.push(7);
+        c.offset.push(3);
+        let plain = Chunk::from_bytes(&c.to_bytes().unwrap()).unwrap();
+        assert_eq!(plain, c);
+        assert!(plain.rgb_map.is_none());
+        let maps = FeatureMaps {
+            values: (0..3 * 4 * 2)
+                .map(|k| half::f16::from_f32(k as f32 * 0.37 - 2.0))
+                .collect(),
+            ..FeatureMaps::new(4, 1, 2)
+        };
+        c.rgb_map = Some(maps);
+        let back = Chunk::from_bytes(&c.to_bytes().unwrap()).unwrap();
+        assert_eq!(back, c);
+        assert_eq!(
+            back.rgb_map.as_ref().unwrap().map(2)[0],
+            half::f16::from_f32(16.0 * 0.37 - 2.0)
+        );
+        // Maps that do not match the steps are refused.
+        c.rgb_map.as_mut().unwrap().values.truncate(16);
+        let err = Chunk::from_bytes(&c.to_bytes().unwrap()).unwrap_err();
+        assert!(err.contains("2 maps for 3 steps"), "{err}");
+    }
 }

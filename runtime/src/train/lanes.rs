@@ -7,6 +7,7 @@ use std::collections::{BTreeMap, VecDeque};
 use std::path::Path;
 use std::rc::Rc;
 
+use robovln_policy::feature_maps::FeatureMaps;
 use robovln_policy::model::pretrained::minilm::MiniLm;
 use robovln_policy::model::trainer::Batch;
 use robovln_policy::rt::low_level::NO_SUBGOAL;
@@ -26,6 +27,16 @@ struct Playing {
     tokens: Rc<Vec<u32>>,
 }
 
+/// How windows are cut.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct LaneSpec {
+    /// Lanes side by side, and steps a window.
+    pub lanes: usize,
+    pub window: usize,
+    /// Batches carry the chunks' cached RGB feature maps (which every chunk must hold).
+    pub rgb_maps: bool,
+}
+
 /// Episodes of a list of chunks, in a given order, played in lanes.
 pub struct Lanes<'a> {
     dir: &'a Path,
@@ -33,6 +44,7 @@ pub struct Lanes<'a> {
     pending: VecDeque<(Rc<Chunk>, usize)>,
     lanes: Vec<Option<Playing>>,
     window: usize,
+    rgb_maps: bool,
     tokens: &'a Tokens,
     shuffle: &'a mut dyn FnMut(&mut Vec<usize>),
 }
@@ -42,8 +54,7 @@ impl<'a> Lanes<'a> {
     pub fn new(
         dir: &'a Path,
         chunks: &[String],
-        lanes: usize,
-        window: usize,
+        spec: LaneSpec,
         tokens: &'a Tokens,
         shuffle: &'a mut dyn FnMut(&mut Vec<usize>),
     ) -> Self {
@@ -51,8 +62,9 @@ impl<'a> Lanes<'a> {
             dir,
             chunks: chunks.iter().cloned().collect(),
             pending: VecDeque::new(),
-            lanes: (0..lanes.max(1)).map(|_| None).collect(),
-            window: window.max(1),
+            lanes: (0..spec.lanes.max(1)).map(|_| None).collect(),
+            window: spec.window.max(1),
+            rgb_maps: spec.rgb_maps,
             tokens,
             shuffle,
         }
@@ -65,6 +77,12 @@ impl<'a> Lanes<'a> {
                 return Ok(None);
             };
             let chunk = Rc::new(demos::read_chunk(self.dir, &name)?);
+            if self.rgb_maps && chunk.rgb_map.is_none() {
+                return Err(DatasetError::BadInput(format!(
+                    "{}: caches no RGB feature maps, though the manifest says its chunks do",
+                    self.dir.join(&name).display()
+                )));
+            }
             let mut order: Vec<usize> = (0..chunk.episode_id.len()).collect();
             (self.shuffle)(&mut order);
             self.pending
@@ -123,6 +141,13 @@ impl<'a> Lanes<'a> {
             .max()
             .unwrap_or(1)
             .max(1);
+        let rgb_maps = match (&first.chunk.rgb_map, self.rgb_maps) {
+            (Some(m), true) => Some(FeatureMaps {
+                values: vec![half::f16::ZERO; b * steps * m.per_map()],
+                ..FeatureMaps::new(m.channels, m.height, m.width)
+            }),
+            _ => None,
+        };
         let mut batch = Batch {
             lanes: b,
             steps,
@@ -130,6 +155,7 @@ impl<'a> Lanes<'a> {
             width: w,
             rgb: vec![0; b * steps * px * 3],
             depth_mm: vec![0; b * steps * px],
+            rgb_maps,
             tokens: vec![0; b * token_len],
             token_len,
             subgoal: vec![0; b * steps],
@@ -155,6 +181,16 @@ impl<'a> Lanes<'a> {
                     .copy_from_slice(&c.rgb[src * px * 3..(src + 1) * px * 3]);
                 batch.depth_mm[dst * px..(dst + 1) * px]
                     .copy_from_slice(&c.depth_mm[src * px..(src + 1) * px]);
+                if let (Some(to), Some(from)) = (batch.rgb_maps.as_mut(), c.rgb_map.as_ref()) {
+                    let per = to.per_map();
+                    if from.per_map() != per {
+                        return Err(DatasetError::BadInput(format!(
+                            "{}: chunks cache RGB feature maps of different shapes",
+                            self.dir.display()
+                        )));
+                    }
+                    to.values[dst * per..(dst + 1) * per].copy_from_slice(from.map(src));
+                }
                 batch.subgoal[dst] = u32::from(c.subgoal[src]);
                 batch.action[dst] = c.action[src];
                 batch.stop[dst] = f32::from(c.stop[src]);

@@ -8,6 +8,7 @@
 //! Attention, and `hcm_flat`) train as one network each.
 
 mod curve;
+pub mod frame_maps;
 mod lanes;
 
 use std::path::{Path, PathBuf};
@@ -32,7 +33,7 @@ use crate::dataset::DatasetError;
 use crate::dataset::Split;
 use crate::demos::{self, Manifest};
 use crate::roles::{HIGH_LEVEL_FILE, LOW_LEVEL_FILE};
-use lanes::{Lanes, Tokens, split_tokens};
+use lanes::{LaneSpec, Lanes, Tokens, split_tokens};
 
 /// The frame size the small encoders take [pixels].
 const FRAME_PX: u32 = robovln_policy::model::encoders::FRAME_PX as u32;
@@ -197,6 +198,7 @@ pub fn train(cfg: &Config, plan: &TrainPlan) -> Result<TrainLog, DatasetError> {
         },
     };
     let window = t.tbptt_steps as usize;
+    let rgb_maps = reads_cached_maps(cfg, &manifest, &plan.demos);
     let clock = MonotonicClock;
     let mut optimiser_steps = 0u64;
     while log.stopped.is_empty() {
@@ -215,15 +217,12 @@ pub fn train(cfg: &Config, plan: &TrainPlan) -> Result<TrainLog, DatasetError> {
         );
         let mut rng = ChaCha8Rng::seed_from_u64(t.seed ^ u64::from(epoch).wrapping_mul(0x9e37));
         let mut shuffle = |v: &mut Vec<usize>| v.shuffle(&mut rng);
-        let lanes = t.batch_episodes as usize;
-        let mut stream = Lanes::new(
-            &plan.demos,
-            &order,
-            lanes,
+        let spec = LaneSpec {
+            lanes: t.batch_episodes as usize,
             window,
-            &train_tokens,
-            &mut shuffle,
-        );
+            rgb_maps,
+        };
+        let mut stream = Lanes::new(&plan.demos, &order, spec, &train_tokens, &mut shuffle);
         let mut sum = LossSum::default();
         let mut carried = Carried::default();
         while let Some(batch) = stream.next_batch()? {
@@ -246,8 +245,7 @@ pub fn train(cfg: &Config, plan: &TrainPlan) -> Result<TrainLog, DatasetError> {
             &plan.demos,
             val_split,
             t.val_chunks as usize,
-            lanes,
-            window,
+            spec,
             &val_tokens,
         )?;
         let steps = sum.steps as u64;
@@ -402,24 +400,60 @@ pub fn check_encoders(cfg: &Config) -> Result<(), DatasetError> {
     Ok(())
 }
 
+/// Frozen MobileNetV2 when `agent.rgb_encoder` asks for it, as [`frozen_encoders`].
+pub fn frozen_rgb(cfg: &Config) -> Result<Option<FrozenRgb>, DatasetError> {
+    let a = &cfg.agent;
+    match a.rgb_encoder {
+        RgbEncoder::Cnn => Ok(None),
+        RgbEncoder::MobilenetV2 => {
+            let dir = cfg.run.assets_dir.join(mobilenet::DIR);
+            let net = MobileNetV2::load(&dir).map_err(|e| {
+                DatasetError::BadInput(format!("agent.rgb_encoder = mobilenet_v2: {e}"))
+            })?;
+            Ok(Some(FrozenRgb {
+                net: Arc::new(net),
+                input_px: a.rgb_input_px as usize,
+            }))
+        }
+    }
+}
+
+/// Whether training reads the RGB feature maps the demos cache instead of running frozen
+/// MobileNetV2 on every frame: when the config asks for it at the input size they were
+/// cached at.
+fn reads_cached_maps(cfg: &Config, manifest: &Manifest, demos: &Path) -> bool {
+    let Some(cached) = &manifest.rgb_features else {
+        return false;
+    };
+    let a = &cfg.agent;
+    if a.rgb_encoder != RgbEncoder::MobilenetV2 {
+        return false;
+    }
+    let wanted = frame_maps::describe(a.rgb_input_px);
+    if *cached != wanted {
+        tracing::info!(
+            "{} caches {} maps of {}² frames, not of {}²: running MobileNetV2 on every frame",
+            demos.display(),
+            cached.encoder,
+            cached.input_px,
+            a.rgb_input_px
+        );
+        return false;
+    }
+    tracing::info!(
+        "reading MobileNetV2's feature maps cached in {}",
+        demos.display()
+    );
+    true
+}
+
 /// The frozen encoders `agent.rgb_encoder` and `agent.text_encoder` ask for, from the assets
 /// directory (MobileNetV2 at `agent.rgb_input_px`); a missing asset is bad input that names
 /// `robovln assets fetch`.
 pub fn frozen_encoders(cfg: &Config) -> Result<Frozen, DatasetError> {
     let a = &cfg.agent;
     let assets = &cfg.run.assets_dir;
-    let rgb = match a.rgb_encoder {
-        RgbEncoder::Cnn => None,
-        RgbEncoder::MobilenetV2 => {
-            let net = MobileNetV2::load(&assets.join(mobilenet::DIR)).map_err(|e| {
-                DatasetError::BadInput(format!("agent.rgb_encoder = mobilenet_v2: {e}"))
-            })?;
-            Some(FrozenRgb {
-                net: Arc::new(net),
-                input_px: a.rgb_input_px as usize,
-            })
-        }
-    };
+    let rgb = frozen_rgb(cfg)?;
     let text = match a.text_encoder {
         TextEncoder::Learned => None,
         TextEncoder::Minilm => {
@@ -498,8 +532,7 @@ fn validate(
     dir: &Path,
     split: &demos::SplitDemos,
     chunks: usize,
-    lanes: usize,
-    window: usize,
+    spec: LaneSpec,
     tokens: &Tokens,
 ) -> Result<(f64, LossParts), DatasetError> {
     let mut keep = |_: &mut Vec<usize>| {};
@@ -507,7 +540,7 @@ fn validate(
         0 => split.chunks.len(),
         n => n.min(split.chunks.len()),
     };
-    let mut stream = Lanes::new(dir, &split.chunks[..n], lanes, window, tokens, &mut keep);
+    let mut stream = Lanes::new(dir, &split.chunks[..n], spec, tokens, &mut keep);
     let share = n as f64 / split.chunks.len().max(1) as f64;
     let bar = crate::progress::bar((split.steps as f64 * share) as u64, "steps", "val_seen");
     let mut sum = LossSum::default();

@@ -274,6 +274,12 @@ impl MobileNetV2 {
         input_px: usize,
         grid: usize,
     ) -> candle_core::Result<MobileNetFeatures> {
+        MobileNetFeatures::from_map(&self.feature_map(frames, input_px)?, grid)
+    }
+
+    /// The last feature map, `[N, 1280, h, w]` (`h = w = ⌈input_px / 32⌉`), of `[N, 3, H, W]`
+    /// frames in [0, 1] resized (nearest) to `input_px`²: what `robovln collect` caches.
+    pub fn feature_map(&self, frames: &Tensor, input_px: usize) -> candle_core::Result<Tensor> {
         let x = frames.upsample_nearest2d(input_px, input_px)?;
         let mean = Tensor::from_slice(&MEAN, (1, 3, 1, 1), &self.device)?;
         let std = Tensor::from_slice(&STD, (1, 3, 1, 1), &self.device)?;
@@ -286,11 +292,16 @@ impl MobileNetV2 {
             }
             x = if b.residual { (x + y)? } else { y };
         }
-        let map = self.head.forward(&x)?;
-        let global = map.mean((2, 3))?;
-        Ok(MobileNetFeatures {
-            grid: adaptive_avg_pool(&map, grid)?,
-            global,
+        self.head.forward(&x)
+    }
+}
+
+impl MobileNetFeatures {
+    /// The grid (`map` pooled to `grid`²) and global mean of a feature map `[N, 1280, h, w]`.
+    pub fn from_map(map: &Tensor, grid: usize) -> candle_core::Result<Self> {
+        Ok(Self {
+            grid: adaptive_avg_pool(map, grid)?,
+            global: map.mean((2, 3))?,
         })
     }
 }
