@@ -27,8 +27,9 @@ pub struct AgentConfig {
     pub text_encoder: TextEncoder,
     /// RGB encoder of the HCM agents: `cnn` is trained with the agent; `mobilenet_v2` is
     /// frozen ImageNet MobileNetV2 (`robovln assets fetch`) run on every frame, whose
-    /// 1280-channel grid the cross-attention reads. Weights record theirs and must match;
-    /// the flat agents take `cnn` only [choice].
+    /// 1280-channel grid the cross-attention reads; `robovln collect` then caches its feature
+    /// maps for training. Weights record theirs and must match; the flat agents take `cnn`
+    /// only [choice].
     pub rgb_encoder: RgbEncoder,
     /// Side of the square image frozen MobileNetV2 takes; frames are resized to it (the
     /// small CNN takes 64² frames) [px].

@@ -80,7 +80,8 @@ enum Command {
     Dataset(dataset_cmd::DatasetCommand),
     /// Drive the expert through every train and val_seen episode, render each step, and
     /// write the demonstrations for training (RGB-D, oracle sub-goal, expert (v, ω), stop,
-    /// pose) in chunks, with a manifest recording the dataset's hash.
+    /// pose) in chunks, with a manifest recording the dataset's hash. Under
+    /// `agent.rgb_encoder = mobilenet_v2` each frame's MobileNetV2 feature map is cached too.
     Collect(collect_cmd::CollectArgs),
     /// Train an agent on collected demonstrations by imitation, with a checkpoint every epoch,
     /// early stopping on val_seen, a loss curve, and the best weights exported.

@@ -80,7 +80,15 @@ pub fn collect_along(
         )));
     }
     let encoder = match &manifest.rgb_features {
-        None => None,
+        None => {
+            if encoder.is_some() {
+                tracing::info!(
+                    "{} caches no feature maps, so neither will the chunks added",
+                    manifest_file.display()
+                );
+            }
+            None
+        }
         Some(c) => match encoder {
             Some(e) if e.cached() == *c => Some(e),
             _ => {
