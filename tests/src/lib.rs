@@ -44,6 +44,31 @@ pub fn robovln(args: &[&str]) -> Output {
         .expect("the robovln binary starts")
 }
 
+/// `robovln collect` of the first `episodes` of each of train and val_seen of the small
+/// benchmark into `out` (unless `extra` names the splits).
+pub fn collect_demos(out: &Path, episodes: usize, extra: &[&str]) -> Output {
+    let data = small_benchmark().display().to_string();
+    let episodes = episodes.to_string();
+    let mut args = vec![
+        "collect",
+        "--data",
+        &data,
+        "--out",
+        out.to_str().expect("a UTF-8 path"),
+        "--episodes",
+        &episodes,
+    ];
+    args.extend_from_slice(extra);
+    robovln(&args)
+}
+
+/// Checks that `o` exited 2, bad input, with every one of `words` in what it printed to stderr.
+pub fn assert_refused(o: &Output, words: &[&str]) {
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert_eq!(o.status.code(), Some(2), "{err}");
+    assert!(words.iter().all(|w| err.contains(w)), "{words:?}: {err}");
+}
+
 /// Replays the lockstep `record` through a fresh controller and checks that it gave all
 /// `commands` recorded commands again, bit for bit.
 pub fn assert_replays_bit_for_bit(record: &Path, commands: u64) {

@@ -11,23 +11,12 @@ use robovln_runtime::demos;
 use robovln_sim::episode::GroundTruthActions;
 use robovln_sim::episode::vlnce::read_ground_truth;
 use robovln_sim::oracle::HighLevelAction;
-use robovln_tests::{assets_dir, robovln, small_benchmark};
+use robovln_tests::{assert_refused, assets_dir, collect_demos, robovln, small_benchmark};
 
 fn collect(out: &Path, extra: &[&str]) -> std::process::Output {
-    let data = small_benchmark().display().to_string();
-    let mut args = vec![
-        "collect",
-        "--data",
-        &data,
-        "--out",
-        out.to_str().unwrap(),
-        "--episodes",
-        "2",
-        "--set",
-        "run.assets_dir=/nonexistent",
-    ];
-    args.extend_from_slice(extra);
-    robovln(&args)
+    // Collection needs no optional asset unless a frozen encoder's maps are cached.
+    let args = [&["--set", "run.assets_dir=/nonexistent"][..], extra].concat();
+    collect_demos(out, 2, &args)
 }
 
 #[test]
@@ -119,11 +108,9 @@ fn demos_from_another_dataset_and_bad_splits_are_refused() {
     );
 
     let o = collect(&tmp.path().join("x"), &["--split", "nowhere"]);
-    assert_eq!(o.status.code(), Some(2));
-    assert!(String::from_utf8_lossy(&o.stderr).contains("--split nowhere"));
+    assert_refused(&o, &["--split nowhere"]);
     let o = robovln(&["collect", "--data", "/nonexistent", "--out", "/tmp/never"]);
-    assert_eq!(o.status.code(), Some(2));
-    assert!(String::from_utf8_lossy(&o.stderr).contains("/nonexistent"));
+    assert_refused(&o, &["/nonexistent"]);
 }
 
 /// Runs the expert over the first episode of `split` in process, recording, and returns the
@@ -250,19 +237,13 @@ fn a_record_of_another_split_or_no_demos_directory_exits_2() {
     let demos_dir = tmp.path().join("demos");
     assert!(collect(&demos_dir, &["--split", "train"]).status.success());
     let record = record_run(&tmp.path().join("run"), "val_seen");
-    let o = along(&demos_dir, &record);
-    assert_eq!(o.status.code(), Some(2));
-    let err = String::from_utf8_lossy(&o.stderr);
-    assert!(
-        err.contains("run.mcap") && err.contains("val_seen split"),
-        "{err}"
+    assert_refused(&along(&demos_dir, &record), &["run.mcap", "val_seen split"]);
+    assert_refused(
+        &along(&tmp.path().join("none"), &record),
+        &["manifest.json"],
     );
-    let o = along(&tmp.path().join("none"), &record);
-    assert_eq!(o.status.code(), Some(2));
-    assert!(String::from_utf8_lossy(&o.stderr).contains("manifest.json"));
     let o = along(&demos_dir, &tmp.path().join("missing.mcap"));
-    assert_eq!(o.status.code(), Some(2));
-    assert!(String::from_utf8_lossy(&o.stderr).contains("missing.mcap"));
+    assert_refused(&o, &["missing.mcap"]);
 }
 
 #[test]
@@ -281,18 +262,12 @@ fn demos_that_cache_mobilenet_maps_take_a_record_only_with_the_same_encoder_and_
         &[][..],
         &[&rgb[..], &["--set", "agent.rgb_input_px=128"]].concat(),
     ] {
-        let o = along_with(&demos_dir, &record, extra);
-        assert_eq!(
-            o.status.code(),
-            Some(2),
-            "{}",
-            String::from_utf8_lossy(&o.stderr)
-        );
-        let err = String::from_utf8_lossy(&o.stderr);
-        assert!(
-            err.contains("manifest.json")
-                && err.contains("agent.rgb_encoder = mobilenet_v2 and agent.rgb_input_px = 64"),
-            "{err}"
+        assert_refused(
+            &along_with(&demos_dir, &record, extra),
+            &[
+                "manifest.json",
+                "agent.rgb_encoder = mobilenet_v2 and agent.rgb_input_px = 64",
+            ],
         );
     }
 

@@ -10,23 +10,14 @@ use std::sync::OnceLock;
 
 use robovln_policy::rt::low_level::LowLevelPolicy;
 use robovln_policy::rt::weights::TensorFile;
-use robovln_tests::{assert_replays_bit_for_bit, assets_dir, robovln, small_benchmark};
+use robovln_tests::{
+    assert_refused, assert_replays_bit_for_bit, assets_dir, collect_demos, robovln, small_benchmark,
+};
 use serde_json::Value;
 
 /// Collects one train and one val_seen episode into `out`.
 fn collect(out: &Path, extra: &[&str]) {
-    let data = small_benchmark().display().to_string();
-    let mut args = vec![
-        "collect",
-        "--data",
-        &data,
-        "--out",
-        out.to_str().unwrap(),
-        "--episodes",
-        "1",
-    ];
-    args.extend_from_slice(extra);
-    let o = robovln(&args);
+    let o = collect_demos(out, 1, extra);
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
 }
 
@@ -359,16 +350,7 @@ fn the_hcm_trains_and_drives_over_frozen_mobilenet_and_minilm_and_bad_encoder_se
     assert_eq!(m["ticks"], 40, "{m}");
     assert_eq!(m["allocations_after_warmup"], 0);
 
-    let refused = |o: std::process::Output, words: &[&str]| {
-        assert_eq!(
-            o.status.code(),
-            Some(2),
-            "{}",
-            String::from_utf8_lossy(&o.stderr)
-        );
-        let err = String::from_utf8_lossy(&o.stderr);
-        assert!(words.iter().all(|w| err.contains(w)), "{words:?}: {err}");
-    };
+    let refused = |o: std::process::Output, words: &[&str]| assert_refused(&o, words);
     // Weights over one encoder are refused under a config naming the other, both ways.
     refused(
         run_hcm(&tmp.path().join("a"), &w, &[]),
@@ -505,16 +487,8 @@ fn mobilenet_feature_maps_cached_at_collection_train_as_the_frames_they_were_com
     let mut promised = plain.clone();
     promised.rgb_features = Some(c);
     robovln_runtime::demos::write_manifest(&broken, &promised).unwrap();
-    let o = with(&broken, "d");
-    assert_eq!(
-        o.status.code(),
-        Some(2),
-        "{}",
-        String::from_utf8_lossy(&o.stderr)
-    );
-    let err = String::from_utf8_lossy(&o.stderr);
-    assert!(
-        err.contains("train-0000.safetensors.zst") && err.contains("caches no RGB feature maps"),
-        "{err}"
+    assert_refused(
+        &with(&broken, "d"),
+        &["train-0000.safetensors.zst", "caches no RGB feature maps"],
     );
 }

@@ -259,3 +259,75 @@ pub fn split_tokens(
         .collect();
     Ok((tokens, vocabulary))
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// A chunk of two episodes, 3 and 5 steps, whose step `t` has action `[t, 0]` and every
+    /// value of its map `t`.
+    fn chunk() -> Chunk {
+        let mut c = Chunk::new(1, 1);
+        let mut maps = FeatureMaps::new(2, 1, 1);
+        for t in 0..8u8 {
+            c.rgb.extend([t; 3]);
+            c.depth_mm.push(u16::from(t));
+            c.subgoal.push(0);
+            c.action.push([f32::from(t), 0.0]);
+            c.stop.push(0);
+            c.pose.push([0.0; 3]);
+            c.expert.push(1);
+            maps.values.extend([half::f16::from_f32(f32::from(t)); 2]);
+        }
+        c.episode_id = vec![10, 11];
+        c.offset = vec![0, 3, 8];
+        c.rgb_map = Some(maps);
+        c
+    }
+
+    #[test]
+    fn every_step_of_a_window_carries_its_own_cached_map_and_padding_none() {
+        let dir = tempfile::tempdir().unwrap();
+        let name = demos::write_chunk(dir.path(), "train", 0, &chunk()).unwrap();
+        let tokens: Tokens = [(10, vec![1]), (11, vec![2])].into_iter().collect();
+        let mut keep = |_: &mut Vec<usize>| {};
+        let spec = LaneSpec {
+            lanes: 2,
+            window: 2,
+            rgb_maps: true,
+        };
+        let mut lanes = Lanes::new(dir.path(), &[name], spec, &tokens, &mut keep);
+        let mut seen = 0;
+        while let Some(b) = lanes.next_batch().unwrap() {
+            let maps = b.rgb_maps.as_ref().unwrap();
+            assert_eq!(maps.len(), b.lanes * b.steps);
+            for k in 0..b.lanes * b.steps {
+                let want = if b.valid[k] > 0.0 {
+                    b.action[k][0]
+                } else {
+                    0.0
+                };
+                assert!(maps.map(k).iter().all(|v| v.to_f32() == want), "slot {k}");
+                seen += usize::from(b.valid[k] > 0.0);
+            }
+        }
+        assert_eq!(seen, 8);
+        // Without `rgb_maps` the batches carry none, and a chunk without maps is refused
+        // when they are asked for.
+        let mut plain = chunk();
+        plain.rgb_map = None;
+        let name = demos::write_chunk(dir.path(), "train", 1, &plain).unwrap();
+        let mut lanes = Lanes::new(dir.path(), &[name.clone()], spec, &tokens, &mut keep);
+        let err = lanes.next_batch().unwrap_err().to_string();
+        assert!(
+            err.contains(&name) && err.contains("caches no RGB feature maps"),
+            "{err}"
+        );
+        let spec = LaneSpec {
+            rgb_maps: false,
+            ..spec
+        };
+        let mut lanes = Lanes::new(dir.path(), &[name], spec, &tokens, &mut keep);
+        assert!(lanes.next_batch().unwrap().unwrap().rgb_maps.is_none());
+    }
+}
