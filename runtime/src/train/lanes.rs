@@ -317,7 +317,13 @@ mod tests {
         let mut plain = chunk();
         plain.rgb_map = None;
         let name = demos::write_chunk(dir.path(), "train", 1, &plain).unwrap();
-        let mut lanes = Lanes::new(dir.path(), &[name.clone()], spec, &tokens, &mut keep);
+        let mut lanes = Lanes::new(
+            dir.path(),
+            std::slice::from_ref(&name),
+            spec,
+            &tokens,
+            &mut keep,
+        );
         let err = lanes.next_batch().unwrap_err().to_string();
         assert!(
             err.contains(&name) && err.contains("caches no RGB feature maps"),
