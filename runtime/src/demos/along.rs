@@ -147,14 +147,7 @@ pub fn collect_along(
                 .enumerate()
                 .map(|(k, group)| {
                     let mut chunk = render(cfg, &plan.data, &camera, &episodes, group)?;
-                    if let Some(e) = encoder {
-                        chunk.encode_frames(e).map_err(|why| {
-                            DatasetError::Runtime(format!(
-                                "chunk {}: cannot encode its frames: {why}",
-                                index + k
-                            ))
-                        })?;
-                    }
+                    chunk.cache_maps(encoder, &format!("chunk {}", index + k))?;
                     bar.inc(group.len() as u64);
                     write_chunk(&plan.demos, PREFIX, index + k, &chunk)
                 })

@@ -146,14 +146,7 @@ pub fn collect(
                 .enumerate()
                 .map(|(index, group)| {
                     let mut chunk = collect_chunk(cfg, &plan.data, &l.file, group, &bar)?;
-                    if let Some(e) = encoder {
-                        chunk.encode_frames(e).map_err(|why| {
-                            DatasetError::Runtime(format!(
-                                "{} chunk {index}: cannot encode its frames: {why}",
-                                split.name()
-                            ))
-                        })?;
-                    }
+                    chunk.cache_maps(encoder, &format!("{} chunk {index}", split.name()))?;
                     let name = write_chunk(&plan.out, split.name(), index, &chunk)?;
                     Ok((name, chunk.steps() as u64))
                 })

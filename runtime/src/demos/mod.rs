@@ -154,9 +154,22 @@ impl Chunk {
         }
     }
 
+    /// With `encoder`, computes and holds the feature maps of its frames; an error names the
+    /// chunk as `what`.
+    pub fn cache_maps(
+        &mut self,
+        encoder: Option<&dyn FrameEncoder>,
+        what: &str,
+    ) -> Result<(), DatasetError> {
+        let Some(e) = encoder else { return Ok(()) };
+        self.encode_frames(e).map_err(|why| {
+            DatasetError::Runtime(format!("{what}: cannot encode its frames: {why}"))
+        })
+    }
+
     /// Computes and holds the feature maps of its frames with `encoder`, a few frames at a
     /// time so the encoder's activations stay small.
-    pub fn encode_frames(&mut self, encoder: &dyn FrameEncoder) -> Result<(), String> {
+    fn encode_frames(&mut self, encoder: &dyn FrameEncoder) -> Result<(), String> {
         const FRAMES_AT_ONCE: usize = 64;
         let c = encoder.cached();
         let (channels, height, width) = (c.channels as usize, c.height as usize, c.width as usize);
@@ -301,10 +314,7 @@ impl Chunk {
                     channels,
                     height: h,
                     width: w,
-                    values: bytes
-                        .chunks_exact(2)
-                        .map(|c| half::f16::from_le_bytes([c[0], c[1]]))
-                        .collect(),
+                    values: words(bytes).into_iter().map(half::f16::from_bits).collect(),
                 })
             }
         };
