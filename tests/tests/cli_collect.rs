@@ -232,6 +232,76 @@ fn a_recorded_run_adds_its_episodes_with_the_oracles_labels_and_no_low_level_tar
 }
 
 #[test]
+fn the_oracles_stop_radius_widens_the_stop_phase_and_a_record_must_share_it() {
+    let tmp = tempfile::tempdir().unwrap();
+    let (near, wide) = (tmp.path().join("near"), tmp.path().join("wide"));
+    assert!(collect(&near, &["--split", "train"]).status.success());
+    let o = collect(
+        &wide,
+        &[
+            "--split",
+            "train",
+            "--set",
+            "dataset.oracle_stop_radius_m=2",
+        ],
+    );
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let (mn, mw) = (
+        demos::open(&near, small_benchmark()).unwrap(),
+        demos::open(&wide, small_benchmark()).unwrap(),
+    );
+    assert_eq!(
+        (mn.oracle_stop_radius_m, mw.oracle_stop_radius_m),
+        (0.5, 2.0)
+    );
+    let a = demos::read_chunk(&near, &mn.splits[0].chunks[0]).unwrap();
+    let b = demos::read_chunk(&wide, &mw.splits[0].chunks[0]).unwrap();
+    assert_eq!(
+        (a.action.clone(), a.pose.clone()),
+        (b.action.clone(), b.pose.clone())
+    );
+    let stop = HighLevelAction::Stop as u8;
+    let count = |c: &demos::Chunk| c.subgoal.iter().filter(|&&g| g == stop).count();
+    assert!(count(&b) > count(&a), "{} against {}", count(&b), count(&a));
+    for (t, (&x, &y)) in a.subgoal.iter().zip(&b.subgoal).enumerate() {
+        assert!(
+            x != stop || y == stop,
+            "step {t}: a stop within 0.5 m is one within 2 m"
+        );
+    }
+    for i in 0..b.episode_id.len() {
+        let (from, to) = (b.offset[i] as usize, b.offset[i + 1] as usize);
+        // With a metre or less of the expert's track left, the goal (where the track ends,
+        // give or take the expert's last half metre) is within 2 m however the track winds.
+        let mut left = 0.0f32;
+        for t in (from..to).rev() {
+            if t + 1 < to {
+                let (p, q) = (b.pose[t], b.pose[t + 1]);
+                left += (q[0] - p[0]).hypot(q[1] - p[1]);
+            }
+            if left <= 1.0 {
+                assert_eq!(b.subgoal[t], stop, "episode {}: step {t}", b.episode_id[i]);
+            }
+        }
+        assert_ne!(
+            b.subgoal[from], stop,
+            "episodes start at least 5 m from the goal"
+        );
+    }
+
+    // A record labelled at the default radius would mix labels into these demos.
+    let record = record_run(&tmp.path().join("run"), "train");
+    assert_refused(
+        &along(&wide, &record),
+        &[
+            "run.mcap",
+            "dataset.oracle_stop_radius_m = 0.5",
+            "within 2 m",
+        ],
+    );
+}
+
+#[test]
 fn a_record_of_another_split_or_no_demos_directory_exits_2() {
     let tmp = tempfile::tempdir().unwrap();
     let demos_dir = tmp.path().join("demos");

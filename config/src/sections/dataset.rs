@@ -39,6 +39,11 @@ pub struct DatasetConfig {
     pub waypoint_spacing_m: f64,
     /// Goal radius written into each episode [m].
     pub goal_radius_m: f64,
+    /// The oracle labels the stop phase within this geodesic distance of the goal, on the
+    /// expert's demonstrations and along any path it labels. The expert itself drives on to
+    /// about 0.2 m; a radius well inside `goal_radius_m` teaches the high level to stop where
+    /// the episode already counts as a success [m].
+    pub oracle_stop_radius_m: f64,
     /// The expert counts as stuck on a step that moves it less than this [m].
     pub stuck_distance_m: f64,
     /// An episode is dropped when the expert is stuck on this many steps in all [steps].
@@ -61,6 +66,7 @@ impl Default for DatasetConfig {
             max_geodesic_m: 30.0,
             waypoint_spacing_m: 2.0,
             goal_radius_m: 3.0,
+            oracle_stop_radius_m: 0.5,
             stuck_distance_m: 1e-4,
             stuck_steps: 150,
         }
@@ -89,6 +95,7 @@ impl DatasetConfig {
         )?;
         positive("dataset.waypoint_spacing_m", self.waypoint_spacing_m)?;
         positive("dataset.goal_radius_m", self.goal_radius_m)?;
+        positive("dataset.oracle_stop_radius_m", self.oracle_stop_radius_m)?;
         positive("dataset.stuck_distance_m", self.stuck_distance_m)?;
         within_int("dataset.stuck_steps", self.stuck_steps, 1, u32::MAX)
     }

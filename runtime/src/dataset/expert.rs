@@ -31,10 +31,19 @@ impl ExpertSpec {
         Self {
             controller: ControllerSpec::from_config(cfg),
             safety: SafetyLimits::from_config(cfg),
-            oracle: OracleSpec::default(),
+            oracle: oracle_spec(cfg),
             max_steps: cfg.eval.max_steps,
             stuck_distance_m: cfg.dataset.stuck_distance_m,
         }
+    }
+}
+
+/// The oracle's settings: its defaults, with the stop phase's radius from
+/// `dataset.oracle_stop_radius_m`.
+pub fn oracle_spec(cfg: &Config) -> OracleSpec {
+    OracleSpec {
+        goal_radius_m: cfg.dataset.oracle_stop_radius_m,
+        ..OracleSpec::default()
     }
 }
 

@@ -135,6 +135,15 @@ pub fn collect_along(
                 recorded.run.split
             )));
         }
+        if recorded.dataset.oracle_stop_radius_m != manifest.oracle_stop_radius_m {
+            return Err(bad(format!(
+                "its oracle labelled the stop phase within dataset.oracle_stop_radius_m = {} m \
+                 of the goal, but {} was labelled within {} m",
+                recorded.dataset.oracle_stop_radius_m,
+                manifest_file.display(),
+                manifest.oracle_stop_radius_m
+            )));
+        }
         let channels = read_channels(record).map_err(|e| bad(e.to_string()))?;
         let driven = driven_episodes(&channels).map_err(bad)?;
         check_same_episodes(&channels, &episodes).map_err(bad)?;

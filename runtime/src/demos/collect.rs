@@ -177,6 +177,7 @@ pub fn collect(
         seconds: (clock.now_ns() - began) as f64 / 1e9,
         aggregated: Vec::new(),
         rgb_features: encoder.map(|e| e.cached()),
+        oracle_stop_radius_m: cfg.dataset.oracle_stop_radius_m,
     };
     super::write_manifest(&plan.out, &manifest)?;
     Ok(manifest)

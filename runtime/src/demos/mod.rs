@@ -4,8 +4,9 @@
 //! A demos directory holds `manifest.json` and chunks of whole episodes,
 //! `{split}-{k:04}.safetensors.zst` (safetensors, zstd-compressed: rendered indoor frames
 //! shrink about 30×), each with per-step tensors: `rgb` (u8, `[T, H, W, 3]`),
-//! `depth_mm` (u16 millimetres, `[T, H, W]`), `subgoal` (u8, the oracle's label with the stop
-//! phase from the expert's stop on), `action` (f32 `[v, ω]`, `[T, 2]`), `stop` (u8, 1 on the
+//! `depth_mm` (u16 millimetres, `[T, H, W]`), `subgoal` (u8, the oracle's label, the stop
+//! phase within the manifest's `oracle_stop_radius_m` of the goal and from the expert's stop
+//! on), `action` (f32 `[v, ω]`, `[T, 2]`), `stop` (u8, 1 on the
 //! step the expert declares done), `pose` (f32 `[x, y, yaw]`, `[T, 3]`), `expert` (u8, 1 where
 //! the expert drove, so `action` and `stop` are targets; 0 where a learned agent drove and only
 //! the sub-goal is, see [`along`]), and per episode `episode_id` (u64, `[E]`) and `offset`
@@ -61,6 +62,15 @@ pub struct Manifest {
     /// The frozen encoder whose feature maps every chunk caches; absent when none do.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub rgb_features: Option<CachedRgb>,
+    /// Within this geodesic distance of the goal the `subgoal` labels are the stop phase
+    /// (`dataset.oracle_stop_radius_m` at collection) [m]. Demos from before it was recorded
+    /// were labelled at the oracle's default.
+    #[serde(default = "default_oracle_stop_radius")]
+    pub oracle_stop_radius_m: f64,
+}
+
+fn default_oracle_stop_radius() -> f64 {
+    robovln_sim::oracle::OracleSpec::default().goal_radius_m
 }
 
 /// A frozen RGB encoder's feature maps as cached in every chunk.

@@ -142,6 +142,17 @@ pub fn train(cfg: &Config, plan: &TrainPlan) -> Result<TrainLog, DatasetError> {
             manifest.height
         )));
     }
+    if manifest.oracle_stop_radius_m != cfg.dataset.oracle_stop_radius_m {
+        tracing::warn!(
+            "{}: the stop phase is labelled within {} m of the goal, but \
+             dataset.oracle_stop_radius_m is {} m; evaluate these weights at {} m, or their \
+             sub-goal agreement counts against other labels",
+            plan.demos.join("manifest.json").display(),
+            manifest.oracle_stop_radius_m,
+            cfg.dataset.oracle_stop_radius_m,
+            manifest.oracle_stop_radius_m
+        );
+    }
     let split = |name: &str| manifest.splits.iter().find(|s| s.split == name);
     let (Some(train_split), Some(val_split)) = (split("train"), split("val_seen")) else {
         return Err(DatasetError::BadInput(format!(

@@ -12,7 +12,7 @@ use robovln_config::Mode;
 use robovln_sim::episode::generate::EpisodeSpec;
 use robovln_sim::metrics::{self, DrivenTrajectory, EpisodeMetrics, MetricSpec};
 use robovln_sim::nav::GeodesicField;
-use robovln_sim::oracle::{HighLevelAction, Oracle, OracleSpec};
+use robovln_sim::oracle::{HighLevelAction, Oracle};
 use robovln_sim::robot::RobotState;
 use robovln_sim::sensor::{Camera, Frame, Renderer};
 use serde_json::json;
@@ -22,6 +22,7 @@ use super::{RoleContext, RoleError, topic, write_summary};
 use crate::clock::{Clock, MonotonicClock};
 use crate::dataset::Split;
 use crate::dataset::check::load_split;
+use crate::dataset::expert::oracle_spec;
 use crate::dataset::world::World;
 use crate::ipc::{Domain, Sender, wait_until};
 use crate::msg::{self, Command, EpisodeEnd, EpisodeStart, Observation, RecorderAck};
@@ -147,7 +148,7 @@ pub fn run(ctx: &RoleContext) -> Result<Vec<EpisodeOutcome>, RoleError> {
         );
         sim_time_ns = pacing.start_episode(sim_time_ns);
 
-        let oracle = Oracle::new(&w.grid, &field, OracleSpec::default());
+        let oracle = Oracle::new(&w.grid, &field, oracle_spec(cfg));
         let mut state = RobotState::at(e.start_xy(), e.start_yaw());
         let mut driven = vec![state.position];
         let mut label: Option<HighLevelAction> = None;
