@@ -67,10 +67,16 @@ pub struct FlatDims {
     /// The speed limits the tanh outputs are scaled to [m/s, rad/s].
     pub v_max: f32,
     pub w_max: f32,
+    /// The previous command is an input. Taught with the expert's, which the next command
+    /// almost repeats, a flat agent learns to copy it, and from rest it stays at rest.
+    pub feeds_previous_command: bool,
 }
 
 /// The metadata keys a flat agent's file records beside the high level's.
 const LIMIT_KEYS: [&str; 2] = ["v_max", "w_max"];
+
+/// Whether the previous command is an input; a file without it is from before it was optional.
+const FEEDS_PREVIOUS_COMMAND_KEY: &str = "feeds_previous_command";
 
 /// How the instruction reaches the decoder.
 #[derive(Debug)]
@@ -266,6 +272,12 @@ impl Flat {
         dropout: &mut Dropout<'_>,
     ) -> Result<(WindowOutputs, Carried)> {
         let (b, t) = x.subgoal.dims2()?;
+        // Left out, the input keeps its place as zeros, so the layout is one either way.
+        let previous = if self.dims.feeds_previous_command {
+            x.previous_action.clone()
+        } else {
+            x.previous_action.zeros_like()?
+        };
         let rgb = match x.rgb_map {
             Some(map) => self.encoder.rgb.forward_map(map)?,
             None => self.encoder.rgb.forward(x.rgb)?,
@@ -278,13 +290,20 @@ impl Flat {
         let (h, last) = match (&self.body, &instruction.0) {
             (Body::Pooled(p), Encoding::Pooled(pooled)) => {
                 let pooled = per_step(pooled, t)?.reshape((b, t, ()))?;
-                let input = Tensor::cat(&[&pooled, &visual, x.previous_action], 2)?;
+                let input = Tensor::cat(&[&pooled, &visual, &previous], 2)?;
                 let (h, s) = run(&p.decoder, &input, first)?;
                 (h, vec![s])
             }
             (Body::CrossModal(c), Encoding::CrossModal { words, mask }) => {
                 let words = (words, mask);
-                let (h, states) = c.forward(x, words, &visual, &rgb, &depth, [first, second])?;
+                let (h, states) = c.forward(
+                    x,
+                    words,
+                    (&visual, &previous),
+                    &rgb,
+                    &depth,
+                    [first, second],
+                )?;
                 (h, states)
             }
             (Body::Hcm(high), Encoding::Hcm(text)) => {
@@ -299,9 +318,7 @@ impl Flat {
                 ));
             }
         };
-        let out = self
-            .head
-            .forward(&Tensor::cat(&[&h, x.previous_action], 2)?)?;
+        let out = self.head.forward(&Tensor::cat(&[&h, &previous], 2)?)?;
         let progress = match &self.progress {
             Some(p) => Some(candle_nn::ops::sigmoid(&p.forward(&h)?)?),
             None => None,
@@ -347,13 +364,14 @@ impl CrossModal {
         Ok((words, tokens.ne(0u32)?.to_dtype(DType::F32)?))
     }
 
-    /// `words`: from [`Self::words`]; `carried`: the state and decoder LSTMs' states from the
-    /// window before.
+    /// `words`: from [`Self::words`]; `inputs`: the global visual features and the previous
+    /// command `[B, T, 2]`; `carried`: the state and decoder LSTMs' states from the window
+    /// before.
     fn forward(
         &self,
         x: &WindowInputs<'_>,
         words: (&Tensor, &Tensor),
-        visual: &Tensor,
+        (visual, previous): (&Tensor, &Tensor),
         rgb: &Encoded,
         depth: &Encoded,
         carried: [Option<&LSTMState>; 2],
@@ -364,7 +382,7 @@ impl CrossModal {
         let mask = per_step(words.1, t)?;
         let words = per_step(words.0, t)?;
 
-        let state_in = Tensor::cat(&[visual, x.previous_action], 2)?;
+        let state_in = Tensor::cat(&[visual, previous], 2)?;
         let (state, s1) = run(&self.first, &state_in, first)?;
         let state = state.reshape((n, ()))?;
         let text = attend(&self.text_query.forward(&state)?, &words, Some(&mask))?;
@@ -381,7 +399,7 @@ impl CrossModal {
                 text,
                 rgb_context,
                 depth_context,
-                x.previous_action.reshape((n, 2))?,
+                previous.reshape((n, 2))?,
             ],
             1,
         )?
@@ -399,6 +417,10 @@ pub fn write_flat_metadata(file: &mut TensorFile, dims: &FlatDims) {
     for (k, v) in LIMIT_KEYS.iter().zip([dims.v_max, dims.w_max]) {
         file.metadata.insert((*k).to_owned(), v.to_string());
     }
+    file.metadata.insert(
+        FEEDS_PREVIOUS_COMMAND_KEY.into(),
+        u8::from(dims.feeds_previous_command).to_string(),
+    );
 }
 
 /// What a flat agent decides at one observation.
@@ -438,6 +460,11 @@ impl FlatReasoner {
             high,
             v_max: limit(LIMIT_KEYS[0])?,
             w_max: limit(LIMIT_KEYS[1])?,
+            feeds_previous_command: !file.metadata.contains_key(FEEDS_PREVIOUS_COMMAND_KEY)
+                || file
+                    .meta::<u8>(FEEDS_PREVIOUS_COMMAND_KEY)
+                    .map_err(|e| msg(e.to_string()))?
+                    != 0,
         };
         let vb = VarBuilder::from_tensors(
             super::hcm::file_tensors(file, &device)?,

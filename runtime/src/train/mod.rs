@@ -345,6 +345,7 @@ fn agent_dims(cfg: &Config, vocabulary: usize) -> Result<AgentDims, DatasetError
             high: hcm.high,
             v_max: hcm.low.v_max,
             w_max: hcm.low.w_max,
+            feeds_previous_command: cfg.agent.feed_previous_command,
         })
     };
     Ok(match kind {

@@ -1,8 +1,8 @@
 #![allow(clippy::unwrap_used)]
 
 use super::*;
-use crate::model::trainer::Trainer;
 use crate::model::trainer::tests::{DIMS, SETTINGS, batch, first_lane, frame};
+use crate::model::trainer::{Batch, Trainer};
 
 const KINDS: [FlatKind; 4] = [
     FlatKind::Seq2Seq,
@@ -17,6 +17,37 @@ fn dims(kind: FlatKind) -> FlatDims {
         high: DIMS.high,
         v_max: DIMS.low.v_max,
         w_max: DIMS.low.w_max,
+        feeds_previous_command: true,
+    }
+}
+
+#[test]
+fn without_feeding_the_previous_command_the_outputs_do_not_depend_on_it() {
+    let data = batch(5);
+    let mut shifted = batch(5);
+    for a in &mut shifted.previous_action {
+        *a = [a[0] + 0.5, a[1] - 0.5];
+    }
+    for kind in KINDS {
+        for feeds in [true, false] {
+            let d = FlatDims {
+                feeds_previous_command: feeds,
+                ..dims(kind)
+            };
+            let mut trainer = Trainer::new(d, 11, SETTINGS).unwrap();
+            let mut outputs = |b: &Batch| {
+                let o = trainer.predict(b).unwrap();
+                let mut v = o.action.flatten_all().unwrap().to_vec1::<f32>().unwrap();
+                v.extend(o.stop.flatten_all().unwrap().to_vec1::<f32>().unwrap());
+                v
+            };
+            let (a, b) = (outputs(&data), outputs(&shifted));
+            let differ = a.iter().zip(&b).any(|(x, y)| (x - y).abs() > 1e-6);
+            assert_eq!(
+                differ, feeds,
+                "{kind:?}, feeding the previous command: {feeds}"
+            );
+        }
     }
 }
 
@@ -58,7 +89,11 @@ fn each_flat_agent_learns_its_own_terms() {
 
 #[test]
 fn the_reasoner_drives_as_the_flat_agent_trained() {
-    for kind in KINDS {
+    for (kind, feeds) in KINDS.iter().flat_map(|&k| [(k, true), (k, false)]) {
+        let dims = |kind| FlatDims {
+            feeds_previous_command: feeds,
+            ..dims(kind)
+        };
         let mut trainer = Trainer::new(dims(kind), 3, SETTINGS).unwrap();
         trainer.step(&batch(2), &mut Carried::default()).unwrap();
         let mut data = first_lane(batch(4));
