@@ -78,8 +78,9 @@ pub struct AgentConfig {
     pub feed_previous_subgoal: bool,
     /// A flat agent (Seq2Seq, PM, CMA, `hcm_flat`) takes its previous command as an input, as
     /// the paper's do. Taught with the expert's, which the next command almost repeats, it
-    /// learns to copy it, and from rest at an episode's start it stays at rest; off, the input
-    /// is zero. The HCM's low level always takes it [bool].
+    /// learns to copy it, and from rest at an episode's start it stays at rest; off (the small
+    /// profile's default), the input is zero. Weights record which they were trained with. The
+    /// HCM's low level always takes it [bool].
     pub feed_previous_command: bool,
     /// Diagnostic: a hierarchical agent's low level follows the oracle's sub-goals instead of
     /// its high level's (the high level still gives the visual features), which bounds what
@@ -205,7 +206,7 @@ impl Default for AgentConfig {
             stop_phase_ticks: 15,
             stop_phase_probability: 0.6,
             feed_previous_subgoal: false,
-            feed_previous_command: true,
+            feed_previous_command: false,
             oracle_subgoals: false,
         }
     }
