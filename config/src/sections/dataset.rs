@@ -40,9 +40,10 @@ pub struct DatasetConfig {
     /// Goal radius written into each episode [m].
     pub goal_radius_m: f64,
     /// The oracle labels the stop phase within this geodesic distance of the goal, on the
-    /// expert's demonstrations and along any path it labels. The expert itself drives on to
-    /// about 0.2 m; a radius well inside `goal_radius_m` teaches the high level to stop where
-    /// the episode already counts as a success [m].
+    /// expert's demonstrations and along any path it labels; the demos' manifest records it.
+    /// The expert drives on to about 0.2 m. Wider, more of the expert's braking is labelled
+    /// the stop phase: at 2 m the HCM learned to stop at an episode's start, while the robot
+    /// is still at rest (docs/results.md) [m].
     pub oracle_stop_radius_m: f64,
     /// The expert counts as stuck on a step that moves it less than this [m].
     pub stuck_distance_m: f64,
