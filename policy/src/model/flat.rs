@@ -460,11 +460,7 @@ impl FlatReasoner {
             high,
             v_max: limit(LIMIT_KEYS[0])?,
             w_max: limit(LIMIT_KEYS[1])?,
-            feeds_previous_command: !file.metadata.contains_key(FEEDS_PREVIOUS_COMMAND_KEY)
-                || file
-                    .meta::<u8>(FEEDS_PREVIOUS_COMMAND_KEY)
-                    .map_err(|e| msg(e.to_string()))?
-                    != 0,
+            feeds_previous_command: super::hcm::meta_flag(file, FEEDS_PREVIOUS_COMMAND_KEY, true)?,
         };
         let vb = VarBuilder::from_tensors(
             super::hcm::file_tensors(file, &device)?,

@@ -185,6 +185,17 @@ fn named(file: &TensorFile, key: &str, no: &str, yes: &str) -> Result<bool> {
     }
 }
 
+/// A 0/1 flag of a file's metadata; `absent` for files from before the flag was written.
+pub(crate) fn meta_flag(file: &TensorFile, key: &str, absent: bool) -> Result<bool> {
+    if !file.metadata.contains_key(key) {
+        return Ok(absent);
+    }
+    let v = file
+        .meta::<usize>(key)
+        .map_err(|e| candle_core::Error::Msg(e.to_string()))?;
+    Ok(v != 0)
+}
+
 /// The sizes [`write_high_metadata`] wrote.
 pub fn read_high_metadata(file: &TensorFile) -> Result<HighLevelDims> {
     let get = |k: &str| -> Result<usize> {
@@ -202,8 +213,8 @@ pub fn read_high_metadata(file: &TensorFile) -> Result<HighLevelDims> {
         embedding: get(META[7])?,
         vision: get(META[8])? != 0,
         // Files from before the ablation have separate blocks.
-        early_fusion: file.metadata.contains_key(META[9]) && get(META[9])? != 0,
-        feeds_previous: !file.metadata.contains_key(META[10]) || get(META[10])? != 0,
+        early_fusion: meta_flag(file, META[9], false)?,
+        feeds_previous: meta_flag(file, META[10], true)?,
         pretrained_rgb: named(
             file,
             RGB_ENCODER_KEY,
