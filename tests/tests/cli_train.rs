@@ -492,3 +492,43 @@ fn mobilenet_feature_maps_cached_at_collection_train_as_the_frames_they_were_com
         &["train-0000.safetensors.zst", "caches no RGB feature maps"],
     );
 }
+
+#[test]
+fn a_run_with_init_starts_from_those_weights_and_refuses_another_agents() {
+    let tmp = tempfile::tempdir().unwrap();
+    let init = smoke_weights().display().to_string();
+    // So small a rate that one step leaves every parameter as it was.
+    let still = ["--set", "train.learning_rate=1e-30", "--max-steps", "1"];
+    let read = |dir: &Path, f: &str| TensorFile::read(&dir.join(f)).unwrap().tensors;
+
+    let started = tmp.path().join("started");
+    let mut args = vec!["--agent", "hcm", "--init", &init];
+    args.extend_from_slice(&still);
+    let log = log_of(&train(&started, &args));
+    assert_eq!(
+        log["init"],
+        init.as_str(),
+        "train.json names where it began"
+    );
+    let seeded = tmp.path().join("seeded");
+    let mut args = vec!["--agent", "hcm"];
+    args.extend_from_slice(&still);
+    log_of(&train(&seeded, &args));
+    for f in ["high_level.safetensors", "low_level.safetensors"] {
+        let from = read(smoke_weights(), f);
+        assert_eq!(read(&started, f), from, "{f}: the weights it started from");
+        assert_ne!(read(&seeded, f), from, "{f}: a seeded start is elsewhere");
+    }
+
+    let o = train(
+        &tmp.path().join("flat"),
+        &["--agent", "seq2seq", "--init", &init],
+    );
+    assert_refused(&o, &["high_level.safetensors", "\"hcm\" agent", "seq2seq"]);
+    let missing = tmp.path().join("nowhere");
+    let o = train(
+        &tmp.path().join("none"),
+        &["--agent", "hcm", "--init", missing.to_str().unwrap()],
+    );
+    assert_refused(&o, &["--init", "nowhere", "high_level.safetensors"]);
+}

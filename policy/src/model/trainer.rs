@@ -390,6 +390,32 @@ impl Trainer {
         self.varmap.load(path)
     }
 
+    /// Takes every parameter from `files`, weights [`Trainer::export_high_level`] and
+    /// [`Trainer::export_low_level`] wrote, so that a new run starts from trained weights.
+    /// Fails, naming the parameter, when one is missing from all of them or has another shape.
+    pub fn start_from(&mut self, files: &[&TensorFile]) -> candle_core::Result<()> {
+        for (name, var) in sorted(&self.varmap) {
+            let Some(t) = files.iter().find_map(|f| f.tensors.get(&name)) else {
+                return Err(candle_core::Error::Msg(format!(
+                    "has no parameter {name}, which this agent has"
+                )));
+            };
+            if t.shape.as_slice() != var.dims() {
+                return Err(candle_core::Error::Msg(format!(
+                    "parameter {name} is {:?}; this agent's is {:?}",
+                    t.shape,
+                    var.dims()
+                )));
+            }
+            var.set(&Tensor::from_slice(
+                &t.values,
+                t.shape.as_slice(),
+                var.device(),
+            )?)?;
+        }
+        Ok(())
+    }
+
     /// What the reasoner loads: the HCM agent's encoders and high level, named `agent`, or
     /// the whole of a flat agent.
     pub fn export_high_level(&self, agent: &str, profile: &str) -> candle_core::Result<TensorFile> {

@@ -25,6 +25,11 @@ pub struct TrainArgs {
     /// resumes.
     #[arg(long, value_name = "DIR")]
     pub out: PathBuf,
+    /// Start a new run from these weights (an earlier run's --out, or assets/small) instead
+    /// of a seeded initialisation: fine-tuning. They must be the agent's, of its profile and
+    /// sizes; rerun the same command to resume a run cut short.
+    #[arg(long, value_name = "WEIGHTS")]
+    pub init: Option<PathBuf>,
     /// Stop after this many optimiser steps in all: a smoke run.
     #[arg(long, value_name = "N")]
     pub max_steps: Option<u64>,
@@ -48,6 +53,7 @@ pub fn run(args: TrainArgs) -> Result<(), CliError> {
         demos: args.demos.unwrap_or_else(|| cfg.train.demos_dir.clone()),
         out: args.out,
         max_steps: args.max_steps,
+        init: args.init,
     };
     let log = train(&cfg, &plan)?;
     if args.json {

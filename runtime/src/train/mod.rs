@@ -26,6 +26,7 @@ use robovln_policy::model::low_level::LowLevelDims;
 use robovln_policy::model::pretrained::minilm::{self, MiniLm};
 use robovln_policy::model::pretrained::mobilenet::{self, MobileNetV2};
 use robovln_policy::model::trainer::{AgentDims, Losses, TrainSettings, Trainer};
+use robovln_policy::rt::weights::TensorFile;
 use serde::{Deserialize, Serialize};
 
 use crate::clock::{Clock, MonotonicClock};
@@ -49,6 +50,9 @@ pub struct TrainPlan {
     pub out: PathBuf,
     /// Stop after this many optimiser steps in all (a smoke run); `None` trains to the end.
     pub max_steps: Option<u64>,
+    /// A weights directory (an earlier run's `--out`, or `assets/small`) whose parameters a
+    /// new run starts from, instead of the seeded initialisation.
+    pub init: Option<PathBuf>,
 }
 
 /// One epoch, as `train.json` records it.
@@ -121,6 +125,9 @@ pub struct TrainLog {
     pub best_val_seen_loss: Option<f64>,
     /// Why training ended: `patience`, `max_epochs` or `max_steps`; empty while it runs.
     pub stopped: String,
+    /// The weights directory the run started from (`--init`); none for a seeded start.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub init: Option<PathBuf>,
 }
 
 fn fail(what: impl std::fmt::Display) -> DatasetError {
@@ -181,8 +188,22 @@ pub fn train(cfg: &Config, plan: &TrainPlan) -> Result<TrainLog, DatasetError> {
     let mut trainer = Trainer::with_frozen(dims, t.seed, settings, &frozen).map_err(fail)?;
     let log_file = plan.out.join("train.json");
     let checkpoint = plan.out.join("checkpoint.safetensors");
-    let mut log = match resume(&log_file, &manifest, t.seed, cfg.agent.kind.name())? {
-        Some(log) if checkpoint.exists() => {
+    let earlier = match resume(&log_file, &manifest, t.seed, cfg.agent.kind.name())? {
+        Some(log) if checkpoint.exists() => Some(log),
+        _ => None,
+    };
+    if let (Some(log), Some(_)) = (&earlier, &plan.init)
+        && log.init != plan.init
+    {
+        return Err(DatasetError::BadInput(format!(
+            "{}: a run that did not start from --init {}; --init starts a new run, so give \
+             another --out",
+            log_file.display(),
+            plan.init.as_deref().unwrap_or(Path::new("")).display()
+        )));
+    }
+    let mut log = match earlier {
+        Some(log) => {
             trainer
                 .load(&checkpoint)
                 .map_err(|e| DatasetError::BadInput(format!("{}: {e}", checkpoint.display())))?;
@@ -193,20 +214,13 @@ pub fn train(cfg: &Config, plan: &TrainPlan) -> Result<TrainLog, DatasetError> {
             );
             log
         }
-        _ => TrainLog {
-            agent: cfg.agent.kind.name().into(),
-            stage: match dims {
-                AgentDims::Hcm(_) => "encoders, high level and low level",
-                AgentDims::Flat(_) => "the whole flat agent",
+        None => {
+            if let Some(dir) = &plan.init {
+                start_from(&mut trainer, dir, cfg)?;
+                tracing::info!("starting from the weights in {}", dir.display());
             }
-            .into(),
-            dataset_sha256: manifest.dataset_sha256.clone(),
-            seed: t.seed,
-            epochs: Vec::new(),
-            best_epoch: None,
-            best_val_seen_loss: None,
-            stopped: String::new(),
-        },
+            new_log(cfg, &dims, &manifest, plan.init.clone())
+        }
     };
     let window = t.tbptt_steps as usize;
     let rgb_maps = reads_cached_maps(cfg, &manifest, &plan.demos);
@@ -292,6 +306,58 @@ pub fn train(cfg: &Config, plan: &TrainPlan) -> Result<TrainLog, DatasetError> {
     }
     write_log(&log_file, &log)?;
     Ok(log)
+}
+
+/// The log of a run that starts now, from `init` when given.
+fn new_log(cfg: &Config, dims: &AgentDims, manifest: &Manifest, init: Option<PathBuf>) -> TrainLog {
+    TrainLog {
+        agent: cfg.agent.kind.name().into(),
+        stage: match dims {
+            AgentDims::Hcm(_) => "encoders, high level and low level",
+            AgentDims::Flat(_) => "the whole flat agent",
+        }
+        .into(),
+        dataset_sha256: manifest.dataset_sha256.clone(),
+        seed: cfg.train.seed,
+        epochs: Vec::new(),
+        best_epoch: None,
+        best_val_seen_loss: None,
+        stopped: String::new(),
+        init,
+    }
+}
+
+/// Sets the trainer's parameters to those of the weights in `dir`, which must be this agent's,
+/// of this profile, and of its sizes.
+fn start_from(trainer: &mut Trainer, dir: &Path, cfg: &Config) -> Result<(), DatasetError> {
+    let mut files = Vec::new();
+    for name in [HIGH_LEVEL_FILE, LOW_LEVEL_FILE] {
+        let path = dir.join(name);
+        // A flat agent has no low level.
+        if name == LOW_LEVEL_FILE && !path.exists() {
+            continue;
+        }
+        let file = TensorFile::read(&path)
+            .map_err(|e| DatasetError::BadInput(format!("--init {}: {e}", dir.display())))?;
+        files.push(file);
+    }
+    let high = &files[0];
+    let bad = |why: String| {
+        DatasetError::BadInput(format!("{}: {why}", dir.join(HIGH_LEVEL_FILE).display()))
+    };
+    let meta = |k: &str| high.metadata.get(k).cloned().unwrap_or_default();
+    let (kind, profile) = (cfg.agent.kind.name(), cfg.agent.profile.name());
+    if meta("agent") != kind || meta("profile") != profile {
+        return Err(bad(format!(
+            "weights of the {:?} agent, {:?} profile; this run trains {kind:?}, {profile:?}",
+            meta("agent"),
+            meta("profile")
+        )));
+    }
+    let refs: Vec<&TensorFile> = files.iter().collect();
+    trainer
+        .start_from(&refs)
+        .map_err(|e| DatasetError::BadInput(format!("--init {}: {e}", dir.display())))
 }
 
 /// The log of an earlier run in `out` to carry on from, when it was made from these demos with
