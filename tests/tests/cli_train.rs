@@ -110,6 +110,18 @@ fn agents_not_built_and_demos_of_another_dataset_exit_2() {
         let err = String::from_utf8_lossy(&o.stderr);
         assert!(err.contains("agent.kind") && err.contains(why), "{err}");
     }
+    // Its own previous sub-goal, for a high level that takes none.
+    let o = train(
+        &tmp.path().join("own"),
+        &["--agent", "hcm", "--set", "train.own_previous_subgoal=true"],
+    );
+    assert_refused(
+        &o,
+        &[
+            "train.own_previous_subgoal",
+            "agent.feed_previous_subgoal = false",
+        ],
+    );
 
     // The same episodes under another dataset directory, one of its files changed.
     let other = tmp.path().join("other");

@@ -44,6 +44,10 @@ pub struct TrainConfig {
     pub val_chunks: u32,
     /// Threads for training; training is deterministic for a seed on one thread [threads].
     pub threads: u32,
+    /// A hierarchical agent's high level that takes its previous sub-goal
+    /// (`agent.feed_previous_subgoal`) is fed its own previous choice while it trains, as it
+    /// is when it drives, instead of the oracle's, which it learns to copy [bool].
+    pub own_previous_subgoal: bool,
 }
 
 impl Default for TrainConfig {
@@ -63,6 +67,7 @@ impl Default for TrainConfig {
             epoch_chunks: 0,
             val_chunks: 0,
             threads: 1,
+            own_previous_subgoal: false,
         }
     }
 }

@@ -333,6 +333,7 @@ impl Flat {
             Carried {
                 high: None,
                 low: Some(last),
+                previous: None,
             },
         ))
     }
@@ -518,6 +519,7 @@ impl FlatReasoner {
             subgoal: &sub,
             previous_subgoal: &sub,
             previous_action: &Tensor::from_slice(&previous, (1, 1, 2), d)?,
+            own_previous: None,
         };
         let (out, next) =
             self.model

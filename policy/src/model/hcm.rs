@@ -393,6 +393,8 @@ fn softmax4(logits: &[f32]) -> [f32; CHOICES] {
 pub struct Carried {
     pub high: Option<LSTMState>,
     pub low: Option<CandleState>,
+    /// The high level's own last choice per lane, when it is fed its own previous sub-goal.
+    pub previous: Option<Vec<u32>>,
 }
 
 impl Carried {
@@ -405,7 +407,21 @@ impl Carried {
                 s.c().detach().broadcast_mul(keep)?,
             ))
         };
+        let previous = match &self.previous {
+            Some(p) => {
+                let keep = keep.flatten_all()?.to_vec1::<f32>()?;
+                let none = NO_SUBGOAL as u32;
+                Some(
+                    p.iter()
+                        .zip(keep)
+                        .map(|(&p, k)| if k == 0.0 { none } else { p })
+                        .collect(),
+                )
+            }
+            None => None,
+        };
         Ok(Self {
+            previous,
             high: self.high.as_ref().map(cut).transpose()?,
             low: self
                 .low
@@ -443,6 +459,9 @@ pub struct WindowInputs<'a> {
     pub previous_subgoal: &'a Tensor,
     /// `[B, T, 2]` the previous expert (v, ω), normalised.
     pub previous_action: &'a Tensor,
+    /// Feed the high level its own previous choice, picked with this stop-phase threshold,
+    /// instead of `previous_subgoal` (see [`HighLevel::forward_own_previous`]).
+    pub own_previous: Option<f32>,
 }
 
 impl Hcm {
@@ -456,14 +475,36 @@ impl Hcm {
         let (b, t) = x.subgoal.dims2()?;
         let (rgb, depth) = self.encode(x.rgb, x.depth, x.rgb_map)?;
         let text = self.high.instruction(x.tokens)?;
-        let (logits, high_last) = self.high.forward_sequence(
-            &text,
-            &rgb,
-            &depth,
-            x.previous_subgoal,
-            carried.high.as_ref(),
-            dropout,
-        )?;
+        let (logits, high_last, previous) = match x.own_previous {
+            Some(stop_phase_probability) => {
+                let first = match &carried.previous {
+                    Some(p) => p.clone(),
+                    None => vec![NO_SUBGOAL as u32; b],
+                };
+                let (logits, last, choices) = self.high.forward_own_previous(
+                    &text,
+                    &rgb,
+                    &depth,
+                    &first,
+                    t,
+                    carried.high.as_ref(),
+                    dropout,
+                    stop_phase_probability,
+                )?;
+                (logits, last, Some(choices))
+            }
+            None => {
+                let (logits, last) = self.high.forward_sequence(
+                    &text,
+                    &rgb,
+                    &depth,
+                    x.previous_subgoal,
+                    carried.high.as_ref(),
+                    dropout,
+                )?;
+                (logits, last, None)
+            }
+        };
         let features = Tensor::cat(&[&rgb.global, &depth.global], 1)?.reshape((b, t, ()))?;
         let (action, stop, low_last) = self.low.forward_sequence(
             &features,
@@ -481,6 +522,7 @@ impl Hcm {
             Carried {
                 high: Some(high_last),
                 low: Some(low_last),
+                previous,
             },
         ))
     }

@@ -15,6 +15,7 @@ use candle_nn::{Embedding, Linear, Module, VarBuilder, embedding, linear};
 
 use super::attention::{CrossAttentionBlock, Dropout, masked_mean, position_code};
 use super::encoders::{Encoded, GRID_CHANNELS, GRID_SIDE, RgbEncoder};
+use super::hcm::choose;
 use super::pretrained::minilm::{self, MiniLm};
 use crate::rt::low_level::{NO_SUBGOAL, SUBGOALS};
 
@@ -220,6 +221,54 @@ impl HighLevel {
         Ok((self.lstm.states_to_tensor(&states)?, last))
     }
 
+    /// As [`HighLevel::forward_sequence`] for `steps` steps, but each step's previous
+    /// sub-goal is the high level's own choice at the step before, picked as the reasoner
+    /// picks it ([`choose`] at `stop_phase_probability`), so that training sees what driving
+    /// feeds it; `first` `[B]` is the one before the window's first step. Also gives the
+    /// window's last choices.
+    #[allow(clippy::too_many_arguments)] // forward_sequence's, with what replaces `previous`
+    pub fn forward_own_previous(
+        &self,
+        text: &Instruction,
+        rgb: &Encoded,
+        depth: &Encoded,
+        first: &[u32],
+        steps: usize,
+        init: Option<&LSTMState>,
+        dropout: &mut Dropout<'_>,
+        stop_phase_probability: f32,
+    ) -> Result<(Tensor, LSTMState, Vec<u32>)> {
+        let b = first.len();
+        let seen = self
+            .seen_inputs(text, rgb, depth, (b, steps), dropout)?
+            .reshape((b, steps, ()))?;
+        let mut state = match init {
+            Some(s) => s.clone(),
+            None => self.lstm.zero_state(b)?,
+        };
+        let mut previous = first.to_vec();
+        let mut logits = Vec::with_capacity(steps);
+        for i in 0..steps {
+            let prev = Tensor::from_slice(&previous, b, seen.device())?;
+            let x = Tensor::cat(
+                &[
+                    seen.narrow(1, i, 1)?.squeeze(1)?,
+                    self.previous.forward(&prev)?,
+                ],
+                D::Minus1,
+            )?;
+            state = self.lstm.step(&x, &state)?;
+            let step_logits = self.head.forward(state.h())?;
+            let p = candle_nn::ops::softmax_last_dim(&step_logits.detach())?.to_vec2::<f32>()?;
+            for (choice, p) in previous.iter_mut().zip(&p) {
+                let p = [p[0], p[1], p[2], p[3]];
+                *choice = choose(&p, stop_phase_probability) as u32;
+            }
+            logits.push(step_logits);
+        }
+        Ok((Tensor::stack(&logits, 1)?, state, previous))
+    }
+
     /// The sub-goal logits of LSTM outputs.
     pub fn logits(&self, h: &Tensor) -> Result<Tensor> {
         self.head.forward(h)
@@ -258,6 +307,27 @@ impl HighLevel {
         dropout: &mut Dropout<'_>,
     ) -> Result<Tensor> {
         let (b, t) = previous.dims2()?;
+        let prev = if self.dims.feeds_previous {
+            self.previous.forward(&previous.flatten_all()?)?
+        } else {
+            // The "none" row at every step.
+            let none = Tensor::full(NO_SUBGOAL as u32, b * t, previous.device())?;
+            self.previous.forward(&none)?
+        };
+        let seen = self.seen_inputs(text, rgb, depth, (b, t), dropout)?;
+        Tensor::cat(&[seen, prev], D::Minus1)
+    }
+
+    /// The LSTM inputs but the previous sub-goal's embedding, `[B·T, inputs − embedding]`:
+    /// what the instruction and the frames give.
+    fn seen_inputs(
+        &self,
+        text: &Instruction,
+        rgb: &Encoded,
+        depth: &Encoded,
+        (b, t): (usize, usize),
+        dropout: &mut Dropout<'_>,
+    ) -> Result<Tensor> {
         let n = b * t;
         let (_, l, _) = text.features.dims3()?;
         let mask = text
@@ -265,21 +335,13 @@ impl HighLevel {
             .unsqueeze(1)?
             .broadcast_as((b, t, l))?
             .reshape((n, l))?;
-        let prev = if self.dims.feeds_previous {
-            self.previous.forward(&previous.flatten_all()?)?
-        } else {
-            // The "none" row at every step.
-            let none = Tensor::full(NO_SUBGOAL as u32, n, previous.device())?;
-            self.previous.forward(&none)?
-        };
         if !self.dims.vision {
             let pooled = masked_mean(&text.features, &text.mask)?;
             let d = pooled.dim(1)?;
-            let pooled = pooled
+            return pooled
                 .unsqueeze(1)?
                 .broadcast_as((b, t, d))?
-                .reshape((n, d))?;
-            return Tensor::cat(&[pooled, prev], D::Minus1);
+                .reshape((n, d));
         }
         let keys = |grid: &Tensor, cells: &Linear| -> Result<Tensor> {
             // [N, C, S, S] → [N, S·S, C] → [N, S·S, d], each cell with its place's code.
@@ -309,7 +371,7 @@ impl HighLevel {
                 vec![masked_mean(&f, &mask)?]
             }
         };
-        parts.extend([rgb.global.clone(), depth.global.clone(), prev]);
+        parts.extend([rgb.global.clone(), depth.global.clone()]);
         Tensor::cat(&parts, D::Minus1)
     }
 }

@@ -77,6 +77,10 @@ pub struct TrainSettings {
     pub progress_loss_weight: f64,
     /// Dropout in the high level's cross-modal blocks.
     pub dropout: f32,
+    /// An HCM high level that takes its previous sub-goal is fed its own previous choice,
+    /// picked with this stop-phase threshold, not the oracle's (scheduled sampling, all the
+    /// way): taught with the oracle's, it learns to copy it.
+    pub own_previous_subgoal: Option<f32>,
 }
 
 /// The parts of a window's loss.
@@ -297,6 +301,7 @@ impl Trainer {
             subgoal: &subgoal,
             previous_subgoal: &previous_subgoal,
             previous_action: &previous_action,
+            own_previous: self.settings.own_previous_subgoal,
         };
         let (out, last) = self.model.forward_window(&inputs, &start, &mut dropout)?;
         *carried = last;
@@ -545,6 +550,7 @@ pub(crate) mod tests {
         stop_positive_weight: 1.0,
         progress_loss_weight: 0.5,
         dropout: 0.1,
+        own_previous_subgoal: None,
     };
 
     /// `data` cut to its first lane, which is not padded.
@@ -930,6 +936,64 @@ pub(crate) mod tests {
                 assert!((a - b).abs() < 1e-5);
             }
         }
+    }
+
+    #[test]
+    fn fed_its_own_previous_choice_the_high_level_trains_on_what_the_reasoner_feeds_it() {
+        use crate::model::hcm::HcmReasoner;
+        let dims = HcmDims {
+            high: HighLevelDims {
+                feeds_previous: true,
+                ..DIMS.high
+            },
+            ..DIMS
+        };
+        let threshold = 0.6;
+        let settings = TrainSettings {
+            own_previous_subgoal: Some(threshold),
+            ..SETTINGS
+        };
+        let mut trainer = Trainer::new(dims, 4, settings).unwrap();
+        let data = batch(5);
+        // Enough steps to tell the sub-goals apart by the frames' brightness.
+        for _ in 0..30 {
+            trainer.step(&data, &mut Carried::default()).unwrap();
+        }
+        let mut data = first_lane(data);
+        data.starts = vec![true];
+        let probabilities = |trainer: &mut Trainer, data: &Batch| {
+            let logits = trainer.predict(data).unwrap().logits.unwrap();
+            candle_nn::ops::softmax_last_dim(&logits)
+                .unwrap()
+                .flatten_all()
+                .unwrap()
+                .to_vec1::<f32>()
+                .unwrap()
+        };
+        let trained = probabilities(&mut trainer, &data);
+        // The oracle's previous sub-goals are not read at all.
+        let mut other = data.clone();
+        other
+            .previous_subgoal
+            .iter_mut()
+            .for_each(|p| *p = (*p + 1) % 4);
+        assert_eq!(probabilities(&mut trainer, &other), trained);
+
+        let file = trainer.export_high_level("hcm", "test").unwrap();
+        let mut reasoner = HcmReasoner::from_file(&file, &Frozen::default()).unwrap();
+        reasoner.set_stop_phase_probability(threshold);
+        reasoner.start_episode(&data.tokens).unwrap();
+        let mut choices = Vec::new();
+        for k in 0..data.steps {
+            let (rgb, depth) = frame(&data, k);
+            let decision = reasoner.observe(rgb, &depth, 64, 64).unwrap();
+            for (i, p) in decision.probabilities.iter().enumerate() {
+                assert!((trained[4 * k + i] - p).abs() < 1e-5, "step {k}");
+            }
+            choices.push(decision.subgoal);
+        }
+        // The test means something only if the choices fed back vary.
+        assert!(choices.windows(2).any(|w| w[0] != w[1]), "{choices:?}");
     }
 
     #[test]

@@ -184,7 +184,20 @@ pub fn train(cfg: &Config, plan: &TrainPlan) -> Result<TrainLog, DatasetError> {
         stop_positive_weight: t.stop_positive_weight,
         progress_loss_weight: t.progress_loss_weight,
         dropout: cfg.agent.dropout as f32,
+        own_previous_subgoal: t
+            .own_previous_subgoal
+            .then_some(cfg.agent.stop_phase_probability as f32),
     };
+    if t.own_previous_subgoal
+        && !(matches!(dims, AgentDims::Hcm(_)) && cfg.agent.feed_previous_subgoal)
+    {
+        return Err(DatasetError::BadInput(format!(
+            "train.own_previous_subgoal feeds a hierarchical agent's high level its own previous \
+             sub-goal; {} takes none (agent.feed_previous_subgoal = {})",
+            cfg.agent.kind.name(),
+            cfg.agent.feed_previous_subgoal
+        )));
+    }
     let mut trainer = Trainer::with_frozen(dims, t.seed, settings, &frozen).map_err(fail)?;
     let log_file = plan.out.join("train.json");
     let checkpoint = plan.out.join("checkpoint.safetensors");
