@@ -29,6 +29,29 @@ use crate::msg::{EpisodeEnd, Observation};
 pub const HIGH_LEVEL_FILE: &str = "high_level.safetensors";
 pub const LOW_LEVEL_FILE: &str = "low_level.safetensors";
 
+/// Why the `high_level.safetensors` tensors do not fit `cfg`: weights of another agent or
+/// another profile. The reasoner and `robovln train --init` both refuse them for it.
+pub fn weights_mismatch(
+    tensors: &robovln_policy::rt::weights::TensorFile,
+    cfg: &Config,
+) -> Option<String> {
+    let meta = |k: &str| tensors.metadata.get(k).cloned().unwrap_or_default();
+    let (kind, profile) = (cfg.agent.kind.name(), cfg.agent.profile.name());
+    if meta("agent") != kind {
+        return Some(format!(
+            "weights of the {:?} agent; agent.kind is {kind:?}",
+            meta("agent")
+        ));
+    }
+    if meta("profile") != profile {
+        return Some(format!(
+            "weights of the {:?} profile; agent.profile is {profile:?}",
+            meta("profile")
+        ));
+    }
+    None
+}
+
 /// How often a waiting role looks up from its wait: for the run's end, or to be cancelled [ms].
 pub const WAIT_SLICE_MS: u64 = 100;
 

@@ -229,19 +229,8 @@ fn load_learned(cfg: &Config) -> Result<HighLevel, RoleError> {
             "{e} (train one with `robovln train --agent {kind}`)"
         ))
     })?;
-    let meta = |k: &str| tensors.metadata.get(k).cloned().unwrap_or_default();
-    let profile = cfg.agent.profile.name();
-    if meta("agent") != kind {
-        return Err(bad(format!(
-            "weights of the {:?} agent; agent.kind is {kind:?}",
-            meta("agent")
-        )));
-    }
-    if meta("profile") != profile {
-        return Err(bad(format!(
-            "weights of the {:?} profile; agent.profile is {profile:?}",
-            meta("profile")
-        )));
+    if let Some(why) = super::weights_mismatch(&tensors, cfg) {
+        return Err(bad(why));
     }
     let px = robovln_policy::model::encoders::FRAME_PX as u32;
     if (cfg.sensor.width, cfg.sensor.height) != (px, px) {

@@ -354,17 +354,10 @@ fn start_from(trainer: &mut Trainer, dir: &Path, cfg: &Config) -> Result<(), Dat
             .map_err(|e| DatasetError::BadInput(format!("--init {}: {e}", dir.display())))?;
         files.push(file);
     }
-    let high = &files[0];
-    let bad = |why: String| {
-        DatasetError::BadInput(format!("{}: {why}", dir.join(HIGH_LEVEL_FILE).display()))
-    };
-    let meta = |k: &str| high.metadata.get(k).cloned().unwrap_or_default();
-    let (kind, profile) = (cfg.agent.kind.name(), cfg.agent.profile.name());
-    if meta("agent") != kind || meta("profile") != profile {
-        return Err(bad(format!(
-            "weights of the {:?} agent, {:?} profile; this run trains {kind:?}, {profile:?}",
-            meta("agent"),
-            meta("profile")
+    if let Some(why) = crate::roles::weights_mismatch(&files[0], cfg) {
+        return Err(DatasetError::BadInput(format!(
+            "{}: {why}",
+            dir.join(HIGH_LEVEL_FILE).display()
         )));
     }
     let refs: Vec<&TensorFile> = files.iter().collect();
