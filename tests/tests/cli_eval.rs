@@ -110,7 +110,7 @@ fn shards_merge_into_the_whole_evaluation() {
 }
 
 #[test]
-fn bad_shards_and_missing_weights_exit_2() {
+fn bad_shards_missing_weights_and_a_stop_rule_the_weights_cannot_follow_exit_2() {
     let tmp = tempfile::tempdir().unwrap();
     for bad in ["2/2", "1", "a/b", "0/0"] {
         let o = eval(&tmp.path().join("x"), &["--shard", bad]);
@@ -128,4 +128,22 @@ fn bad_shards_and_missing_weights_exit_2() {
     );
     assert_eq!(o.status.code(), Some(2));
     assert!(String::from_utf8_lossy(&o.stderr).contains("high_level.safetensors"));
+    // The shipped high level has no progress head to stop by.
+    let shipped = Path::new(env!("CARGO_MANIFEST_DIR")).join("../assets/small");
+    let o = eval_agent(
+        "hcm",
+        &tmp.path().join("z"),
+        &[
+            "--weights",
+            shipped.to_str().unwrap(),
+            "--set",
+            "agent.stop_phase_progress=0.9",
+        ],
+    );
+    assert_eq!(o.status.code(), Some(2));
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(
+        err.contains("agent.stop_phase_progress") && err.contains("high_level.safetensors"),
+        "{err}"
+    );
 }

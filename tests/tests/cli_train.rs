@@ -122,6 +122,12 @@ fn agents_not_built_and_demos_of_another_dataset_exit_2() {
             "agent.feed_previous_subgoal = false",
         ],
     );
+    // A progress head for a flat agent.
+    let o = train(
+        &tmp.path().join("head"),
+        &["--agent", "seq2seq", "--set", "agent.progress_head=true"],
+    );
+    assert_refused(&o, &["agent.progress_head", "seq2seq"]);
 
     // The same episodes under another dataset directory, one of its files changed.
     let other = tmp.path().join("other");

@@ -76,6 +76,13 @@ pub struct AgentConfig {
     /// with the oracle's previous sub-goal, which repeats on 92% of the steps, it learns to copy
     /// it and then holds its own first choice; off, it must read the frames [bool].
     pub feed_previous_subgoal: bool,
+    /// The HCM high level also estimates the share of the episode done, the Progress
+    /// Monitor's auxiliary task, trained with `train.progress_loss_weight`; weights record
+    /// whether they have the head [bool].
+    pub progress_head: bool,
+    /// A high level with a progress head enters the stop phase, whatever its probability,
+    /// once it estimates more than this share of the episode done; 1 never [share].
+    pub stop_phase_progress: f64,
     /// A flat agent (Seq2Seq, PM, CMA, `hcm_flat`) takes its previous command as an input, as
     /// the paper's do. Taught with the expert's, which the next command almost repeats, it
     /// learns to copy it, and from rest at an episode's start it stays at rest; off (the small
@@ -206,6 +213,8 @@ impl Default for AgentConfig {
             stop_phase_ticks: 15,
             stop_phase_probability: 0.6,
             feed_previous_subgoal: false,
+            progress_head: false,
+            stop_phase_progress: 1.0,
             feed_previous_command: false,
             oracle_subgoals: false,
         }
@@ -255,6 +264,12 @@ impl AgentConfig {
             (0.0..=1.0).contains(&self.stop_phase_probability),
             "agent.stop_phase_probability",
             self.stop_phase_probability,
+            "must be at least 0 and at most 1",
+        )?;
+        ensure(
+            (0.0..=1.0).contains(&self.stop_phase_progress),
+            "agent.stop_phase_progress",
+            self.stop_phase_progress,
             "must be at least 0 and at most 1",
         )?;
         within_int(

@@ -127,7 +127,7 @@ pub const TEXT_ENCODER_LEARNED: &str = "learned";
 pub const TEXT_ENCODER_MINILM: &str = "minilm";
 
 /// The metadata keys a high-level file records its sizes under.
-const META: [&str; 11] = [
+const META: [&str; 12] = [
     "vocabulary",
     "d_model",
     "heads",
@@ -139,6 +139,7 @@ const META: [&str; 11] = [
     "vision",
     "early_fusion",
     "feeds_previous",
+    "progress_head",
 ];
 
 /// Writes `dims` into a file's metadata.
@@ -155,6 +156,7 @@ pub fn write_high_metadata(file: &mut TensorFile, dims: &HighLevelDims) {
         usize::from(dims.vision),
         usize::from(dims.early_fusion),
         usize::from(dims.feeds_previous),
+        usize::from(dims.progress_head),
     ];
     for (k, v) in META.iter().zip(values) {
         file.metadata.insert((*k).to_owned(), v.to_string());
@@ -215,6 +217,7 @@ pub fn read_high_metadata(file: &TensorFile) -> Result<HighLevelDims> {
         // Files from before the ablation have separate blocks.
         early_fusion: meta_flag(file, META[9], false)?,
         feeds_previous: meta_flag(file, META[10], true)?,
+        progress_head: meta_flag(file, META[11], false)?,
         pretrained_rgb: named(
             file,
             RGB_ENCODER_KEY,
@@ -262,6 +265,9 @@ pub struct HcmReasoner {
     previous: usize,
     /// The least probability at which the stop phase is chosen.
     stop_phase_probability: f32,
+    /// The share of the episode done past which the stop phase is chosen whatever its
+    /// probability (a high level with a progress head); 1 never.
+    stop_phase_progress: f32,
 }
 
 /// What the high level decides at one observation.
@@ -273,6 +279,8 @@ pub struct Decision {
     pub probabilities: [f32; CHOICES],
     /// The global RGB then depth features, for the low level.
     pub features: Vec<f32>,
+    /// The share of the episode done, when the high level estimates it.
+    pub progress: Option<f32>,
 }
 
 impl HcmReasoner {
@@ -298,12 +306,20 @@ impl HcmReasoner {
             text: None,
             previous: NO_SUBGOAL,
             stop_phase_probability: 0.0,
+            stop_phase_progress: 1.0,
         })
     }
 
     /// Enters the stop phase only at probability `p` or more; below, the likeliest move.
     pub fn set_stop_phase_probability(&mut self, p: f32) {
         self.stop_phase_probability = p;
+    }
+
+    /// Enters the stop phase, whatever its probability, once the high level estimates more
+    /// than `share` of the episode done; 1 never. Only a high level with a progress head
+    /// estimates it.
+    pub fn set_stop_phase_progress(&mut self, share: f32) {
+        self.stop_phase_progress = share;
     }
 
     pub fn dims(&self) -> HighLevelDims {
@@ -335,11 +351,14 @@ impl HcmReasoner {
             .encoder
             .depth
             .forward(&depth_tensor(depth_m, 1, h, w, &self.device)?)?;
-        let logits = self
+        let (logits, progress) = self
             .high
             .step(&mut self.state, text, &r, &d, self.previous)?;
         let probabilities = softmax4(&logits);
-        let subgoal = choose(&probabilities, self.stop_phase_probability);
+        let subgoal = match progress {
+            Some(done) if done > self.stop_phase_progress => crate::rt::low_level::STOP_PHASE,
+            _ => choose(&probabilities, self.stop_phase_probability),
+        };
         self.previous = subgoal;
         let mut features = r.global.flatten_all()?.to_vec1::<f32>()?;
         features.extend(d.global.flatten_all()?.to_vec1::<f32>()?);
@@ -347,6 +366,7 @@ impl HcmReasoner {
             subgoal,
             probabilities,
             features,
+            progress,
         })
     }
 }
@@ -434,7 +454,7 @@ impl Carried {
 
 /// What a window gives: sub-goal logits `[B, T, 4]` (agents with a sub-goal), normalised
 /// (v, ω) `[B, T, 2]`, stop logits `[B, T, 1]`, and the share of the episode done `[B, T, 1]`
-/// (the Progress Monitor).
+/// (the Progress Monitor, and an HCM high level with a progress head).
 #[derive(Debug)]
 pub struct WindowOutputs {
     pub logits: Option<Tensor>,
@@ -475,13 +495,13 @@ impl Hcm {
         let (b, t) = x.subgoal.dims2()?;
         let (rgb, depth) = self.encode(x.rgb, x.depth, x.rgb_map)?;
         let text = self.high.instruction(x.tokens)?;
-        let (logits, high_last, previous) = match x.own_previous {
+        let (hidden, high_last, previous) = match x.own_previous {
             Some(stop_phase_probability) => {
                 let first = match &carried.previous {
                     Some(p) => p.clone(),
                     None => vec![NO_SUBGOAL as u32; b],
                 };
-                let (logits, last, choices) = self.high.forward_own_previous(
+                let (hidden, last, choices) = self.high.forward_own_previous(
                     &text,
                     &rgb,
                     &depth,
@@ -491,10 +511,10 @@ impl Hcm {
                     dropout,
                     stop_phase_probability,
                 )?;
-                (logits, last, Some(choices))
+                (hidden, last, Some(choices))
             }
             None => {
-                let (logits, last) = self.high.forward_sequence(
+                let (hidden, last) = self.high.hidden_sequence(
                     &text,
                     &rgb,
                     &depth,
@@ -502,7 +522,7 @@ impl Hcm {
                     carried.high.as_ref(),
                     dropout,
                 )?;
-                (logits, last, None)
+                (hidden, last, None)
             }
         };
         let features = Tensor::cat(&[&rgb.global, &depth.global], 1)?.reshape((b, t, ()))?;
@@ -514,10 +534,10 @@ impl Hcm {
         )?;
         Ok((
             WindowOutputs {
-                logits: Some(logits),
+                logits: Some(self.high.logits(&hidden)?),
                 action,
                 stop,
-                progress: None,
+                progress: self.high.progress(&hidden)?,
             },
             Carried {
                 high: Some(high_last),

@@ -22,6 +22,9 @@ use crate::rt::low_level::{NO_SUBGOAL, SUBGOALS};
 /// The four sub-goals the high level chooses among: forward, left, right, stop phase.
 pub const CHOICES: usize = 4;
 
+/// The name under `high.` of the progress head's parameters.
+pub const PROGRESS_HEAD: &str = "progress";
+
 /// The sizes of a high level.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct HighLevelDims {
@@ -51,6 +54,9 @@ pub struct HighLevelDims {
     /// The instruction is read through frozen MiniLM (its WordPiece ids in, its 384-wide
     /// token features projected to `d_model`), not through learned word embeddings.
     pub pretrained_text: bool,
+    /// A head on the LSTM estimates the share of the episode done (the Progress Monitor's
+    /// auxiliary task), which the reasoner may lean on to enter the stop phase.
+    pub progress_head: bool,
 }
 
 /// The instruction encoded once per episode: `[B, L, d]` features and the `[B, L]` token
@@ -71,6 +77,7 @@ pub struct HighLevel {
     previous: Embedding,
     lstm: LSTM,
     head: Linear,
+    progress: Option<Linear>,
 }
 
 /// What turns the instruction's ids into token features.
@@ -152,6 +159,10 @@ impl HighLevel {
             previous: embedding(SUBGOALS, dims.embedding, vb.pp("previous_subgoal"))?,
             lstm: candle_nn::lstm(inputs, dims.hidden, LSTMConfig::default(), vb.pp("lstm"))?,
             head: linear(dims.hidden, CHOICES, vb.pp("head"))?,
+            progress: dims
+                .progress_head
+                .then(|| linear(dims.hidden, 1, vb.pp(PROGRESS_HEAD)))
+                .transpose()?,
         })
     }
 
@@ -224,7 +235,8 @@ impl HighLevel {
     /// As [`HighLevel::forward_sequence`] for `steps` steps, but each step's previous
     /// sub-goal is the high level's own choice at the step before, picked as the reasoner
     /// picks it ([`choose`] at `stop_phase_probability`), so that training sees what driving
-    /// feeds it; `first` `[B]` is the one before the window's first step. Also gives the
+    /// feeds it; `first` `[B]` is the one before the window's first step. Gives the LSTM
+    /// outputs `[B, T, hidden]` (as [`HighLevel::hidden_sequence`]), its last state and the
     /// window's last choices.
     #[allow(clippy::too_many_arguments)] // forward_sequence's, with what replaces `previous`
     pub fn forward_own_previous(
@@ -247,7 +259,7 @@ impl HighLevel {
             None => self.lstm.zero_state(b)?,
         };
         let mut previous = first.to_vec();
-        let mut logits = Vec::with_capacity(steps);
+        let mut hidden = Vec::with_capacity(steps);
         for i in 0..steps {
             let prev = Tensor::from_slice(&previous, b, seen.device())?;
             let x = Tensor::cat(
@@ -264,9 +276,9 @@ impl HighLevel {
                 let p = [p[0], p[1], p[2], p[3]];
                 *choice = choose(&p, stop_phase_probability) as u32;
             }
-            logits.push(step_logits);
+            hidden.push(state.h().clone());
         }
-        Ok((Tensor::stack(&logits, 1)?, state, previous))
+        Ok((Tensor::stack(&hidden, 1)?, state, previous))
     }
 
     /// The sub-goal logits of LSTM outputs.
@@ -274,7 +286,17 @@ impl HighLevel {
         self.head.forward(h)
     }
 
-    /// One step at batch 1 (inference): logits `[4]`.
+    /// The share of the episode done that LSTM outputs `[…, hidden]` estimate, `[…, 1]` in
+    /// (0, 1); `None` without a progress head.
+    pub fn progress(&self, h: &Tensor) -> Result<Option<Tensor>> {
+        self.progress
+            .as_ref()
+            .map(|p| candle_nn::ops::sigmoid(&p.forward(h)?))
+            .transpose()
+    }
+
+    /// One step at batch 1 (inference): logits `[4]`, and the share of the episode done when
+    /// the high level estimates it.
     pub fn step(
         &self,
         state: &mut LSTMState,
@@ -282,14 +304,20 @@ impl HighLevel {
         rgb: &Encoded,
         depth: &Encoded,
         previous: usize,
-    ) -> Result<Vec<f32>> {
+    ) -> Result<(Vec<f32>, Option<f32>)> {
         let prev = Tensor::from_slice(&[previous as u32], (1, 1), text.features.device())?;
         let x = self.inputs(text, rgb, depth, &prev, &mut Dropout::off())?;
         *state = self.lstm.step(&x, state)?;
-        self.head
+        let logits = self
+            .head
             .forward(state.h())?
             .flatten_all()?
-            .to_vec1::<f32>()
+            .to_vec1::<f32>()?;
+        let progress = match self.progress(state.h())? {
+            Some(p) => Some(p.flatten_all()?.to_vec1::<f32>()?[0]),
+            None => None,
+        };
+        Ok((logits, progress))
     }
 
     /// A zero LSTM state for `batch` sequences.
@@ -375,3 +403,6 @@ impl HighLevel {
         Tensor::cat(&parts, D::Minus1)
     }
 }
+
+#[cfg(test)]
+mod progress_tests;

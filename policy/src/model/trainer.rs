@@ -22,6 +22,7 @@ use super::hcm::{
     Carried, Hcm, HcmDims, RGB_INPUT_PX_KEY, WindowInputs, WindowOutputs, is_reasoner_parameter,
     rgb_tensor, write_high_metadata,
 };
+use super::high_level::PROGRESS_HEAD;
 use crate::feature_maps::FeatureMaps;
 use crate::rt::weights::TensorFile;
 
@@ -397,10 +398,18 @@ impl Trainer {
 
     /// Takes every parameter from `files`, weights [`Trainer::export_high_level`] and
     /// [`Trainer::export_low_level`] wrote, so that a new run starts from trained weights.
-    /// Fails, naming the parameter, when one is missing from all of them or has another shape.
-    pub fn start_from(&mut self, files: &[&TensorFile]) -> candle_core::Result<()> {
+    /// A head added on top of such weights (the high level's progress head) keeps its seeded
+    /// draw; the names of those parameters are returned. Fails, naming the parameter, when
+    /// any other is missing from all of them or one has another shape.
+    pub fn start_from(&mut self, files: &[&TensorFile]) -> candle_core::Result<Vec<String>> {
+        let added = format!("high.{PROGRESS_HEAD}.");
+        let mut seeded = Vec::new();
         for (name, var) in sorted(&self.varmap) {
             let Some(t) = files.iter().find_map(|f| f.tensors.get(&name)) else {
+                if name.starts_with(&added) {
+                    seeded.push(name);
+                    continue;
+                }
                 return Err(candle_core::Error::Msg(format!(
                     "has no parameter {name}, which this agent has"
                 )));
@@ -418,7 +427,7 @@ impl Trainer {
                 var.device(),
             )?)?;
         }
-        Ok(())
+        Ok(seeded)
     }
 
     /// What the reasoner loads: the HCM agent's encoders and high level, named `agent`, or
@@ -531,6 +540,7 @@ pub(crate) mod tests {
             feeds_previous: true,
             pretrained_rgb: false,
             pretrained_text: false,
+            progress_head: false,
         },
         low: LowLevelDims {
             rgb: 16,

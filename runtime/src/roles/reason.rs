@@ -248,8 +248,15 @@ fn load_learned(cfg: &Config) -> Result<HighLevel, RoleError> {
     let frozen = frozen_for(cfg, &tensors, &bad)?;
     let mut reasoner = HcmReasoner::from_file(&tensors, &frozen).map_err(|e| bad(e.to_string()))?;
     reasoner.set_stop_phase_probability(cfg.agent.stop_phase_probability as f32);
+    reasoner.set_stop_phase_progress(cfg.agent.stop_phase_progress as f32);
     let dims = reasoner.dims();
     let a = &cfg.agent;
+    if a.stop_phase_progress < 1.0 && !dims.progress_head {
+        return Err(bad(format!(
+            "a high level without a progress head; agent.stop_phase_progress = {} needs one              (train with agent.progress_head = true)",
+            a.stop_phase_progress
+        )));
+    }
     if dims.rgb + dims.depth > msg::MAX_FEATURES
         || dims.rgb != a.rgb_feature_dim as usize
         || dims.depth != a.depth_feature_dim as usize

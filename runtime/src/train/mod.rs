@@ -361,9 +361,17 @@ fn start_from(trainer: &mut Trainer, dir: &Path, cfg: &Config) -> Result<(), Dat
         )));
     }
     let refs: Vec<&TensorFile> = files.iter().collect();
-    trainer
+    let seeded = trainer
         .start_from(&refs)
-        .map_err(|e| DatasetError::BadInput(format!("--init {}: {e}", dir.display())))
+        .map_err(|e| DatasetError::BadInput(format!("--init {}: {e}", dir.display())))?;
+    if !seeded.is_empty() {
+        tracing::info!(
+            "{} has no {}; they start from the seeded draw",
+            dir.display(),
+            seeded.join(", ")
+        );
+    }
+    Ok(())
 }
 
 /// The log of an earlier run in `out` to carry on from, when it was made from these demos with
@@ -410,6 +418,13 @@ fn resume(
 fn agent_dims(cfg: &Config, vocabulary: usize) -> Result<AgentDims, DatasetError> {
     let kind = cfg.agent.kind;
     check_encoders(cfg)?;
+    if cfg.agent.progress_head && kind.is_flat() {
+        return Err(DatasetError::BadInput(format!(
+            "agent.progress_head = true: a head on a hierarchical high level, which {} has not \
+             (pm has its own)",
+            kind.name()
+        )));
+    }
     let hcm = hcm_dims(cfg, vocabulary);
     let flat = |kind| {
         AgentDims::Flat(FlatDims {
@@ -567,6 +582,7 @@ fn hcm_dims(cfg: &Config, vocabulary: usize) -> HcmDims {
             feeds_previous: a.feed_previous_subgoal,
             pretrained_rgb: a.rgb_encoder == RgbEncoder::MobilenetV2,
             pretrained_text: a.text_encoder == TextEncoder::Minilm,
+            progress_head: a.progress_head,
         },
         low: LowLevelDims {
             rgb: a.rgb_feature_dim as usize,
