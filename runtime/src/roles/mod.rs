@@ -36,20 +36,22 @@ pub fn weights_mismatch(
     cfg: &Config,
 ) -> Option<String> {
     let meta = |k: &str| tensors.metadata.get(k).cloned().unwrap_or_default();
-    let (kind, profile) = (cfg.agent.kind.name(), cfg.agent.profile.name());
+    let kind = cfg.agent.kind.name();
     if meta("agent") != kind {
         return Some(format!(
             "weights of the {:?} agent; agent.kind is {kind:?}",
             meta("agent")
         ));
     }
-    if meta("profile") != profile {
-        return Some(format!(
-            "weights of the {:?} profile; agent.profile is {profile:?}",
-            meta("profile")
-        ));
-    }
-    None
+    profile_mismatch(&meta("profile"), cfg)
+}
+
+/// Why weights of `profile` do not fit `cfg`'s agent; the low level's file, which names no
+/// agent, is checked by this alone.
+pub fn profile_mismatch(profile: &str, cfg: &Config) -> Option<String> {
+    let expected = cfg.agent.profile.name();
+    (profile != expected)
+        .then(|| format!("weights of the {profile:?} profile; agent.profile is {expected:?}"))
 }
 
 /// How often a waiting role looks up from its wait: for the run's end, or to be cancelled [ms].

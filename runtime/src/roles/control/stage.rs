@@ -42,12 +42,8 @@ pub fn load_low_level(cfg: &robovln_config::Config) -> Result<LowLevelPolicy, Ro
     // The read error names the file already.
     let policy = LowLevelPolicy::load(&file).map_err(|e| RoleError::BadInput(e.to_string()))?;
     let spec = policy.spec();
-    let profile = cfg.agent.profile.name();
-    if spec.profile != profile {
-        return Err(bad(format!(
-            "weights of the {:?} profile; agent.profile is {profile:?}",
-            spec.profile
-        )));
+    if let Some(why) = crate::roles::profile_mismatch(&spec.profile, cfg) {
+        return Err(bad(why));
     }
     let a = &cfg.agent;
     if spec.rgb_features != a.rgb_feature_dim as usize
