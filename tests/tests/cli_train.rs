@@ -128,6 +128,17 @@ fn agents_not_built_and_demos_of_another_dataset_exit_2() {
         &["--agent", "seq2seq", "--set", "agent.progress_head=true"],
     );
     assert_refused(&o, &["agent.progress_head", "seq2seq"]);
+    // Only parameters that the agent lacks may learn.
+    let o = train(
+        &tmp.path().join("none"),
+        &[
+            "--agent",
+            "hcm",
+            "--set",
+            "train.trainable=[\"high.nothing.\"]",
+        ],
+    );
+    assert_refused(&o, &["train.trainable", "high.nothing."]);
 
     // The same episodes under another dataset directory, one of its files changed.
     let other = tmp.path().join("other");

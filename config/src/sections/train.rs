@@ -48,6 +48,11 @@ pub struct TrainConfig {
     /// (`agent.feed_previous_subgoal`) is fed its own previous choice while it trains, as it
     /// is when it drives, instead of the oracle's, which it learns to copy [bool].
     pub own_previous_subgoal: bool,
+    /// Only the parameters whose names start with one of these learn; the rest keep their
+    /// `--init` (or seeded) values. `["high.progress."]` fits a progress head
+    /// (`agent.progress_head`) on top of frozen trained weights. Empty, all learn; a prefix
+    /// that names no parameter is refused [names].
+    pub trainable: Vec<String>,
 }
 
 impl Default for TrainConfig {
@@ -68,6 +73,7 @@ impl Default for TrainConfig {
             val_chunks: 0,
             threads: 1,
             own_previous_subgoal: false,
+            trainable: Vec::new(),
         }
     }
 }

@@ -430,6 +430,37 @@ impl Trainer {
         Ok(seeded)
     }
 
+    /// Only the parameters whose names start with one of `prefixes` learn from here on (all,
+    /// when none is given), for instance a head fitted on top of frozen trained weights; the
+    /// optimiser's moments start afresh. Gives the names that learn, and fails naming a
+    /// prefix that no parameter has.
+    pub fn train_only(&mut self, prefixes: &[String]) -> candle_core::Result<Vec<String>> {
+        let all = sorted(&self.varmap);
+        if let Some(p) = prefixes
+            .iter()
+            .find(|p| !all.iter().any(|(name, _)| name.starts_with(p.as_str())))
+        {
+            return Err(candle_core::Error::Msg(format!(
+                "no parameter of this agent is named {p}…"
+            )));
+        }
+        let (names, vars): (Vec<String>, Vec<Var>) = all
+            .into_iter()
+            .filter(|(name, _)| {
+                prefixes.is_empty() || prefixes.iter().any(|p| name.starts_with(p.as_str()))
+            })
+            .unzip();
+        self.optimiser = AdamW::new(
+            vars,
+            ParamsAdamW {
+                lr: self.settings.learning_rate,
+                weight_decay: self.settings.weight_decay,
+                ..ParamsAdamW::default()
+            },
+        )?;
+        Ok(names)
+    }
+
     /// What the reasoner loads: the HCM agent's encoders and high level, named `agent`, or
     /// the whole of a flat agent.
     pub fn export_high_level(&self, agent: &str, profile: &str) -> candle_core::Result<TensorFile> {

@@ -128,6 +128,9 @@ pub struct TrainLog {
     /// The weights directory the run started from (`--init`); none for a seeded start.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub init: Option<PathBuf>,
+    /// The name prefixes of the only parameters that learned (`train.trainable`); none, all.
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub trainable: Vec<String>,
 }
 
 fn fail(what: impl std::fmt::Display) -> DatasetError {
@@ -215,6 +218,16 @@ pub fn train(cfg: &Config, plan: &TrainPlan) -> Result<TrainLog, DatasetError> {
             plan.init.as_deref().unwrap_or(Path::new("")).display()
         )));
     }
+    if let Some(log) = &earlier
+        && log.trainable != t.trainable
+    {
+        return Err(DatasetError::BadInput(format!(
+            "{}: a run in which {:?} learned; train.trainable is {:?}, so give another --out",
+            log_file.display(),
+            log.trainable,
+            t.trainable
+        )));
+    }
     let mut log = match earlier {
         Some(log) => {
             trainer
@@ -235,6 +248,16 @@ pub fn train(cfg: &Config, plan: &TrainPlan) -> Result<TrainLog, DatasetError> {
             new_log(cfg, &dims, &manifest, plan.init.clone())
         }
     };
+    if !t.trainable.is_empty() {
+        let learning = trainer.train_only(&t.trainable).map_err(|e| {
+            DatasetError::BadInput(format!("train.trainable = {:?}: {e}", t.trainable))
+        })?;
+        tracing::info!(
+            "only {} of the parameters learn: {}",
+            learning.len(),
+            learning.join(", ")
+        );
+    }
     let window = t.tbptt_steps as usize;
     let rgb_maps = reads_cached_maps(cfg, &manifest, &plan.demos);
     let clock = MonotonicClock;
@@ -337,6 +360,7 @@ fn new_log(cfg: &Config, dims: &AgentDims, manifest: &Manifest, init: Option<Pat
         best_val_seen_loss: None,
         stopped: String::new(),
         init,
+        trainable: cfg.train.trainable.clone(),
     }
 }
 

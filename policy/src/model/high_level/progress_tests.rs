@@ -146,3 +146,41 @@ fn a_progress_head_the_weights_lack_starts_seeded_and_all_else_from_them() {
         .to_string();
     assert!(err.contains("high.head.weight"), "{err}");
 }
+
+#[test]
+fn a_head_fitted_alone_learns_and_leaves_every_other_parameter_as_it_was() {
+    let data = batch(1);
+    let settings = TrainSettings {
+        progress_loss_weight: 10.0,
+        learning_rate: 3e-2,
+        ..SETTINGS
+    };
+    let mut trainer = Trainer::new(with_head(), 7, settings).unwrap();
+    let head = format!("high.{PROGRESS_HEAD}.");
+    assert_eq!(
+        trainer.train_only(std::slice::from_ref(&head)).unwrap(),
+        [format!("{head}bias"), format!("{head}weight")]
+    );
+    let before = trainer.export_high_level("hcm", "test").unwrap();
+    let low = trainer.export_low_level("test").unwrap().unwrap();
+    let losses: Vec<_> = (0..30)
+        .map(|_| trainer.step(&data, &mut Carried::default()).unwrap())
+        .collect();
+    assert!(
+        losses[29].progress < losses[0].progress,
+        "{:?}",
+        losses.iter().map(|l| l.progress).collect::<Vec<_>>()
+    );
+    let after = trainer.export_high_level("hcm", "test").unwrap();
+    for (name, t) in &after.tensors {
+        let same = t.values == before.tensors[name].values;
+        assert_eq!(same, !name.starts_with(&head), "{name}");
+    }
+    assert_eq!(trainer.export_low_level("test").unwrap().unwrap(), low);
+
+    let err = trainer
+        .train_only(&["high.nothing.".to_owned()])
+        .unwrap_err()
+        .to_string();
+    assert!(err.contains("high.nothing."), "{err}");
+}
