@@ -128,7 +128,7 @@ fn agents_not_built_and_demos_of_another_dataset_exit_2() {
         &["--agent", "seq2seq", "--set", "agent.progress_head=true"],
     );
     assert_refused(&o, &["agent.progress_head", "seq2seq"]);
-    // Only parameters that the agent lacks may learn.
+    // A prefix that names none of the agent's parameters.
     let o = train(
         &tmp.path().join("none"),
         &[

@@ -253,7 +253,8 @@ fn load_learned(cfg: &Config) -> Result<HighLevel, RoleError> {
     let a = &cfg.agent;
     if a.stop_phase_progress < 1.0 && !dims.progress_head {
         return Err(bad(format!(
-            "a high level without a progress head; agent.stop_phase_progress = {} needs one              (train with agent.progress_head = true)",
+            "a high level without a progress head; agent.stop_phase_progress = {} needs one \
+             (train with agent.progress_head = true)",
             a.stop_phase_progress
         )));
     }
