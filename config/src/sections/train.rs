@@ -33,6 +33,10 @@ pub struct TrainConfig {
     /// demonstration stops on one step in a few hundred, and unweighted the stop head learns
     /// never to reach `agent.stop_probability` [weight].
     pub stop_positive_weight: f64,
+    /// Weights of the four sub-goals (forward, left, right, stop phase) in the sub-goal
+    /// cross-entropy, a weighted mean over the steps: above 1, a sub-goal counts more than
+    /// its share of the demonstrations. All equal is the plain cross-entropy [weights].
+    pub subgoal_weights: [f64; 4],
     /// Weight of the Progress Monitor's auxiliary progress loss [weight].
     pub progress_loss_weight: f64,
     /// Chunks of demonstrations (16 episodes each) an epoch trains on, taken in turn from
@@ -68,6 +72,7 @@ impl Default for TrainConfig {
             batch_episodes: 8,
             stop_loss_weight: 1.0,
             stop_positive_weight: 20.0,
+            subgoal_weights: [1.0; 4],
             progress_loss_weight: 0.5,
             epoch_chunks: 0,
             val_chunks: 0,
@@ -93,6 +98,9 @@ impl TrainConfig {
         within_int("train.batch_episodes", self.batch_episodes, 1, 4096)?;
         non_negative("train.stop_loss_weight", self.stop_loss_weight)?;
         positive("train.stop_positive_weight", self.stop_positive_weight)?;
+        for w in self.subgoal_weights {
+            positive("train.subgoal_weights", w)?;
+        }
         non_negative("train.progress_loss_weight", self.progress_loss_weight)?;
         within_int("train.threads", self.threads, 1, 1024)
     }

@@ -74,6 +74,8 @@ pub struct TrainSettings {
     pub stop_loss_weight: f64,
     /// Weight of the stopping steps inside the stop term.
     pub stop_positive_weight: f64,
+    /// Weight of each sub-goal's steps in the sub-goal cross-entropy (a weighted mean).
+    pub subgoal_weights: [f64; 4],
     /// Weight of the Progress Monitor's progress term.
     pub progress_loss_weight: f64,
     /// Dropout in the high level's cross-modal blocks.
@@ -325,16 +327,25 @@ impl Trainer {
                 .collect()
         };
         let subgoal = Tensor::from_slice(&batch.subgoal, (b, t), d)?;
-        let valid = Mask::new(&batch.valid, (b, t, 1), d)?;
         // The low level's terms count only where the expert drove.
         let expert = Mask::new(&batch.expert, (b, t, 1), d)?;
         let zero = Tensor::zeros((), DType::F32, d)?;
-        // Cross-entropy on the oracle's sub-goal.
+        // Cross-entropy on the oracle's sub-goal, each step weighted by its sub-goal's weight.
         let subgoal_loss = match &out.logits {
             Some(logits) => {
                 let log_p = candle_nn::ops::log_softmax(logits, D::Minus1)?;
                 let picked = log_p.gather(&subgoal.unsqueeze(2)?, 2)?;
-                valid.mean(&picked.neg()?)?
+                let weights: Vec<f32> = batch
+                    .subgoal
+                    .iter()
+                    .zip(&batch.valid)
+                    .map(|(&g, &v)| {
+                        // A label past the four fails the gather above.
+                        let w = self.settings.subgoal_weights.get(g as usize).copied();
+                        v * w.unwrap_or(1.0) as f32
+                    })
+                    .collect();
+                Mask::new(&weights, (b, t, 1), d)?.mean(&picked.neg()?)?
             }
             None => zero.clone(),
         };
@@ -589,6 +600,7 @@ pub(crate) mod tests {
         weight_decay: 0.01,
         stop_loss_weight: 1.0,
         stop_positive_weight: 1.0,
+        subgoal_weights: [1.0; 4],
         progress_loss_weight: 0.5,
         dropout: 0.1,
         own_previous_subgoal: None,
@@ -787,6 +799,42 @@ pub(crate) mod tests {
         assert!(
             (seven - 7.0 * one).abs() < 1e-5 * seven,
             "{one} × 7 ≠ {seven}"
+        );
+    }
+
+    #[test]
+    fn the_sub_goal_weights_weigh_each_sub_goal_s_steps() {
+        let subgoal_loss = |weights: [f64; 4], data: &Batch| {
+            let settings = TrainSettings {
+                subgoal_weights: weights,
+                ..SETTINGS
+            };
+            let mut trainer = Trainer::new(DIMS, 4, settings).unwrap();
+            trainer
+                .evaluate(data, &mut Carried::default())
+                .unwrap()
+                .subgoal
+        };
+        let data = batch(5);
+        let plain = subgoal_loss([1.0; 4], &data);
+        // A weighted mean: equal weights of any size are the plain cross-entropy.
+        assert!((subgoal_loss([3.0; 4], &data) - plain).abs() < 1e-6);
+        // One sub-goal weighed far above the rest: the mean over its steps alone.
+        let g = data.subgoal[0];
+        let mut weights = [1e-6; 4];
+        weights[g as usize] = 1.0;
+        let mut only_g = data.clone();
+        for (v, &s) in only_g.valid.iter_mut().zip(&data.subgoal) {
+            if s != g {
+                *v = 0.0;
+            }
+        }
+        let weighted = subgoal_loss(weights, &data);
+        let alone = subgoal_loss([1.0; 4], &only_g);
+        assert!((weighted - alone).abs() < 1e-4, "{weighted} vs {alone}");
+        assert!(
+            (weighted - plain).abs() > 1e-3,
+            "the weights must matter here"
         );
     }
 

@@ -185,6 +185,7 @@ pub fn train(cfg: &Config, plan: &TrainPlan) -> Result<TrainLog, DatasetError> {
         weight_decay: t.weight_decay,
         stop_loss_weight: t.stop_loss_weight,
         stop_positive_weight: t.stop_positive_weight,
+        subgoal_weights: t.subgoal_weights,
         progress_loss_weight: t.progress_loss_weight,
         dropout: cfg.agent.dropout as f32,
         own_previous_subgoal: t
