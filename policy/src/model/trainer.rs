@@ -213,14 +213,7 @@ impl Trainer {
         };
         let mut rng = ChaCha8Rng::seed_from_u64(seed);
         seeded_init(&varmap, &mut rng)?;
-        let optimiser = AdamW::new(
-            varmap.all_vars(),
-            ParamsAdamW {
-                lr: settings.learning_rate,
-                weight_decay: settings.weight_decay,
-                ..ParamsAdamW::default()
-            },
-        )?;
+        let optimiser = optimiser_for(varmap.all_vars(), &settings)?;
         Ok(Self {
             dims,
             varmap,
@@ -461,14 +454,7 @@ impl Trainer {
                 prefixes.is_empty() || prefixes.iter().any(|p| name.starts_with(p.as_str()))
             })
             .unzip();
-        self.optimiser = AdamW::new(
-            vars,
-            ParamsAdamW {
-                lr: self.settings.learning_rate,
-                weight_decay: self.settings.weight_decay,
-                ..ParamsAdamW::default()
-            },
-        )?;
+        self.optimiser = optimiser_for(vars, &self.settings)?;
         Ok(names)
     }
 
@@ -527,6 +513,18 @@ impl Trainer {
         }
         Ok(file)
     }
+}
+
+/// AdamW over `vars` at the settings' learning rate and weight decay.
+fn optimiser_for(vars: Vec<Var>, settings: &TrainSettings) -> candle_core::Result<AdamW> {
+    AdamW::new(
+        vars,
+        ParamsAdamW {
+            lr: settings.learning_rate,
+            weight_decay: settings.weight_decay,
+            ..ParamsAdamW::default()
+        },
+    )
 }
 
 fn sorted(varmap: &VarMap) -> Vec<(String, Var)> {
