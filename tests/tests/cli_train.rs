@@ -122,6 +122,12 @@ fn agents_not_built_and_demos_of_another_dataset_exit_2() {
             "agent.feed_previous_subgoal = false",
         ],
     );
+    // Its high level's own sub-goal for an agent with no low level.
+    let o = train(
+        &tmp.path().join("low"),
+        &["--agent", "pm", "--set", "train.low_level_own_subgoal=true"],
+    );
+    assert_refused(&o, &["train.low_level_own_subgoal", "pm"]);
     // A progress head for a flat agent.
     let o = train(
         &tmp.path().join("head"),

@@ -80,6 +80,11 @@ pub struct AgentConfig {
     /// Monitor's auxiliary task, trained with `train.progress_loss_weight`; weights record
     /// whether they have the head [bool].
     pub progress_head: bool,
+    /// The HCM high level's LSTM state, from the step before, attends over the instruction's
+    /// tokens, and the cross-modal contexts are pooled with those weights, the attended words
+    /// fed beside them; off, they are a plain mean over the tokens, which keeps no word's
+    /// place (which turn comes first). Weights record which they were trained with [bool].
+    pub instruction_attention: bool,
     /// A high level with a progress head enters the stop phase, whatever its probability,
     /// once it estimates more than this share of the episode done; 1 never [share].
     pub stop_phase_progress: f64,
@@ -214,6 +219,7 @@ impl Default for AgentConfig {
             stop_phase_probability: 0.6,
             feed_previous_subgoal: false,
             progress_head: false,
+            instruction_attention: false,
             stop_phase_progress: 1.0,
             feed_previous_command: false,
             oracle_subgoals: false,

@@ -52,6 +52,13 @@ pub struct TrainConfig {
     /// (`agent.feed_previous_subgoal`) is fed its own previous choice while it trains, as it
     /// is when it drives, instead of the oracle's, which it learns to copy [bool].
     pub own_previous_subgoal: bool,
+    /// A hierarchical agent's low level is fed its high level's own choice while it trains
+    /// (picked with `agent.stop_phase_probability`), as it is when the agent drives, instead
+    /// of the oracle's sub-goal, which its high level gets wrong on more than half the steps.
+    /// With `trainable = ["lstm.", "action_head.", "stop_head.", "subgoal_embedding."]`
+    /// (the low level's parameters) it fits a low level to a trained, frozen high level
+    /// [bool].
+    pub low_level_own_subgoal: bool,
     /// Only the parameters whose names start with one of these learn; the rest keep their
     /// `--init` (or seeded) values. `["high.progress."]` fits a progress head
     /// (`agent.progress_head`) on top of frozen trained weights. Empty, all learn; a prefix
@@ -78,6 +85,7 @@ impl Default for TrainConfig {
             val_chunks: 0,
             threads: 1,
             own_previous_subgoal: false,
+            low_level_own_subgoal: false,
             trainable: Vec::new(),
         }
     }

@@ -520,6 +520,7 @@ impl FlatReasoner {
             previous_subgoal: &sub,
             previous_action: &Tensor::from_slice(&previous, (1, 1, 2), d)?,
             own_previous: None,
+            low_level_own: None,
         };
         let (out, next) =
             self.model

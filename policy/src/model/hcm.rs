@@ -127,7 +127,7 @@ pub const TEXT_ENCODER_LEARNED: &str = "learned";
 pub const TEXT_ENCODER_MINILM: &str = "minilm";
 
 /// The metadata keys a high-level file records its sizes under.
-const META: [&str; 12] = [
+const META: [&str; 13] = [
     "vocabulary",
     "d_model",
     "heads",
@@ -140,6 +140,7 @@ const META: [&str; 12] = [
     "early_fusion",
     "feeds_previous",
     "progress_head",
+    "instruction_attention",
 ];
 
 /// Writes `dims` into a file's metadata.
@@ -157,6 +158,7 @@ pub fn write_high_metadata(file: &mut TensorFile, dims: &HighLevelDims) {
         usize::from(dims.early_fusion),
         usize::from(dims.feeds_previous),
         usize::from(dims.progress_head),
+        usize::from(dims.instruction_attention),
     ];
     for (k, v) in META.iter().zip(values) {
         file.metadata.insert((*k).to_owned(), v.to_string());
@@ -218,6 +220,7 @@ pub fn read_high_metadata(file: &TensorFile) -> Result<HighLevelDims> {
         early_fusion: meta_flag(file, META[9], false)?,
         feeds_previous: meta_flag(file, META[10], true)?,
         progress_head: meta_flag(file, META[11], false)?,
+        instruction_attention: meta_flag(file, META[12], false)?,
         pretrained_rgb: named(
             file,
             RGB_ENCODER_KEY,
@@ -482,6 +485,11 @@ pub struct WindowInputs<'a> {
     /// Feed the high level its own previous choice, picked with this stop-phase threshold,
     /// instead of `previous_subgoal` (see [`HighLevel::forward_own_previous`]).
     pub own_previous: Option<f32>,
+    /// Feed the low level the high level's own choice at each step, picked with this
+    /// stop-phase threshold, instead of `subgoal`, as the controller is fed it when the agent
+    /// drives: taught with the oracle's, the low level trusts sub-goals its high level gets
+    /// wrong on more than half the steps.
+    pub low_level_own: Option<f32>,
 }
 
 impl Hcm {
@@ -526,15 +534,20 @@ impl Hcm {
             }
         };
         let features = Tensor::cat(&[&rgb.global, &depth.global], 1)?.reshape((b, t, ()))?;
+        let logits = self.high.logits(&hidden)?;
+        let own = x
+            .low_level_own
+            .map(|threshold| own_choices(&logits, threshold))
+            .transpose()?;
         let (action, stop, low_last) = self.low.forward_sequence(
             &features,
-            x.subgoal,
+            own.as_ref().unwrap_or(x.subgoal),
             x.previous_action,
             carried.low.as_ref(),
         )?;
         Ok((
             WindowOutputs {
-                logits: Some(self.high.logits(&hidden)?),
+                logits: Some(logits),
                 action,
                 stop,
                 progress: self.high.progress(&hidden)?,
@@ -546,6 +559,19 @@ impl Hcm {
             },
         ))
     }
+}
+
+/// `[B, T]` the sub-goal [`choose`] picks at each step of `logits` `[B, T, 4]`; no gradient
+/// flows back through the choice.
+fn own_choices(logits: &Tensor, stop_phase_probability: f32) -> Result<Tensor> {
+    let (b, t, _) = logits.dims3()?;
+    let p = candle_nn::ops::softmax_last_dim(&logits.detach())?.to_vec3::<f32>()?;
+    let choices: Vec<u32> = p
+        .iter()
+        .flatten()
+        .map(|p| choose(&[p[0], p[1], p[2], p[3]], stop_phase_probability) as u32)
+        .collect();
+    Tensor::from_vec(choices, (b, t), logits.device())
 }
 
 #[cfg(test)]

@@ -3,6 +3,11 @@
 //! the depth grid; the two contexts mean-pooled over the tokens, with the global RGB and
 //! depth features and the previous sub-goal, into an LSTM; logits over the four sub-goals.
 //!
+//! With `instruction_attention`, the LSTM's state from the step before attends over the
+//! tokens instead: the contexts are pooled with its weights, and the words it attends to are
+//! an input beside them, so the LSTM can tell which part of the route it is on; a mean keeps
+//! no word's place. The LSTM then runs step by step.
+//!
 //! Without vision (the `hcm_novision` ablation) the LSTM sees the pooled instruction and the
 //! previous sub-goal only. With early fusion (the `hcm_early_fusion` ablation) each grid cell's
 //! RGB and depth channels become one key, and one block attends to the fused grid.
@@ -57,6 +62,8 @@ pub struct HighLevelDims {
     /// A head on the LSTM estimates the share of the episode done (the Progress Monitor's
     /// auxiliary task), which the reasoner may lean on to enter the stop phase.
     pub progress_head: bool,
+    /// The contexts are pooled over the tokens by the LSTM state's attention, not averaged.
+    pub instruction_attention: bool,
 }
 
 /// The instruction encoded once per episode: `[B, L, d]` features and the `[B, L]` token
@@ -78,6 +85,22 @@ pub struct HighLevel {
     lstm: LSTM,
     head: Linear,
     progress: Option<Linear>,
+    /// The LSTM state's query over the tokens, with `instruction_attention`.
+    query: Option<Linear>,
+}
+
+/// What the instruction and the frames give the LSTM at each of `T` steps, before the
+/// previous sub-goal's embedding.
+enum Seen {
+    /// `[B, T, X]`, pooled by the mean over the tokens.
+    Pooled(Tensor),
+    /// Per-token, pooled at each step by the LSTM state's attention.
+    Tokens {
+        /// `[B, T, L, d]` each cross-modal block's outputs.
+        contexts: Vec<Tensor>,
+        /// `[B, T, G]` the global visual features; `None` without vision.
+        globals: Option<Tensor>,
+    },
 }
 
 /// What turns the instruction's ids into token features.
@@ -118,10 +141,11 @@ impl HighLevel {
         let d = dims.d_model;
         let cells = GRID_SIDE * GRID_SIDE;
         let contexts = if dims.early_fusion { 1 } else { 2 };
-        let inputs = if dims.vision {
-            contexts * d + dims.rgb + dims.depth + dims.embedding
-        } else {
-            d + dims.embedding
+        let inputs = match (dims.vision, dims.instruction_attention) {
+            // The attended words beside the contexts.
+            (true, true) => (contexts + 1) * d + dims.rgb + dims.depth + dims.embedding,
+            (true, false) => contexts * d + dims.rgb + dims.depth + dims.embedding,
+            (false, _) => d + dims.embedding,
         };
         let rgb_channels = RgbEncoder::cell_channels(dims.pretrained_rgb);
         let block = |name: &str| CrossAttentionBlock::new(d, dims.heads, dims.ff, vb.pp(name));
@@ -162,6 +186,10 @@ impl HighLevel {
             progress: dims
                 .progress_head
                 .then(|| linear(dims.hidden, 1, vb.pp(PROGRESS_HEAD)))
+                .transpose()?,
+            query: dims
+                .instruction_attention
+                .then(|| linear(dims.hidden, d, vb.pp("instruction_query")))
                 .transpose()?,
         })
     }
@@ -219,8 +247,30 @@ impl HighLevel {
         dropout: &mut Dropout<'_>,
     ) -> Result<(Tensor, LSTMState)> {
         let (b, t) = previous.dims2()?;
-        let x = self.inputs(text, rgb, depth, previous, dropout)?;
-        let x = x.reshape((b, t, ()))?;
+        let prev = self.previous_embedding(previous)?.reshape((b, t, ()))?;
+        let seen = match self.seen(text, rgb, depth, (b, t), dropout)? {
+            Seen::Pooled(seen) => seen,
+            tokens => {
+                let mut state = match init {
+                    Some(s) => s.clone(),
+                    None => self.lstm.zero_state(b)?,
+                };
+                let mut hidden = Vec::with_capacity(t);
+                for i in 0..t {
+                    let x = Tensor::cat(
+                        &[
+                            self.seen_at(&tokens, text, i, state.h())?,
+                            prev.narrow(1, i, 1)?.squeeze(1)?,
+                        ],
+                        D::Minus1,
+                    )?;
+                    state = self.lstm.step(&x, &state)?;
+                    hidden.push(state.h().clone());
+                }
+                return Ok((Tensor::stack(&hidden, 1)?, state));
+            }
+        };
+        let x = Tensor::cat(&[seen, prev], D::Minus1)?;
         let states = match init {
             Some(s) => self.lstm.seq_init(&x, s)?,
             None => self.lstm.seq(&x)?,
@@ -251,9 +301,7 @@ impl HighLevel {
         stop_phase_probability: f32,
     ) -> Result<(Tensor, LSTMState, Vec<u32>)> {
         let b = first.len();
-        let seen = self
-            .seen_inputs(text, rgb, depth, (b, steps), dropout)?
-            .reshape((b, steps, ()))?;
+        let seen = self.seen(text, rgb, depth, (b, steps), dropout)?;
         let mut state = match init {
             Some(s) => s.clone(),
             None => self.lstm.zero_state(b)?,
@@ -261,10 +309,10 @@ impl HighLevel {
         let mut previous = first.to_vec();
         let mut hidden = Vec::with_capacity(steps);
         for i in 0..steps {
-            let prev = Tensor::from_slice(&previous, b, seen.device())?;
+            let prev = Tensor::from_slice(&previous, b, text.features.device())?;
             let x = Tensor::cat(
                 &[
-                    seen.narrow(1, i, 1)?.squeeze(1)?,
+                    self.seen_at(&seen, text, i, state.h())?,
                     self.previous.forward(&prev)?,
                 ],
                 D::Minus1,
@@ -306,7 +354,14 @@ impl HighLevel {
         previous: usize,
     ) -> Result<(Vec<f32>, Option<f32>)> {
         let prev = Tensor::from_slice(&[previous as u32], (1, 1), text.features.device())?;
-        let x = self.inputs(text, rgb, depth, &prev, &mut Dropout::off())?;
+        let seen = self.seen(text, rgb, depth, (1, 1), &mut Dropout::off())?;
+        let x = Tensor::cat(
+            &[
+                self.seen_at(&seen, text, 0, state.h())?,
+                self.previous_embedding(&prev)?,
+            ],
+            D::Minus1,
+        )?;
         *state = self.lstm.step(&x, state)?;
         let logits = self
             .head
@@ -325,29 +380,77 @@ impl HighLevel {
         self.lstm.zero_state(batch)
     }
 
-    /// The LSTM inputs `[B·T, inputs]`.
-    fn inputs(
+    /// The previous sub-goals' embeddings `[B·T, embedding]` of `previous` `[B, T]`.
+    fn previous_embedding(&self, previous: &Tensor) -> Result<Tensor> {
+        let (b, t) = previous.dims2()?;
+        if self.dims.feeds_previous {
+            self.previous.forward(&previous.flatten_all()?)
+        } else {
+            // The "none" row at every step.
+            let none = Tensor::full(NO_SUBGOAL as u32, b * t, previous.device())?;
+            self.previous.forward(&none)
+        }
+    }
+
+    /// What the instruction and the frames give at `T` steps of `B` sequences.
+    fn seen(
         &self,
         text: &Instruction,
         rgb: &Encoded,
         depth: &Encoded,
-        previous: &Tensor,
+        (b, t): (usize, usize),
         dropout: &mut Dropout<'_>,
-    ) -> Result<Tensor> {
-        let (b, t) = previous.dims2()?;
-        let prev = if self.dims.feeds_previous {
-            self.previous.forward(&previous.flatten_all()?)?
-        } else {
-            // The "none" row at every step.
-            let none = Tensor::full(NO_SUBGOAL as u32, b * t, previous.device())?;
-            self.previous.forward(&none)?
+    ) -> Result<Seen> {
+        if !self.dims.instruction_attention {
+            return Ok(Seen::Pooled(
+                self.seen_inputs(text, rgb, depth, (b, t), dropout)?
+                    .reshape((b, t, ()))?,
+            ));
+        }
+        if !self.dims.vision {
+            return Ok(Seen::Tokens {
+                contexts: Vec::new(),
+                globals: None,
+            });
+        }
+        let (_, l, d) = text.features.dims3()?;
+        let contexts = self
+            .token_contexts(text, rgb, depth, dropout)?
+            .into_iter()
+            .map(|c| c.reshape((b, t, l, d)))
+            .collect::<Result<_>>()?;
+        let globals = Tensor::cat(&[&rgb.global, &depth.global], D::Minus1)?.reshape((b, t, ()))?;
+        Ok(Seen::Tokens {
+            contexts,
+            globals: Some(globals),
+        })
+    }
+
+    /// Step `i` of `seen`, `[B, inputs − embedding]`; `h` `[B, hidden]` is the LSTM's output
+    /// at the step before, which attends over the tokens when they are not pooled yet.
+    fn seen_at(&self, seen: &Seen, text: &Instruction, i: usize, h: &Tensor) -> Result<Tensor> {
+        let (contexts, globals) = match seen {
+            Seen::Pooled(x) => return x.narrow(1, i, 1)?.squeeze(1),
+            Seen::Tokens { contexts, globals } => (contexts, globals),
         };
-        let seen = self.seen_inputs(text, rgb, depth, (b, t), dropout)?;
-        Tensor::cat(&[seen, prev], D::Minus1)
+        let query = self.query.as_ref().ok_or_else(|| {
+            candle_core::Error::Msg("instruction attention without its query".into())
+        })?;
+        let weights = attention_weights(&query.forward(h)?, &text.features, &text.mask)?;
+        let pool = |x: &Tensor| weights.matmul(&x.contiguous()?)?.squeeze(1);
+        let mut parts = contexts
+            .iter()
+            .map(|c| pool(&c.narrow(1, i, 1)?.squeeze(1)?))
+            .collect::<Result<Vec<_>>>()?;
+        if let Some(g) = globals {
+            parts.push(g.narrow(1, i, 1)?.squeeze(1)?);
+        }
+        parts.push(pool(&text.features)?);
+        Tensor::cat(&parts, D::Minus1)
     }
 
     /// The LSTM inputs but the previous sub-goal's embedding, `[B·T, inputs − embedding]`:
-    /// what the instruction and the frames give.
+    /// what the instruction and the frames give, the contexts averaged over the tokens.
     fn seen_inputs(
         &self,
         text: &Instruction,
@@ -371,6 +474,24 @@ impl HighLevel {
                 .broadcast_as((b, t, d))?
                 .reshape((n, d));
         }
+        let mut parts = self
+            .token_contexts(text, rgb, depth, dropout)?
+            .iter()
+            .map(|c| masked_mean(c, &mask))
+            .collect::<Result<Vec<_>>>()?;
+        parts.extend([rgb.global.clone(), depth.global.clone()]);
+        Tensor::cat(&parts, D::Minus1)
+    }
+
+    /// Each cross-modal block's outputs, `[B·T, L, d]`: every token of the instruction
+    /// attending to each frame's grid.
+    fn token_contexts(
+        &self,
+        text: &Instruction,
+        rgb: &Encoded,
+        depth: &Encoded,
+        dropout: &mut Dropout<'_>,
+    ) -> Result<Vec<Tensor>> {
         let keys = |grid: &Tensor, cells: &Linear| -> Result<Tensor> {
             // [N, C, S, S] → [N, S·S, C] → [N, S·S, d], each cell with its place's code.
             // Contiguous first: candle's batched matmul misreads a transposed batch past the
@@ -378,7 +499,7 @@ impl HighLevel {
             let g = grid.flatten_from(2)?.transpose(1, 2)?.contiguous()?;
             cells.forward(&g)?.broadcast_add(&self.cell_code)
         };
-        let mut parts = match &self.grids {
+        Ok(match &self.grids {
             Grids::Separate {
                 rgb_cells,
                 depth_cells,
@@ -391,18 +512,31 @@ impl HighLevel {
                     &keys(&depth.grid, depth_cells)?,
                     dropout,
                 )?;
-                vec![masked_mean(&r, &mask)?, masked_mean(&d, &mask)?]
+                vec![r, d]
             }
             Grids::Fused { cells, block } => {
                 let grid = Tensor::cat(&[&rgb.grid, &depth.grid], 1)?;
-                let f = block.forward(&text.features, &keys(&grid, cells)?, dropout)?;
-                vec![masked_mean(&f, &mask)?]
+                vec![block.forward(&text.features, &keys(&grid, cells)?, dropout)?]
             }
-        };
-        parts.extend([rgb.global.clone(), depth.global.clone()]);
-        Tensor::cat(&parts, D::Minus1)
+        })
     }
 }
 
 #[cfg(test)]
 mod progress_tests;
+
+/// The weights `[B, 1, L]` with which `query` `[B, d]` attends over `keys` `[B, L, d]`,
+/// none on the tokens `mask` `[B, L]` drops (0 for padding).
+pub(crate) fn attention_weights(query: &Tensor, keys: &Tensor, mask: &Tensor) -> Result<Tensor> {
+    let (_, _, d) = keys.dims3()?;
+    let scores = keys
+        .matmul(&query.unsqueeze(D::Minus1)?.contiguous()?)?
+        .squeeze(D::Minus1)?
+        .affine(1.0 / (d as f64).sqrt(), 0.0)?;
+    // Padding scores far below any token's, so the softmax gives it nothing.
+    let scores = (scores + ((mask - 1.0)? * 1e9)?)?;
+    candle_nn::ops::softmax_last_dim(&scores)?.unsqueeze(1)
+}
+
+#[cfg(test)]
+mod attention_tests;

@@ -84,6 +84,10 @@ pub struct TrainSettings {
     /// picked with this stop-phase threshold, not the oracle's (scheduled sampling, all the
     /// way): taught with the oracle's, it learns to copy it.
     pub own_previous_subgoal: Option<f32>,
+    /// An HCM low level is fed its high level's own choice, picked with this stop-phase
+    /// threshold, not the oracle's sub-goal: what the controller feeds it when the agent
+    /// drives.
+    pub low_level_own_subgoal: Option<f32>,
 }
 
 /// The parts of a window's loss.
@@ -298,6 +302,7 @@ impl Trainer {
             previous_subgoal: &previous_subgoal,
             previous_action: &previous_action,
             own_previous: self.settings.own_previous_subgoal,
+            low_level_own: self.settings.low_level_own_subgoal,
         };
         let (out, last) = self.model.forward_window(&inputs, &start, &mut dropout)?;
         *carried = last;
@@ -581,6 +586,7 @@ pub(crate) mod tests {
             pretrained_rgb: false,
             pretrained_text: false,
             progress_head: false,
+            instruction_attention: false,
         },
         low: LowLevelDims {
             rgb: 16,
@@ -602,6 +608,7 @@ pub(crate) mod tests {
         progress_loss_weight: 0.5,
         dropout: 0.1,
         own_previous_subgoal: None,
+        low_level_own_subgoal: None,
     };
 
     /// `data` cut to its first lane, which is not padded.
@@ -798,6 +805,47 @@ pub(crate) mod tests {
             (seven - 7.0 * one).abs() < 1e-5 * seven,
             "{one} × 7 ≠ {seven}"
         );
+    }
+
+    #[test]
+    fn fed_its_high_level_s_own_choices_the_low_level_reads_no_oracle_sub_goal() {
+        use crate::model::hcm::choose;
+        let threshold = 0.6;
+        let settings = TrainSettings {
+            low_level_own_subgoal: Some(threshold),
+            ..SETTINGS
+        };
+        let mut trainer = Trainer::new(DIMS, 4, settings).unwrap();
+        let data = batch(5);
+        for _ in 0..10 {
+            trainer.step(&data, &mut Carried::default()).unwrap();
+        }
+        let values = |t: &Tensor| t.flatten_all().unwrap().to_vec1::<f32>().unwrap();
+        let out = trainer.predict(&data).unwrap();
+        let (action, stop) = (values(&out.action), values(&out.stop));
+        let mut other = data.clone();
+        other.subgoal.iter_mut().for_each(|g| *g = (*g + 1) % 4);
+        let moved = trainer.predict(&other).unwrap();
+        assert_eq!(
+            values(&moved.action),
+            action,
+            "the oracle's sub-goal is not read"
+        );
+        assert_eq!(values(&moved.stop), stop);
+
+        // What it reads is what the reasoner would choose.
+        let p = values(&candle_nn::ops::softmax_last_dim(&out.logits.unwrap()).unwrap());
+        let mut chosen = data.clone();
+        chosen.subgoal = p
+            .chunks(4)
+            .map(|p| choose(&[p[0], p[1], p[2], p[3]], threshold) as u32)
+            .collect();
+        assert_ne!(chosen.subgoal, data.subgoal, "else this proves nothing");
+        trainer.settings.low_level_own_subgoal = None;
+        let fed = trainer.predict(&chosen).unwrap();
+        assert_eq!(values(&fed.action), action);
+        assert_eq!(values(&fed.stop), stop);
+        assert_ne!(values(&trainer.predict(&data).unwrap().action), action);
     }
 
     #[test]

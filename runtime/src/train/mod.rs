@@ -191,6 +191,9 @@ pub fn train(cfg: &Config, plan: &TrainPlan) -> Result<TrainLog, DatasetError> {
         own_previous_subgoal: t
             .own_previous_subgoal
             .then_some(cfg.agent.stop_phase_probability as f32),
+        low_level_own_subgoal: t
+            .low_level_own_subgoal
+            .then_some(cfg.agent.stop_phase_probability as f32),
     };
     if t.own_previous_subgoal
         && !(matches!(dims, AgentDims::Hcm(_)) && cfg.agent.feed_previous_subgoal)
@@ -200,6 +203,13 @@ pub fn train(cfg: &Config, plan: &TrainPlan) -> Result<TrainLog, DatasetError> {
              sub-goal; {} takes none (agent.feed_previous_subgoal = {})",
             cfg.agent.kind.name(),
             cfg.agent.feed_previous_subgoal
+        )));
+    }
+    if t.low_level_own_subgoal && !matches!(dims, AgentDims::Hcm(_)) {
+        return Err(DatasetError::BadInput(format!(
+            "train.low_level_own_subgoal feeds a hierarchical agent's low level its high \
+             level's own sub-goal; {} has no low level",
+            cfg.agent.kind.name()
         )));
     }
     let mut trainer = Trainer::with_frozen(dims, t.seed, settings, &frozen).map_err(fail)?;
@@ -608,6 +618,7 @@ fn hcm_dims(cfg: &Config, vocabulary: usize) -> HcmDims {
             pretrained_rgb: a.rgb_encoder == RgbEncoder::MobilenetV2,
             pretrained_text: a.text_encoder == TextEncoder::Minilm,
             progress_head: a.progress_head,
+            instruction_attention: a.instruction_attention,
         },
         low: LowLevelDims {
             rgb: a.rgb_feature_dim as usize,
