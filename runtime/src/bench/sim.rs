@@ -8,7 +8,7 @@ use rand::{RngExt, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use robovln_config::Config;
 use robovln_sim::nav::{self, GeodesicField, NavGrid};
-use robovln_sim::oracle::{HighLevelAction, Oracle, OracleSpec};
+use robovln_sim::oracle::{HighLevelAction, Oracle};
 use robovln_sim::robot::{Robot, RobotSpec, RobotState};
 use robovln_sim::{Scene, SimError};
 
@@ -88,9 +88,11 @@ pub fn measure(scene: &Scene, cfg: &Config, steps: usize) -> Result<SimReport, S
     let mut visited: Vec<Point2<f64>> = Vec::with_capacity(steps);
     let (mut goal, mut since_goal, mut reached, mut attempted) = (0, 0, 0, 1);
     let mut previous = None;
+    // The oracle the run's config gives the expert and the demonstrations (its stop radius).
+    let oracle = crate::dataset::expert::oracle_spec(cfg);
     let oracles: Vec<Oracle<'_>> = fields
         .iter()
-        .map(|f| Oracle::new(&grid, f, OracleSpec::default()))
+        .map(|f| Oracle::new(&grid, f, oracle))
         .collect();
     for _ in 0..steps {
         let t0 = Instant::now();
