@@ -7,7 +7,8 @@
 mod common;
 
 use std::alloc::{GlobalAlloc, Layout, System};
-use std::sync::atomic::{AtomicBool, AtomicUsize, Ordering};
+use std::cell::Cell;
+use std::sync::atomic::{AtomicUsize, Ordering};
 
 use nalgebra::Point2;
 use robovln_config::Config;
@@ -17,13 +18,26 @@ use robovln_policy::rt::safety::{Safety, SafetyLimits};
 
 struct Counting;
 
-static ARMED: AtomicBool = AtomicBool::new(false);
+thread_local! {
+    // Per thread: the test harness's own thread may allocate while the test runs (it did on a
+    // loaded machine), and only the control path's thread is under test. Const-initialised,
+    // so reading it from the allocator never allocates.
+    static ARMED: Cell<bool> = const { Cell::new(false) };
+}
 static ALLOCATIONS: AtomicUsize = AtomicUsize::new(0);
+
+fn armed() -> bool {
+    ARMED.try_with(Cell::get).unwrap_or(false)
+}
+
+fn arm(on: bool) {
+    ARMED.with(|a| a.set(on));
+}
 
 // SAFETY: forwards every call to the system allocator unchanged; it only counts.
 unsafe impl GlobalAlloc for Counting {
     unsafe fn alloc(&self, layout: Layout) -> *mut u8 {
-        if ARMED.load(Ordering::Relaxed) {
+        if armed() {
             ALLOCATIONS.fetch_add(1, Ordering::Relaxed);
         }
         // SAFETY: the caller's layout contract is passed on as it is.
@@ -36,7 +50,7 @@ unsafe impl GlobalAlloc for Counting {
     }
 
     unsafe fn realloc(&self, ptr: *mut u8, layout: Layout, new_size: usize) -> *mut u8 {
-        if ARMED.load(Ordering::Relaxed) {
+        if armed() {
             ALLOCATIONS.fetch_add(1, Ordering::Relaxed);
         }
         // SAFETY: as for `alloc` and `dealloc`.
@@ -65,17 +79,16 @@ fn ten_thousand_control_steps_allocate_nothing() {
     let (rgb, depth) = (common::values(24, 7, 1.0), common::values(12, 8, 1.0));
     let (mut pos, mut yaw, mut prev) = (Point2::new(0.0, 0.0), 0.0f64, [0.0f32; 2]);
     let dt = 1.0 / cfg.timing.rate_hz;
-    // The counter works: an allocation while armed is seen. (One test per binary, so no other
-    // thread allocates while it is armed.)
-    ARMED.store(true, Ordering::SeqCst);
+    // The counter works: an allocation on this thread while it is armed is seen.
+    arm(true);
     drop(std::hint::black_box(Vec::<u8>::with_capacity(64)));
-    ARMED.store(false, Ordering::SeqCst);
+    arm(false);
     assert_eq!(ALLOCATIONS.swap(0, Ordering::SeqCst), 1);
     // Touch every lazily initialised path once before counting.
     let _ = policy.step(&mut state, &rgb, &depth, 0, prev).unwrap();
     let _ = half.step(&mut half_state, &rgb, &depth, 0, prev).unwrap();
 
-    ARMED.store(true, Ordering::SeqCst);
+    arm(true);
     let mut checksum = 0.0f64;
     for t in 0..10_000usize {
         let out = policy.step(&mut state, &rgb, &depth, t % 5, prev).unwrap();
@@ -98,7 +111,7 @@ fn ten_thousand_control_steps_allocate_nothing() {
         prev = [cmd.linear as f32, cmd.angular as f32];
         checksum += cmd.linear + f64::from(out.stop_prob);
     }
-    ARMED.store(false, Ordering::SeqCst);
+    arm(false);
 
     assert!(checksum.is_finite() && checksum != 0.0);
     assert!(safety.interventions().stale >= 10);

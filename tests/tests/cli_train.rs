@@ -128,6 +128,17 @@ fn agents_not_built_and_demos_of_another_dataset_exit_2() {
         &["--agent", "pm", "--set", "train.low_level_own_subgoal=true"],
     );
     assert_refused(&o, &["train.low_level_own_subgoal", "pm"]);
+    // The high level's instruction attention for a flat agent with its own encoder.
+    let o = train(
+        &tmp.path().join("attend"),
+        &[
+            "--agent",
+            "cma",
+            "--set",
+            "agent.instruction_attention=true",
+        ],
+    );
+    assert_refused(&o, &["agent.instruction_attention", "cma"]);
     // A progress head for a flat agent.
     let o = train(
         &tmp.path().join("head"),

@@ -83,7 +83,8 @@ pub struct AgentConfig {
     /// The HCM high level's LSTM state, from the step before, attends over the instruction's
     /// tokens, and the cross-modal contexts are pooled with those weights, the attended words
     /// fed beside them; off, they are a plain mean over the tokens, which keeps no word's
-    /// place (which turn comes first). Weights record which they were trained with [bool].
+    /// place (which turn comes first). The hierarchical agents and `hcm_flat` have it;
+    /// Seq2Seq, PM and CMA refuse it. Weights record which they were trained with [bool].
     pub instruction_attention: bool,
     /// A high level with a progress head enters the stop phase, whatever its probability,
     /// once it estimates more than this share of the episode done; 1 never [share].

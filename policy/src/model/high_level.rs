@@ -522,9 +522,6 @@ impl HighLevel {
     }
 }
 
-#[cfg(test)]
-mod progress_tests;
-
 /// The weights `[B, 1, L]` with which `query` `[B, d]` attends over `keys` `[B, L, d]`,
 /// none on the tokens `mask` `[B, L]` drops (0 for padding).
 pub(crate) fn attention_weights(query: &Tensor, keys: &Tensor, mask: &Tensor) -> Result<Tensor> {
@@ -537,6 +534,9 @@ pub(crate) fn attention_weights(query: &Tensor, keys: &Tensor, mask: &Tensor) ->
     let scores = (scores + ((mask - 1.0)? * 1e9)?)?;
     candle_nn::ops::softmax_last_dim(&scores)?.unsqueeze(1)
 }
+
+#[cfg(test)]
+mod progress_tests;
 
 #[cfg(test)]
 mod attention_tests;

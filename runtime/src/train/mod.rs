@@ -460,6 +460,13 @@ fn agent_dims(cfg: &Config, vocabulary: usize) -> Result<AgentDims, DatasetError
             kind.name()
         )));
     }
+    if cfg.agent.instruction_attention && kind.is_flat() && kind != AgentKind::HcmFlat {
+        return Err(DatasetError::BadInput(format!(
+            "agent.instruction_attention = true: the HCM high level's attention over the \
+             instruction, which {} has not (it has its own instruction encoder)",
+            kind.name()
+        )));
+    }
     let hcm = hcm_dims(cfg, vocabulary);
     let flat = |kind| {
         AgentDims::Flat(FlatDims {
