@@ -561,17 +561,22 @@ impl Hcm {
     }
 }
 
-/// `[B, T]` the sub-goal [`choose`] picks at each step of `logits` `[B, T, 4]`; no gradient
-/// flows back through the choice.
+/// `[B, T]` the sub-goal [`choose`] picks at each step of `logits` `[B, T, 4]`.
 fn own_choices(logits: &Tensor, stop_phase_probability: f32) -> Result<Tensor> {
     let (b, t, _) = logits.dims3()?;
-    let p = candle_nn::ops::softmax_last_dim(&logits.detach())?.to_vec3::<f32>()?;
-    let choices: Vec<u32> = p
-        .iter()
-        .flatten()
-        .map(|p| choose(&[p[0], p[1], p[2], p[3]], stop_phase_probability) as u32)
-        .collect();
+    let choices = choices_of(logits, stop_phase_probability)?;
     Tensor::from_vec(choices, (b, t), logits.device())
+}
+
+/// The sub-goal [`choose`] picks from each row of `logits` `[…, 4]`, in order, as the
+/// reasoner would; no gradient flows back through a choice.
+pub fn choices_of(logits: &Tensor, stop_phase_probability: f32) -> Result<Vec<u32>> {
+    let p = candle_nn::ops::softmax_last_dim(&logits.detach())?
+        .flatten_all()?
+        .to_vec1::<f32>()?;
+    Ok(p.chunks_exact(CHOICES)
+        .map(|p| choose(&[p[0], p[1], p[2], p[3]], stop_phase_probability) as u32)
+        .collect())
 }
 
 #[cfg(test)]

@@ -20,7 +20,7 @@ use candle_nn::{Embedding, Linear, Module, VarBuilder, embedding, linear};
 
 use super::attention::{CrossAttentionBlock, Dropout, masked_mean, position_code};
 use super::encoders::{Encoded, GRID_CHANNELS, GRID_SIDE, RgbEncoder};
-use super::hcm::choose;
+use super::hcm::choices_of;
 use super::pretrained::minilm::{self, MiniLm};
 use crate::rt::low_level::{NO_SUBGOAL, SUBGOALS};
 
@@ -284,8 +284,8 @@ impl HighLevel {
 
     /// As [`HighLevel::forward_sequence`] for `steps` steps, but each step's previous
     /// sub-goal is the high level's own choice at the step before, picked as the reasoner
-    /// picks it ([`choose`] at `stop_phase_probability`), so that training sees what driving
-    /// feeds it; `first` `[B]` is the one before the window's first step. Gives the LSTM
+    /// picks it ([`choices_of`] at `stop_phase_probability`), so that training sees what
+    /// driving feeds it; `first` `[B]` is the one before the window's first step. Gives the LSTM
     /// outputs `[B, T, hidden]` (as [`HighLevel::hidden_sequence`]), its last state and the
     /// window's last choices.
     #[allow(clippy::too_many_arguments)] // forward_sequence's, with what replaces `previous`
@@ -318,12 +318,7 @@ impl HighLevel {
                 D::Minus1,
             )?;
             state = self.lstm.step(&x, &state)?;
-            let step_logits = self.head.forward(state.h())?;
-            let p = candle_nn::ops::softmax_last_dim(&step_logits.detach())?.to_vec2::<f32>()?;
-            for (choice, p) in previous.iter_mut().zip(&p) {
-                let p = [p[0], p[1], p[2], p[3]];
-                *choice = choose(&p, stop_phase_probability) as u32;
-            }
+            previous = choices_of(&self.head.forward(state.h())?, stop_phase_probability)?;
             hidden.push(state.h().clone());
         }
         Ok((Tensor::stack(&hidden, 1)?, state, previous))
