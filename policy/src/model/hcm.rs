@@ -271,6 +271,8 @@ pub struct HcmReasoner {
     /// The share of the episode done past which the stop phase is chosen whatever its
     /// probability (a high level with a progress head); 1 never.
     stop_phase_progress: f32,
+    /// The tick of an episode before which the stop phase is never chosen.
+    stop_phase_earliest_tick: u64,
 }
 
 /// What the high level decides at one observation.
@@ -310,6 +312,7 @@ impl HcmReasoner {
             previous: NO_SUBGOAL,
             stop_phase_probability: 0.0,
             stop_phase_progress: 1.0,
+            stop_phase_earliest_tick: 0,
         })
     }
 
@@ -323,6 +326,12 @@ impl HcmReasoner {
     /// estimates it.
     pub fn set_stop_phase_progress(&mut self, share: f32) {
         self.stop_phase_progress = share;
+    }
+
+    /// Never enters the stop phase before tick `tick` of an episode: the likeliest move
+    /// instead, whatever the stop phase's probability or the progress estimated.
+    pub fn set_stop_phase_earliest_tick(&mut self, tick: u64) {
+        self.stop_phase_earliest_tick = tick;
     }
 
     pub fn dims(&self) -> HighLevelDims {
@@ -339,8 +348,16 @@ impl HcmReasoner {
         Ok(())
     }
 
-    /// The decision for one `h × w` frame: RGB bytes and depth in metres.
-    pub fn observe(&mut self, rgb: &[u8], depth_m: &[f32], h: usize, w: usize) -> Result<Decision> {
+    /// The decision for one `h × w` frame, at tick `tick` of the episode: RGB bytes and depth
+    /// in metres.
+    pub fn observe(
+        &mut self,
+        tick: u64,
+        rgb: &[u8],
+        depth_m: &[f32],
+        h: usize,
+        w: usize,
+    ) -> Result<Decision> {
         let Some(text) = &self.text else {
             return Err(candle_core::Error::Msg(
                 "observe before start_episode".into(),
@@ -358,7 +375,9 @@ impl HcmReasoner {
             .high
             .step(&mut self.state, text, &r, &d, self.previous)?;
         let probabilities = softmax4(&logits);
+        let early = tick < self.stop_phase_earliest_tick;
         let subgoal = match progress {
+            _ if early => argmax(&probabilities[..crate::rt::low_level::STOP_PHASE]),
             Some(done) if done > self.stop_phase_progress => crate::rt::low_level::STOP_PHASE,
             _ => choose(&probabilities, self.stop_phase_probability),
         };
@@ -578,6 +597,9 @@ pub fn choices_of(logits: &Tensor, stop_phase_probability: f32) -> Result<Vec<u3
         .map(|p| choose(&[p[0], p[1], p[2], p[3]], stop_phase_probability) as u32)
         .collect())
 }
+
+#[cfg(test)]
+mod reasoner_tests;
 
 #[cfg(test)]
 mod tests {

@@ -1011,14 +1011,14 @@ pub(crate) mod tests {
         for tokens in [&[][..], &[0, 0][..]] {
             reasoner.start_episode(tokens).unwrap();
             reasoner
-                .observe(&data.rgb[..64 * 64 * 3], &[1.0; 64 * 64], 64, 64)
+                .observe(0, &data.rgb[..64 * 64 * 3], &[1.0; 64 * 64], 64, 64)
                 .unwrap();
         }
         reasoner.start_episode(&[2, 3, 4, 0]).unwrap();
         let mut chosen = Vec::new();
         for k in 0..t {
             let (rgb, depth) = frame(&data, k);
-            let decision = reasoner.observe(rgb, &depth, 64, 64).unwrap();
+            let decision = reasoner.observe(k as u64, rgb, &depth, 64, 64).unwrap();
             assert_eq!(decision.features.len(), DIMS.low.rgb + DIMS.low.depth);
             chosen.push(decision);
         }
@@ -1121,7 +1121,7 @@ pub(crate) mod tests {
         let mut choices = Vec::new();
         for k in 0..data.steps {
             let (rgb, depth) = frame(&data, k);
-            let decision = reasoner.observe(rgb, &depth, 64, 64).unwrap();
+            let decision = reasoner.observe(k as u64, rgb, &depth, 64, 64).unwrap();
             for (i, p) in decision.probabilities.iter().enumerate() {
                 assert!((trained[4 * k + i] - p).abs() < 1e-5, "step {k}");
             }

@@ -84,7 +84,7 @@ fn with_attention_the_high_level_trains_and_drives_as_trained() {
     reasoner.start_episode(&lane.tokens).unwrap();
     for k in 0..lane.steps {
         let (rgb, depth) = frame(&lane, k);
-        let decision = reasoner.observe(rgb, &depth, 64, 64).unwrap();
+        let decision = reasoner.observe(k as u64, rgb, &depth, 64, 64).unwrap();
         for (i, p) in decision.probabilities.iter().enumerate() {
             assert!((trained[4 * k + i] - p).abs() < 1e-5, "step {k}");
         }

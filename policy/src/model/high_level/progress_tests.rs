@@ -67,7 +67,7 @@ fn the_high_level_learns_the_share_done_and_the_reasoner_reads_it_as_trained() {
         (0..lane.steps)
             .map(|k| {
                 let (rgb, depth) = frame(&lane, k);
-                reasoner.observe(rgb, &depth, 64, 64).unwrap()
+                reasoner.observe(k as u64, rgb, &depth, 64, 64).unwrap()
             })
             .collect::<Vec<_>>()
     };
