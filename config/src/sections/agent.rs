@@ -72,11 +72,12 @@ pub struct AgentConfig {
     /// likeliest sub-goal of all four. 0.6 was the best on val_seen for the shipped weights
     /// (docs/results.md) [probability].
     pub stop_phase_probability: f64,
-    /// A hierarchical agent's high level does not choose the stop phase before this tick of
-    /// an episode, whatever its probability; before it, it takes the likeliest of the three
-    /// moves. No train demonstration of the default benchmark enters its stop phase before tick
-    /// 143 (docs/results.md); 0 allows it from the first tick [ticks].
-    pub stop_phase_earliest_tick: u32,
+    /// No learned agent ends an episode before this tick: a hierarchical agent's high level
+    /// does not choose the stop phase (it takes the likeliest of the three moves), and neither
+    /// its low level's stop head nor a flat agent's stop counts. No train demonstration of the
+    /// default benchmark enters its stop phase before tick 143 (docs/results.md); 0 lets an
+    /// agent stop from the first tick [ticks].
+    pub earliest_stop_tick: u32,
     /// The HCM high level takes its previous sub-goal as an input, as the paper's does. Taught
     /// with the oracle's previous sub-goal, which repeats on 92% of the steps, it learns to copy
     /// it and then holds its own first choice; off, it must read the frames [bool].
@@ -223,7 +224,7 @@ impl Default for AgentConfig {
             stop_probability: 0.5,
             stop_phase_ticks: 15,
             stop_phase_probability: 0.6,
-            stop_phase_earliest_tick: 0,
+            earliest_stop_tick: 0,
             feed_previous_subgoal: false,
             progress_head: false,
             instruction_attention: false,
@@ -274,8 +275,8 @@ impl AgentConfig {
         )?;
         within_int("agent.stop_phase_ticks", self.stop_phase_ticks, 0, 100_000)?;
         within_int(
-            "agent.stop_phase_earliest_tick",
-            self.stop_phase_earliest_tick,
+            "agent.earliest_stop_tick",
+            self.earliest_stop_tick,
             0,
             100_000,
         )?;

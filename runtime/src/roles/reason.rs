@@ -249,7 +249,7 @@ fn load_learned(cfg: &Config) -> Result<HighLevel, RoleError> {
     let mut reasoner = HcmReasoner::from_file(&tensors, &frozen).map_err(|e| bad(e.to_string()))?;
     reasoner.set_stop_phase_probability(cfg.agent.stop_phase_probability as f32);
     reasoner.set_stop_phase_progress(cfg.agent.stop_phase_progress as f32);
-    reasoner.set_stop_phase_earliest_tick(u64::from(cfg.agent.stop_phase_earliest_tick));
+    reasoner.set_stop_phase_earliest_tick(u64::from(cfg.agent.earliest_stop_tick));
     let dims = reasoner.dims();
     let a = &cfg.agent;
     if a.stop_phase_progress < 1.0 && !dims.progress_head {

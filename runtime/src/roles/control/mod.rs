@@ -114,6 +114,8 @@ impl Seen {
 #[derive(Debug, Clone, Copy)]
 pub struct Goal {
     episode_id: u64,
+    /// Tick of the observation it answered.
+    tick: u64,
     stamp_ns: u64,
     subgoal: u32,
     probabilities: [f32; 4],
@@ -127,6 +129,7 @@ impl Goal {
     pub(crate) fn of(g: &SubGoal) -> Self {
         Self {
             episode_id: g.episode_id,
+            tick: g.tick,
             stamp_ns: g.stamp_ns,
             subgoal: g.subgoal,
             probabilities: g.probabilities,

@@ -25,9 +25,10 @@ pub struct ControlStage {
     passthrough: bool,
     /// The last command sent, which the learned low level reads [m/s, rad/s].
     previous: [f32; 2],
-    /// `agent.stop_probability` and `agent.stop_phase_ticks`.
+    /// `agent.stop_probability`, `agent.stop_phase_ticks` and `agent.earliest_stop_tick`.
     stop_probability: f32,
     stop_phase_ticks: u32,
+    earliest_stop_tick: u64,
     /// Ticks in a row the high level has chosen the stop phase.
     in_stop_phase: u32,
     safety: Safety,
@@ -94,6 +95,7 @@ impl ControlStage {
             previous: [0.0; 2],
             stop_probability: cfg.agent.stop_probability as f32,
             stop_phase_ticks: cfg.agent.stop_phase_ticks,
+            earliest_stop_tick: u64::from(cfg.agent.earliest_stop_tick),
             in_stop_phase: 0,
             safety: Safety::new(SafetyLimits::from_config(cfg)),
             path: [Point2::new(0.0, 0.0); PATH_CAPACITY],
@@ -140,12 +142,14 @@ impl ControlStage {
             angular: 0.0,
             done: false,
         };
+        // A stop is judged on the observation the sub-goal answered.
+        let may_stop = goal.is_some_and(|g| g.tick >= self.earliest_stop_tick);
         if self.passthrough {
             return match goal {
                 Some(g) if g.has_direct != 0 => ControlOutput {
                     linear: g.direct[0],
                     angular: g.direct[1],
-                    done: g.direct[2] >= f64::from(self.stop_probability),
+                    done: may_stop && g.direct[2] >= f64::from(self.stop_probability),
                 },
                 _ => still,
             };
@@ -172,7 +176,7 @@ impl ControlStage {
             Ok(out) => ControlOutput {
                 linear: f64::from(out.linear),
                 angular: f64::from(out.angular),
-                done: out.stop_prob >= self.stop_probability || phase_done,
+                done: may_stop && (out.stop_prob >= self.stop_probability || phase_done),
             },
             Err(_) => still,
         }
@@ -212,11 +216,25 @@ mod tests {
     use super::*;
     use crate::msg::MAX_FEATURES;
 
+    /// The label a flat agent's sub-goal carries.
+    const NO_SUBGOAL_LABEL: u32 = robovln_policy::rt::low_level::NO_SUBGOAL as u32;
+
     /// A stage whose learned low level never wants to stop (its stop head's bias is −20), over
     /// the default config's feature sizes.
     fn stage(dir: &std::path::Path, phase_ticks: u32) -> ControlStage {
+        stage_with(dir, phase_ticks, 0, AgentKind::Hcm)
+    }
+
+    /// As [`stage`], for `kind`, with `agent.earliest_stop_tick = earliest`.
+    fn stage_with(
+        dir: &std::path::Path,
+        phase_ticks: u32,
+        earliest: u32,
+        kind: AgentKind,
+    ) -> ControlStage {
         let mut cfg = robovln_config::Config::default();
-        cfg.agent.kind = AgentKind::Hcm;
+        cfg.agent.kind = kind;
+        cfg.agent.earliest_stop_tick = earliest;
         cfg.agent.weights_dir = dir.to_owned();
         cfg.agent.stop_phase_ticks = phase_ticks;
         let (f, e, h) = (
@@ -256,6 +274,7 @@ mod tests {
     fn goal(subgoal: u32) -> Goal {
         Goal {
             episode_id: 1,
+            tick: 0,
             stamp_ns: 0,
             subgoal,
             probabilities: [0.25; 4],
@@ -297,5 +316,31 @@ mod tests {
         assert_eq!((held.linear, held.angular, held.done), (0.0, 0.0, false));
         let none = s.policy([0.0; 3], None);
         assert_eq!((none.linear, none.angular), (0.0, 0.0));
+    }
+
+    #[test]
+    fn before_the_earliest_stop_tick_no_agent_ends_the_episode() {
+        let tmp = tempfile::tempdir().unwrap();
+        let at = |subgoal: u32, tick: u64| Goal {
+            tick,
+            ..goal(subgoal)
+        };
+        // A held stop phase, from tick 0, counts only once the sub-goal's tick reaches 5.
+        let mut hcm = stage_with(tmp.path(), 2, 5, AgentKind::Hcm);
+        let ended: Vec<bool> = (0..8)
+            .map(|k| hcm.policy([0.0; 3], Some(&at(3, k))).done)
+            .collect();
+        assert_eq!(ended, [false, false, false, false, false, true, true, true]);
+        // A flat agent's stop flag likewise.
+        let mut flat = stage_with(tmp.path(), 0, 5, AgentKind::Seq2seq);
+        let mut stop = |tick: u64| {
+            let g = Goal {
+                has_direct: 1,
+                direct: [0.2, 0.0, 1.0],
+                ..at(NO_SUBGOAL_LABEL, tick)
+            };
+            flat.policy([0.0; 3], Some(&g)).done
+        };
+        assert!(!stop(4) && stop(5));
     }
 }
