@@ -72,11 +72,11 @@ pub struct AgentConfig {
     /// likeliest sub-goal of all four. 0.6 was the best on val_seen for the shipped weights
     /// (docs/results.md) [probability].
     pub stop_phase_probability: f64,
-    /// No learned agent ends an episode before this tick: a hierarchical agent's high level
-    /// does not choose the stop phase (it takes the likeliest of the three moves), and neither
-    /// its low level's stop head nor a flat agent's stop counts. No train demonstration of the
-    /// default benchmark enters its stop phase before tick 143 (docs/results.md); 0 lets an
-    /// agent stop from the first tick [ticks].
+    /// No agent but the expert ends an episode before this tick: a hierarchical agent's high
+    /// level does not choose the stop phase (it takes the likeliest of the three moves), and
+    /// neither its low level's stop head nor a flat or random agent's stop counts. No train
+    /// demonstration of the default benchmark enters its stop phase before tick 143
+    /// (docs/results.md); 0 lets an agent stop from the first tick [ticks].
     pub earliest_stop_tick: u32,
     /// The HCM high level takes its previous sub-goal as an input, as the paper's does. Taught
     /// with the oracle's previous sub-goal, which repeats on 92% of the steps, it learns to copy
