@@ -166,7 +166,8 @@ impl ControlStage {
             return still;
         }
         let (rgb, depth) = g.features[..n].split_at(spec.rgb_features);
-        self.in_stop_phase = if g.subgoal == STOP_PHASE {
+        // The stop phase is held for its ticks after the earliest stop, not before.
+        self.in_stop_phase = if g.subgoal == STOP_PHASE && may_stop {
             self.in_stop_phase.saturating_add(1)
         } else {
             0
@@ -325,12 +326,16 @@ mod tests {
             tick,
             ..goal(subgoal)
         };
-        // A held stop phase, from tick 0, counts only once the sub-goal's tick reaches 5.
+        // A stop phase from tick 0, held for 2 ticks, counts from tick 5: it ends the episode
+        // at the second tick it is held from there.
         let mut hcm = stage_with(tmp.path(), 2, 5, AgentKind::Hcm);
         let ended: Vec<bool> = (0..8)
             .map(|k| hcm.policy([0.0; 3], Some(&at(3, k))).done)
             .collect();
-        assert_eq!(ended, [false, false, false, false, false, true, true, true]);
+        assert_eq!(
+            ended,
+            [false, false, false, false, false, false, true, true]
+        );
         // A flat agent's stop flag likewise.
         let mut flat = stage_with(tmp.path(), 0, 5, AgentKind::Seq2seq);
         let mut stop = |tick: u64| {
