@@ -647,6 +647,20 @@ pub(crate) mod tests {
         (&data.rgb[k * px * 3..(k + 1) * px * 3], depth)
     }
 
+    /// `reasoner`'s decisions over lane 0 of `data`, as one episode from its start.
+    pub(crate) fn drive(
+        reasoner: &mut crate::model::hcm::HcmReasoner,
+        data: &Batch,
+    ) -> Vec<crate::model::hcm::Decision> {
+        reasoner.start_episode(&data.tokens).unwrap();
+        (0..data.steps)
+            .map(|k| {
+                let (rgb, depth) = frame(data, k);
+                reasoner.observe(k as u64, rgb, &depth, 64, 64).unwrap()
+            })
+            .collect()
+    }
+
     /// Frames that tell the sub-goal: brighter for turning, so a policy can learn it. Lane 1
     /// ends two steps early and is padded.
     pub(crate) fn batch(seed: u64) -> Batch {
@@ -1117,11 +1131,8 @@ pub(crate) mod tests {
         let file = trainer.export_high_level("hcm", "test").unwrap();
         let mut reasoner = HcmReasoner::from_file(&file, &Frozen::default()).unwrap();
         reasoner.set_stop_phase_probability(threshold);
-        reasoner.start_episode(&data.tokens).unwrap();
         let mut choices = Vec::new();
-        for k in 0..data.steps {
-            let (rgb, depth) = frame(&data, k);
-            let decision = reasoner.observe(k as u64, rgb, &depth, 64, 64).unwrap();
+        for (k, decision) in drive(&mut reasoner, &data).iter().enumerate() {
             for (i, p) in decision.probabilities.iter().enumerate() {
                 assert!((trained[4 * k + i] - p).abs() < 1e-5, "step {k}");
             }

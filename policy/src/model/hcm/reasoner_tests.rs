@@ -5,7 +5,7 @@ use crate::model::encoders::Frozen;
 use crate::model::hcm::{HcmDims, HcmReasoner};
 use crate::model::high_level::HighLevelDims;
 use crate::model::trainer::Trainer;
-use crate::model::trainer::tests::{DIMS, SETTINGS, batch, first_lane, frame};
+use crate::model::trainer::tests::{DIMS, SETTINGS, batch, drive, first_lane};
 use crate::rt::low_level::STOP_PHASE;
 
 #[test]
@@ -28,13 +28,7 @@ fn before_the_earliest_tick_a_sure_stop_phase_gives_way_to_the_likeliest_move() 
         let mut reasoner = HcmReasoner::from_file(&file, &Frozen::default()).unwrap();
         reasoner.set_stop_phase_probability(0.9);
         reasoner.set_stop_phase_earliest_tick(earliest);
-        reasoner.start_episode(&data.tokens).unwrap();
-        (0..data.steps)
-            .map(|k| {
-                let (rgb, depth) = frame(&data, k);
-                reasoner.observe(k as u64, rgb, &depth, 64, 64).unwrap()
-            })
-            .collect::<Vec<_>>()
+        drive(&mut reasoner, &data)
     };
     let free = decide(0);
     assert!(free.iter().all(|d| d.subgoal == STOP_PHASE), "{free:?}");

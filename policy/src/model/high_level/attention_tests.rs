@@ -8,7 +8,7 @@ use super::{HighLevelDims, attention_weights};
 use crate::model::encoders::Frozen;
 use crate::model::hcm::{Carried, HcmDims, HcmReasoner};
 use crate::model::trainer::Trainer;
-use crate::model::trainer::tests::{DIMS, SETTINGS, batch, first_lane, frame};
+use crate::model::trainer::tests::{DIMS, SETTINGS, batch, drive, first_lane};
 
 #[test]
 fn the_weights_skip_padding_and_follow_the_query() {
@@ -81,10 +81,7 @@ fn with_attention_the_high_level_trains_and_drives_as_trained() {
     assert!(file.tensors.contains_key("high.instruction_query.weight"));
     let mut reasoner = HcmReasoner::from_file(&file, &Frozen::default()).unwrap();
     assert!(reasoner.dims().instruction_attention, "the file records it");
-    reasoner.start_episode(&lane.tokens).unwrap();
-    for k in 0..lane.steps {
-        let (rgb, depth) = frame(&lane, k);
-        let decision = reasoner.observe(k as u64, rgb, &depth, 64, 64).unwrap();
+    for (k, decision) in drive(&mut reasoner, &lane).iter().enumerate() {
         for (i, p) in decision.probabilities.iter().enumerate() {
             assert!((trained[4 * k + i] - p).abs() < 1e-5, "step {k}");
         }

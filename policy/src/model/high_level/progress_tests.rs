@@ -5,7 +5,7 @@
 use super::{HighLevelDims, PROGRESS_HEAD};
 use crate::model::encoders::Frozen;
 use crate::model::hcm::{Carried, HcmDims, HcmReasoner, choose};
-use crate::model::trainer::tests::{DIMS, SETTINGS, batch, first_lane, frame};
+use crate::model::trainer::tests::{DIMS, SETTINGS, batch, drive, first_lane};
 use crate::model::trainer::{Batch, TrainSettings, Trainer};
 use crate::rt::low_level::STOP_PHASE;
 
@@ -62,16 +62,7 @@ fn the_high_level_learns_the_share_done_and_the_reasoner_reads_it_as_trained() {
     let file = trainer.export_high_level("hcm", "test").unwrap();
     let mut reasoner = HcmReasoner::from_file(&file, &Frozen::default()).unwrap();
     assert!(reasoner.dims().progress_head, "the file records the head");
-    let run = |reasoner: &mut HcmReasoner| {
-        reasoner.start_episode(&lane.tokens).unwrap();
-        (0..lane.steps)
-            .map(|k| {
-                let (rgb, depth) = frame(&lane, k);
-                reasoner.observe(k as u64, rgb, &depth, 64, 64).unwrap()
-            })
-            .collect::<Vec<_>>()
-    };
-    let decisions = run(&mut reasoner);
+    let decisions = drive(&mut reasoner, &lane);
     for (k, d) in decisions.iter().enumerate() {
         let p = d.progress.unwrap();
         assert!(
@@ -87,7 +78,7 @@ fn the_high_level_learns_the_share_done_and_the_reasoner_reads_it_as_trained() {
     assert!(trained[lane.steps - 1] > trained[0] + 0.3, "{trained:?}");
     let share = 0.5 * (trained[0] + trained[lane.steps - 1]);
     reasoner.set_stop_phase_progress(share);
-    for (k, d) in run(&mut reasoner).iter().enumerate() {
+    for (k, d) in drive(&mut reasoner, &lane).iter().enumerate() {
         let expected = if trained[k] > share {
             STOP_PHASE
         } else {
@@ -98,7 +89,11 @@ fn the_high_level_learns_the_share_done_and_the_reasoner_reads_it_as_trained() {
 
     let plain = without.export_high_level("hcm", "test").unwrap();
     let mut reasoner = HcmReasoner::from_file(&plain, &Frozen::default()).unwrap();
-    assert!(run(&mut reasoner).iter().all(|d| d.progress.is_none()));
+    assert!(
+        drive(&mut reasoner, &lane)
+            .iter()
+            .all(|d| d.progress.is_none())
+    );
 }
 
 #[test]
