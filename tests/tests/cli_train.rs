@@ -110,52 +110,49 @@ fn agents_not_built_and_demos_of_another_dataset_exit_2() {
         let err = String::from_utf8_lossy(&o.stderr);
         assert!(err.contains("agent.kind") && err.contains(why), "{err}");
     }
-    // Its own previous sub-goal, for a high level that takes none.
-    let o = train(
-        &tmp.path().join("own"),
-        &["--agent", "hcm", "--set", "train.own_previous_subgoal=true"],
-    );
-    assert_refused(
-        &o,
-        &[
-            "train.own_previous_subgoal",
-            "agent.feed_previous_subgoal = false",
-        ],
-    );
-    // Its high level's own sub-goal for an agent with no low level.
-    let o = train(
-        &tmp.path().join("low"),
-        &["--agent", "pm", "--set", "train.low_level_own_subgoal=true"],
-    );
-    assert_refused(&o, &["train.low_level_own_subgoal", "pm"]);
-    // The high level's instruction attention for a flat agent with its own encoder.
-    let o = train(
-        &tmp.path().join("attend"),
-        &[
-            "--agent",
-            "cma",
-            "--set",
-            "agent.instruction_attention=true",
-        ],
-    );
-    assert_refused(&o, &["agent.instruction_attention", "cma"]);
-    // A progress head for a flat agent.
-    let o = train(
-        &tmp.path().join("head"),
-        &["--agent", "seq2seq", "--set", "agent.progress_head=true"],
-    );
-    assert_refused(&o, &["agent.progress_head", "seq2seq"]);
-    // A prefix that names none of the agent's parameters.
-    let o = train(
-        &tmp.path().join("none"),
-        &[
-            "--agent",
+    // Settings that do not fit the agent: (agent, setting, what the refusal names).
+    let misfits: [(&str, &str, &[&str]); 5] = [
+        // Its own previous sub-goal, for a high level that takes none.
+        (
             "hcm",
-            "--set",
+            "train.own_previous_subgoal=true",
+            &[
+                "train.own_previous_subgoal",
+                "agent.feed_previous_subgoal = false",
+            ],
+        ),
+        // Its high level's own sub-goal, for an agent with no low level.
+        (
+            "pm",
+            "train.low_level_own_subgoal=true",
+            &["train.low_level_own_subgoal", "pm"],
+        ),
+        // The high level's instruction attention, for a flat agent with its own encoder.
+        (
+            "cma",
+            "agent.instruction_attention=true",
+            &["agent.instruction_attention", "cma"],
+        ),
+        // A progress head, for a flat agent.
+        (
+            "seq2seq",
+            "agent.progress_head=true",
+            &["agent.progress_head", "seq2seq"],
+        ),
+        // A prefix that names none of the agent's parameters.
+        (
+            "hcm",
             "train.trainable=[\"high.nothing.\"]",
-        ],
-    );
-    assert_refused(&o, &["train.trainable", "high.nothing."]);
+            &["train.trainable", "high.nothing."],
+        ),
+    ];
+    for (i, (agent, setting, words)) in misfits.into_iter().enumerate() {
+        let o = train(
+            &tmp.path().join(format!("misfit{i}")),
+            &["--agent", agent, "--set", setting],
+        );
+        assert_refused(&o, words);
+    }
 
     // The same episodes under another dataset directory, one of its files changed.
     let other = tmp.path().join("other");
