@@ -106,9 +106,7 @@ fn agents_not_built_and_demos_of_another_dataset_exit_2() {
         ("expert", "nothing to learn"),
     ] {
         let o = train(&tmp.path().join("a"), &["--agent", agent]);
-        assert_eq!(o.status.code(), Some(2));
-        let err = String::from_utf8_lossy(&o.stderr);
-        assert!(err.contains("agent.kind") && err.contains(why), "{err}");
+        assert_refused(&o, &["agent.kind", why]);
     }
     // Settings that do not fit the agent: (agent, setting, what the refusal names).
     let misfits: [(&str, &str, &[&str]); 5] = [
@@ -179,12 +177,7 @@ fn agents_not_built_and_demos_of_another_dataset_exit_2() {
         "--out",
         tmp.path().join("b").to_str().unwrap(),
     ]);
-    assert_eq!(o.status.code(), Some(2));
-    let err = String::from_utf8_lossy(&o.stderr);
-    assert!(
-        err.contains("another dataset") && err.contains("manifest.json"),
-        "{err}"
-    );
+    assert_refused(&o, &["another dataset", "manifest.json"]);
 }
 
 /// Weights of a two-step smoke training, made once per test binary.
