@@ -1,5 +1,6 @@
 //! `robovln eval`: the paper-style table of an agent on whole splits, sharded and merged back
-//! to the same numbers as one run; bad shards and mismatched merges exit 2.
+//! to the same numbers as one run, or started past a split's first episodes; bad shards,
+//! skips past the split's end and mismatched merges exit 2.
 
 #![allow(clippy::unwrap_used)] // a test that cannot unwrap has failed
 
@@ -75,6 +76,14 @@ fn shards_merge_into_the_whole_evaluation() {
     let all = ids(&whole);
     assert_eq!(ids(&s0), [all[0], all[2]]);
     assert_eq!(ids(&s1), [all[1]]);
+    // --skip passes over the split's first episodes and takes --episodes from there on.
+    let skipped = report(&eval(&tmp.path().join("skip1"), &["--skip", "1"]));
+    assert_eq!(skipped["skipped_per_split"], 1);
+    assert_eq!(ids(&skipped)[..2], all[1..]);
+    assert_eq!(
+        skipped["splits"][1]["episodes"][0], whole["splits"][1]["episodes"][1],
+        "an episode's metrics do not depend on where its run began"
+    );
 
     let merged_dir = tmp.path().join("merged");
     let o = robovln(&[
@@ -120,6 +129,13 @@ fn bad_shards_missing_weights_and_a_stop_rule_the_weights_cannot_follow_exit_2()
             "{bad}"
         );
     }
+    let o = eval(&tmp.path().join("x"), &["--skip", "1000"]);
+    assert_eq!(o.status.code(), Some(2));
+    assert!(
+        String::from_utf8_lossy(&o.stderr).contains("run.skip_episodes = 1000"),
+        "{}",
+        String::from_utf8_lossy(&o.stderr)
+    );
     let none = tmp.path().join("none");
     let o = eval_agent(
         "hcm",

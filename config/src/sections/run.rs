@@ -20,6 +20,9 @@ pub struct RunConfig {
     pub split: String,
     /// Episodes to run from the split, in file order; 0 runs them all [episodes].
     pub episodes: u32,
+    /// Episodes passed over at the split's start before `episodes` are taken, so a held-out
+    /// range (say episodes 41–80) runs without its first 40 [episodes].
+    pub skip_episodes: u32,
     /// This run takes every `shard_count`-th of those episodes, starting at this one (0-based),
     /// so an evaluation spreads over machines; `robovln eval merge` joins the shards [index].
     pub shard_index: u32,
@@ -63,6 +66,7 @@ impl Default for RunConfig {
             mode: Mode::Lockstep,
             split: "val_unseen".into(),
             episodes: 10,
+            skip_episodes: 0,
             shard_index: 0,
             shard_count: 1,
             seed: 0,

@@ -46,6 +46,10 @@ pub struct EvalArgs {
     /// Episodes per split, in file order; 0 for all (default: 0).
     #[arg(long, value_name = "N", default_value_t = 0)]
     pub episodes: u32,
+    /// Episodes to pass over at each split's start before taking --episodes (default: 0), so
+    /// `--skip 40 --episodes 40` runs episodes 41–80.
+    #[arg(long, value_name = "K", default_value_t = 0)]
+    pub skip: u32,
     /// Run only shard I of N (every N-th episode from the I-th, 0-based); join the shards
     /// with `robovln eval merge`.
     #[arg(long, value_name = "I/N")]
@@ -153,6 +157,11 @@ fn evaluate(args: EvalArgs) -> Result<(), CliError> {
         "run.episodes",
         i64::from(args.episodes),
         "--episodes",
+    ));
+    overrides.push(Override::new(
+        "run.skip_episodes",
+        i64::from(args.skip),
+        "--skip",
     ));
     overrides.push(Override::new("record.enabled", args.record, "--record"));
     if args.in_process {

@@ -40,6 +40,9 @@ pub struct EvalReport {
     pub dataset: String,
     /// `run.episodes` (0: all).
     pub episodes_per_split: u32,
+    /// `run.skip_episodes`: episodes passed over at each split's start.
+    #[serde(default)]
+    pub skipped_per_split: u32,
     /// The shards this report holds, of how many.
     pub shards: Vec<u32>,
     pub shard_count: u32,
@@ -89,6 +92,7 @@ pub fn evaluate(
         weights: cfg.agent.weights_dir.display().to_string(),
         dataset: cfg.dataset.dir.display().to_string(),
         episodes_per_split: cfg.run.episodes,
+        skipped_per_split: cfg.run.skip_episodes,
         shards: vec![cfg.run.shard_index],
         shard_count: cfg.run.shard_count,
         splits: results,
@@ -116,6 +120,7 @@ pub fn merge(shards: &[PathBuf], out: &Path) -> Result<EvalReport, RunError> {
             && r.weights == first.weights
             && r.dataset == first.dataset
             && r.episodes_per_split == first.episodes_per_split
+            && r.skipped_per_split == first.skipped_per_split
             && r.shard_count == first.shard_count
             && r.splits
                 .iter()
@@ -123,8 +128,8 @@ pub fn merge(shards: &[PathBuf], out: &Path) -> Result<EvalReport, RunError> {
                 .eq(first.splits.iter().map(|s| &s.split));
         if !same {
             return Err(RunError::BadInput(format!(
-                "{}: another evaluation (agent, weights, dataset, episodes, splits or shard \
-                 count differ from {})",
+                "{}: another evaluation (agent, weights, dataset, episodes, skipped episodes, splits \
+                 or shard count differ from {})",
                 file.display(),
                 shards[0].join("eval.json").display()
             )));

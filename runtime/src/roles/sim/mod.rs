@@ -56,15 +56,20 @@ pub fn run(ctx: &RoleContext) -> Result<Vec<EpisodeOutcome>, RoleError> {
     })?;
     let loaded = load_split(&dir, split)?;
     let gt = loaded.ground_truth.unwrap_or_default();
+    let after_skip = loaded
+        .episodes
+        .episodes
+        .get(cfg.run.skip_episodes as usize..)
+        .unwrap_or_default();
     let take = match cfg.run.episodes {
-        0 => loaded.episodes.episodes.len(),
-        n => (n as usize).min(loaded.episodes.episodes.len()),
+        0 => after_skip.len(),
+        n => (n as usize).min(after_skip.len()),
     };
     let (index, count) = (
         cfg.run.shard_index as usize,
         cfg.run.shard_count.max(1) as usize,
     );
-    let episodes: Vec<_> = loaded.episodes.episodes[..take]
+    let episodes: Vec<_> = after_skip[..take]
         .iter()
         .skip(index)
         .step_by(count)
@@ -73,8 +78,10 @@ pub fn run(ctx: &RoleContext) -> Result<Vec<EpisodeOutcome>, RoleError> {
     let episodes = episodes.as_slice();
     if episodes.is_empty() {
         return Err(RoleError::BadInput(format!(
-            "{}: no episodes to run",
-            loaded.file.display()
+            "{}: no episodes to run (it holds {}; run.skip_episodes = {})",
+            loaded.file.display(),
+            loaded.episodes.episodes.len(),
+            cfg.run.skip_episodes
         )));
     }
 
