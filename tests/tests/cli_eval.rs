@@ -116,6 +116,24 @@ fn shards_merge_into_the_whole_evaluation() {
         assert_eq!(o.status.code(), Some(2));
         assert!(String::from_utf8_lossy(&o.stderr).contains("shard"));
     }
+    // The other shard of a run that skipped episodes belongs to another evaluation.
+    let skipped_shard = tmp.path().join("skipped_shard0");
+    report(&eval(&skipped_shard, &["--skip", "1", "--shard", "0/2"]));
+    let out = tmp.path().join("bad");
+    let o = robovln(&[
+        "eval",
+        "merge",
+        skipped_shard.to_str().unwrap(),
+        d1.to_str().unwrap(),
+        "--out",
+        out.to_str().unwrap(),
+    ]);
+    assert_eq!(o.status.code(), Some(2));
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(
+        err.contains("another evaluation") && err.contains("skipped"),
+        "{err}"
+    );
 }
 
 #[test]
