@@ -36,6 +36,14 @@ fn eval_agent(agent: &str, out: &Path, extra: &[&str]) -> std::process::Output {
     robovln(&args)
 }
 
+/// `robovln eval merge SHARDS... --out OUT --json`.
+fn merge(shards: &[&Path], out: &Path) -> std::process::Output {
+    let mut args = vec!["eval", "merge"];
+    args.extend(shards.iter().map(|d| d.to_str().unwrap()));
+    args.extend(["--out", out.to_str().unwrap(), "--json"]);
+    robovln(&args)
+}
+
 fn report(o: &std::process::Output) -> Value {
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
     serde_json::from_slice(&o.stdout).unwrap()
@@ -86,16 +94,7 @@ fn shards_merge_into_the_whole_evaluation() {
     );
 
     let merged_dir = tmp.path().join("merged");
-    let o = robovln(&[
-        "eval",
-        "merge",
-        d0.to_str().unwrap(),
-        d1.to_str().unwrap(),
-        "--out",
-        merged_dir.to_str().unwrap(),
-        "--json",
-    ]);
-    let merged = report(&o);
+    let merged = report(&merge(&[&d0, &d1], &merged_dir));
     assert_eq!(
         merged["splits"], whole["splits"],
         "each episode gives the same metrics in a shard as in the whole run"
@@ -107,27 +106,16 @@ fn shards_merge_into_the_whole_evaluation() {
     assert!(table.contains("| random | val_unseen | 3 |"), "{table}");
 
     // A shard missing, or one given twice, is refused.
-    for shards in [vec![&d0], vec![&d0, &d0]] {
-        let mut args = vec!["eval", "merge"];
-        args.extend(shards.iter().map(|d| d.to_str().unwrap()));
-        let out = tmp.path().join("bad");
-        args.extend(["--out", out.to_str().unwrap()]);
-        let o = robovln(&args);
+    let bad = tmp.path().join("bad");
+    for shards in [vec![d0.as_path()], vec![&d0, &d0]] {
+        let o = merge(&shards, &bad);
         assert_eq!(o.status.code(), Some(2));
         assert!(String::from_utf8_lossy(&o.stderr).contains("shard"));
     }
     // The other shard of a run that skipped episodes belongs to another evaluation.
     let skipped_shard = tmp.path().join("skipped_shard0");
     report(&eval(&skipped_shard, &["--skip", "1", "--shard", "0/2"]));
-    let out = tmp.path().join("bad");
-    let o = robovln(&[
-        "eval",
-        "merge",
-        skipped_shard.to_str().unwrap(),
-        d1.to_str().unwrap(),
-        "--out",
-        out.to_str().unwrap(),
-    ]);
+    let o = merge(&[&skipped_shard, &d1], &bad);
     assert_eq!(o.status.code(), Some(2));
     let err = String::from_utf8_lossy(&o.stderr);
     assert!(
