@@ -62,7 +62,13 @@ fn shards_merge_into_the_whole_evaluation() {
         let sr = s["mean"]["success_paper"].as_f64().unwrap();
         assert!((0.0..=1.0).contains(&sr));
     }
-    assert!(tmp.path().join("whole/results.md").is_file());
+    let header =
+        |dir: &str| std::fs::read_to_string(tmp.path().join(dir).join("results.md")).unwrap();
+    assert!(
+        header("whole").contains("episodes 1–3 of each split"),
+        "{}",
+        header("whole")
+    );
     assert!(tmp.path().join("whole/val_unseen/metrics.json").is_file());
 
     let shard = |i: &str| {
@@ -87,6 +93,11 @@ fn shards_merge_into_the_whole_evaluation() {
     // --skip passes over the split's first episodes and takes --episodes from there on.
     let skipped = report(&eval(&tmp.path().join("skip1"), &["--skip", "1"]));
     assert_eq!(skipped["skipped_per_split"], 1);
+    assert!(
+        header("skip1").contains("episodes 2–4 of each split"),
+        "{}",
+        header("skip1")
+    );
     assert_eq!(ids(&skipped)[..2], all[1..]);
     assert_eq!(
         skipped["splits"][1]["episodes"][0], whole["splits"][1]["episodes"][1],

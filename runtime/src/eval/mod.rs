@@ -206,16 +206,31 @@ fn write(report: &EvalReport, out: &Path) -> Result<(), RunError> {
     let file = out.join("eval.json");
     std::fs::write(&file, text + "\n").map_err(|e| fail(format!("{}: {e}", file.display())))?;
     let md = format!(
-        "# Evaluation of `{}`\n\nWeights `{}`, dataset `{}`, shards {:?} of {}.\n\n{}",
+        "# Evaluation of `{}`\n\nWeights `{}`, dataset `{}`, {}, shards {:?} of {}.\n\n{}",
         report.agent,
         report.weights,
         report.dataset,
+        episode_range(report),
         report.shards,
         report.shard_count,
         markdown(std::slice::from_ref(report))
     );
     let file = out.join("results.md");
     std::fs::write(&file, md).map_err(|e| fail(format!("{}: {e}", file.display())))
+}
+
+/// Which of each split's episodes ran, in words: a table from a `--skip` run must not read as
+/// one over the split's first episodes.
+fn episode_range(report: &EvalReport) -> String {
+    let first = report.skipped_per_split + 1;
+    match report.episodes_per_split {
+        0 if report.skipped_per_split == 0 => "all episodes of each split".into(),
+        0 => format!("episodes {first} to the end of each split"),
+        n => format!(
+            "episodes {first}–{} of each split",
+            report.skipped_per_split + n
+        ),
+    }
 }
 
 /// The columns of the table, as (heading, `mean` key). The last is the high level's
