@@ -109,7 +109,7 @@ fn agents_not_built_and_demos_of_another_dataset_exit_2() {
         assert_refused(&o, &["agent.kind", why]);
     }
     // Settings that do not fit the agent: (agent, setting, what the refusal names).
-    let misfits: [(&str, &str, &[&str]); 5] = [
+    let misfits: [(&str, &str, &[&str]); 6] = [
         // Its own previous sub-goal, for a high level that takes none.
         (
             "hcm",
@@ -136,6 +136,12 @@ fn agents_not_built_and_demos_of_another_dataset_exit_2() {
             "seq2seq",
             "agent.progress_head=true",
             &["agent.progress_head", "seq2seq"],
+        ),
+        // Odometry, an input of the hierarchical high level, for a flat agent.
+        (
+            "hcm_flat",
+            "agent.odometry=true",
+            &["agent.odometry", "hcm_flat"],
         ),
         // A prefix that names none of the agent's parameters.
         (

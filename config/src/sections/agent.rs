@@ -92,6 +92,12 @@ pub struct AgentConfig {
     /// place (which turn comes first). The hierarchical agents and `hcm_flat` have it;
     /// Seq2Seq, PM and CMA refuse it. Weights record which they were trained with [bool].
     pub instruction_attention: bool,
+    /// The HCM high level also takes the robot's odometry: its position and heading in the
+    /// frame of the episode's start pose, and the ticks elapsed. The frames alone do not show
+    /// whether a turn the instruction names is done or how far the robot has come. The
+    /// hierarchical agents have it; the flat ones refuse it. Weights record whether they
+    /// were trained with it [bool].
+    pub odometry: bool,
     /// A high level with a progress head enters the stop phase, whatever its probability,
     /// once it estimates more than this share of the episode done; 1 never [share].
     pub stop_phase_progress: f64,
@@ -228,6 +234,7 @@ impl Default for AgentConfig {
             feed_previous_subgoal: false,
             progress_head: false,
             instruction_attention: false,
+            odometry: false,
             stop_phase_progress: 1.0,
             feed_previous_command: false,
             oracle_subgoals: false,

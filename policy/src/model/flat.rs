@@ -23,7 +23,7 @@ use candle_nn::{Embedding, Linear, Module, VarBuilder, embedding, linear};
 use super::attention::{Dropout, masked_mean};
 use super::encoders::{Encoded, GRID_CHANNELS, VisualEncoder};
 use super::hcm::{Carried, WindowInputs, WindowOutputs, depth_tensor, rgb_tensor};
-use super::high_level::{HighLevel, HighLevelDims};
+use super::high_level::{Frames, HighLevel, HighLevelDims};
 use crate::rt::weights::TensorFile;
 
 /// Which flat agent.
@@ -307,8 +307,13 @@ impl Flat {
                 (h, states)
             }
             (Body::Hcm(high), Encoding::Hcm(text)) => {
+                let frames = Frames {
+                    rgb: &rgb,
+                    depth: &depth,
+                    odometry: None,
+                };
                 let (h, s) =
-                    high.hidden_sequence(text, &rgb, &depth, x.previous_subgoal, first, dropout)?;
+                    high.hidden_sequence(text, &frames, x.previous_subgoal, first, dropout)?;
                 logits = Some(high.logits(&h)?);
                 (h, vec![s])
             }
@@ -519,6 +524,7 @@ impl FlatReasoner {
             subgoal: &sub,
             previous_subgoal: &sub,
             previous_action: &Tensor::from_slice(&previous, (1, 1, 2), d)?,
+            odometry: None,
             own_previous: None,
             low_level_own: None,
         };

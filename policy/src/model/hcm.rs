@@ -13,8 +13,9 @@ use candle_nn::rnn::LSTMState;
 
 use super::attention::Dropout;
 use super::encoders::{Encoded, Frozen, FrozenRgb, VisualEncoder};
-use super::high_level::{CHOICES, HighLevel, HighLevelDims, Instruction};
+use super::high_level::{CHOICES, Frames, HighLevel, HighLevelDims, Instruction};
 use super::low_level::{CandleLowLevel, CandleState, LowLevelDims};
+use super::odometry::{ODOMETRY, odometry};
 use crate::rt::low_level::NO_SUBGOAL;
 use crate::rt::weights::TensorFile;
 
@@ -127,7 +128,7 @@ pub const TEXT_ENCODER_LEARNED: &str = "learned";
 pub const TEXT_ENCODER_MINILM: &str = "minilm";
 
 /// The metadata keys a high-level file records its sizes under.
-const META: [&str; 13] = [
+const META: [&str; 14] = [
     "vocabulary",
     "d_model",
     "heads",
@@ -141,6 +142,7 @@ const META: [&str; 13] = [
     "feeds_previous",
     "progress_head",
     "instruction_attention",
+    "odometry",
 ];
 
 /// Writes `dims` into a file's metadata.
@@ -159,6 +161,7 @@ pub fn write_high_metadata(file: &mut TensorFile, dims: &HighLevelDims) {
         usize::from(dims.feeds_previous),
         usize::from(dims.progress_head),
         usize::from(dims.instruction_attention),
+        usize::from(dims.odometry),
     ];
     for (k, v) in META.iter().zip(values) {
         file.metadata.insert((*k).to_owned(), v.to_string());
@@ -221,6 +224,7 @@ pub fn read_high_metadata(file: &TensorFile) -> Result<HighLevelDims> {
         feeds_previous: meta_flag(file, META[10], true)?,
         progress_head: meta_flag(file, META[11], false)?,
         instruction_attention: meta_flag(file, META[12], false)?,
+        odometry: meta_flag(file, META[13], false)?,
         pretrained_rgb: named(
             file,
             RGB_ENCODER_KEY,
@@ -273,6 +277,8 @@ pub struct HcmReasoner {
     stop_phase_progress: f32,
     /// The tick of an episode before which the stop phase is never chosen.
     stop_phase_earliest_tick: u64,
+    /// The pose of the episode's first observation, which odometry is measured from.
+    start_pose: Option<[f64; 3]>,
 }
 
 /// What the high level decides at one observation.
@@ -313,6 +319,7 @@ impl HcmReasoner {
             stop_phase_probability: 0.0,
             stop_phase_progress: 1.0,
             stop_phase_earliest_tick: 0,
+            start_pose: None,
         })
     }
 
@@ -345,14 +352,16 @@ impl HcmReasoner {
         self.text = Some(self.high.instruction(&t)?);
         self.state = self.high.zero_state(1)?;
         self.previous = NO_SUBGOAL;
+        self.start_pose = None;
         Ok(())
     }
 
-    /// The decision for one `h × w` frame, at tick `tick` of the episode: RGB bytes and depth
-    /// in metres.
+    /// The decision for one `h × w` frame, at tick `tick` of the episode and pose `pose`
+    /// `[x, y, yaw]` [m, m, rad]: RGB bytes and depth in metres.
     pub fn observe(
         &mut self,
         tick: u64,
+        pose: [f64; 3],
         rgb: &[u8],
         depth_m: &[f32],
         h: usize,
@@ -371,9 +380,23 @@ impl HcmReasoner {
             .encoder
             .depth
             .forward(&depth_tensor(depth_m, 1, h, w, &self.device)?)?;
+        let start = *self.start_pose.get_or_insert(pose);
+        let odometry = match self.high.dims().odometry {
+            true => Some(Tensor::from_slice(
+                &odometry(start, pose, tick),
+                (1, 1, ODOMETRY),
+                &self.device,
+            )?),
+            false => None,
+        };
+        let frames = Frames {
+            rgb: &r,
+            depth: &d,
+            odometry: odometry.as_ref(),
+        };
         let (logits, progress) = self
             .high
-            .step(&mut self.state, text, &r, &d, self.previous)?;
+            .step(&mut self.state, text, &frames, self.previous)?;
         let probabilities = softmax4(&logits);
         let early = tick < self.stop_phase_earliest_tick;
         let subgoal = match progress {
@@ -501,6 +524,9 @@ pub struct WindowInputs<'a> {
     pub previous_subgoal: &'a Tensor,
     /// `[B, T, 2]` the previous expert (v, ω), normalised.
     pub previous_action: &'a Tensor,
+    /// `[B, T, ODOMETRY]` the robot's motion since its episode's start
+    /// ([`super::odometry`]), which a high level with odometry reads.
+    pub odometry: Option<&'a Tensor>,
     /// Feed the high level its own previous choice, picked with this stop-phase threshold,
     /// instead of `previous_subgoal` (see [`HighLevel::forward_own_previous`]).
     pub own_previous: Option<f32>,
@@ -522,6 +548,11 @@ impl Hcm {
         let (b, t) = x.subgoal.dims2()?;
         let (rgb, depth) = self.encode(x.rgb, x.depth, x.rgb_map)?;
         let text = self.high.instruction(x.tokens)?;
+        let frames = Frames {
+            rgb: &rgb,
+            depth: &depth,
+            odometry: x.odometry,
+        };
         let (hidden, high_last, previous) = match x.own_previous {
             Some(stop_phase_probability) => {
                 let first = match &carried.previous {
@@ -530,8 +561,7 @@ impl Hcm {
                 };
                 let (hidden, last, choices) = self.high.forward_own_previous(
                     &text,
-                    &rgb,
-                    &depth,
+                    &frames,
                     &first,
                     t,
                     carried.high.as_ref(),
@@ -543,8 +573,7 @@ impl Hcm {
             None => {
                 let (hidden, last) = self.high.hidden_sequence(
                     &text,
-                    &rgb,
-                    &depth,
+                    &frames,
                     x.previous_subgoal,
                     carried.high.as_ref(),
                     dropout,

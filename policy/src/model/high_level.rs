@@ -8,6 +8,9 @@
 //! an input beside them, so the LSTM can tell which part of the route it is on; a mean keeps
 //! no word's place. The LSTM then runs step by step.
 //!
+//! With `odometry`, each step's pose in the start frame and the ticks elapsed
+//! ([`super::odometry`]) are an LSTM input beside what it sees.
+//!
 //! Without vision (the `hcm_novision` ablation) the LSTM sees the pooled instruction and the
 //! previous sub-goal only. With early fusion (the `hcm_early_fusion` ablation) each grid cell's
 //! RGB and depth channels become one key, and one block attends to the fused grid.
@@ -21,6 +24,7 @@ use candle_nn::{Embedding, Linear, Module, VarBuilder, embedding, linear};
 use super::attention::{CrossAttentionBlock, Dropout, masked_mean, position_code};
 use super::encoders::{Encoded, GRID_CHANNELS, GRID_SIDE, RgbEncoder};
 use super::hcm::choices_of;
+use super::odometry::ODOMETRY;
 use super::pretrained::minilm::{self, MiniLm};
 use crate::rt::low_level::{NO_SUBGOAL, SUBGOALS};
 
@@ -64,6 +68,18 @@ pub struct HighLevelDims {
     pub progress_head: bool,
     /// The contexts are pooled over the tokens by the LSTM state's attention, not averaged.
     pub instruction_attention: bool,
+    /// The robot's motion since the episode's start ([`super::odometry`]) is an input.
+    pub odometry: bool,
+}
+
+/// What the high level is given at each of `B·T` steps, in sequence-major order.
+#[derive(Debug, Clone, Copy)]
+pub struct Frames<'a> {
+    pub rgb: &'a Encoded,
+    pub depth: &'a Encoded,
+    /// `[B, T, ODOMETRY]` or `[B·T, ODOMETRY]`, which a high level with
+    /// [`HighLevelDims::odometry`] requires and any other ignores.
+    pub odometry: Option<&'a Tensor>,
 }
 
 /// The instruction encoded once per episode: `[B, L, d]` features and the `[B, L]` token
@@ -100,6 +116,8 @@ enum Seen {
         contexts: Vec<Tensor>,
         /// `[B, T, G]` the global visual features; `None` without vision.
         globals: Option<Tensor>,
+        /// `[B, T, ODOMETRY]`; `None` without odometry.
+        odometry: Option<Tensor>,
     },
 }
 
@@ -146,7 +164,7 @@ impl HighLevel {
             (true, true) => (contexts + 1) * d + dims.rgb + dims.depth + dims.embedding,
             (true, false) => contexts * d + dims.rgb + dims.depth + dims.embedding,
             (false, _) => d + dims.embedding,
-        };
+        } + if dims.odometry { ODOMETRY } else { 0 };
         let rgb_channels = RgbEncoder::cell_channels(dims.pretrained_rgb);
         let block = |name: &str| CrossAttentionBlock::new(d, dims.heads, dims.ff, vb.pp(name));
         let grids = if dims.early_fusion {
@@ -221,18 +239,17 @@ impl HighLevel {
     }
 
     /// Logits `[B, T, 4]` for `T` steps of `B` sequences, and the LSTM's last state.
-    /// `rgb` and `depth` hold the `B·T` frames' encodings in sequence-major order; `previous`
-    /// `[B, T]` holds the sub-goal before each step (row 4 for none).
+    /// `frames` holds the `B·T` steps' encodings in sequence-major order; `previous` `[B, T]`
+    /// holds the sub-goal before each step (row 4 for none).
     pub fn forward_sequence(
         &self,
         text: &Instruction,
-        rgb: &Encoded,
-        depth: &Encoded,
+        frames: &Frames<'_>,
         previous: &Tensor,
         init: Option<&LSTMState>,
         dropout: &mut Dropout<'_>,
     ) -> Result<(Tensor, LSTMState)> {
-        let (h, last) = self.hidden_sequence(text, rgb, depth, previous, init, dropout)?;
+        let (h, last) = self.hidden_sequence(text, frames, previous, init, dropout)?;
         Ok((self.logits(&h)?, last))
     }
 
@@ -240,15 +257,14 @@ impl HighLevel {
     pub fn hidden_sequence(
         &self,
         text: &Instruction,
-        rgb: &Encoded,
-        depth: &Encoded,
+        frames: &Frames<'_>,
         previous: &Tensor,
         init: Option<&LSTMState>,
         dropout: &mut Dropout<'_>,
     ) -> Result<(Tensor, LSTMState)> {
         let (b, t) = previous.dims2()?;
         let prev = self.previous_embedding(previous)?.reshape((b, t, ()))?;
-        let seen = match self.seen(text, rgb, depth, (b, t), dropout)? {
+        let seen = match self.seen(text, frames, (b, t), dropout)? {
             Seen::Pooled(seen) => seen,
             tokens => {
                 let mut state = match init {
@@ -292,8 +308,7 @@ impl HighLevel {
     pub fn forward_own_previous(
         &self,
         text: &Instruction,
-        rgb: &Encoded,
-        depth: &Encoded,
+        frames: &Frames<'_>,
         first: &[u32],
         steps: usize,
         init: Option<&LSTMState>,
@@ -301,7 +316,7 @@ impl HighLevel {
         stop_phase_probability: f32,
     ) -> Result<(Tensor, LSTMState, Vec<u32>)> {
         let b = first.len();
-        let seen = self.seen(text, rgb, depth, (b, steps), dropout)?;
+        let seen = self.seen(text, frames, (b, steps), dropout)?;
         let mut state = match init {
             Some(s) => s.clone(),
             None => self.lstm.zero_state(b)?,
@@ -344,12 +359,11 @@ impl HighLevel {
         &self,
         state: &mut LSTMState,
         text: &Instruction,
-        rgb: &Encoded,
-        depth: &Encoded,
+        frames: &Frames<'_>,
         previous: usize,
     ) -> Result<(Vec<f32>, Option<f32>)> {
         let prev = Tensor::from_slice(&[previous as u32], (1, 1), text.features.device())?;
-        let seen = self.seen(text, rgb, depth, (1, 1), &mut Dropout::off())?;
+        let seen = self.seen(text, frames, (1, 1), &mut Dropout::off())?;
         let x = Tensor::cat(
             &[
                 self.seen_at(&seen, text, 0, state.h())?,
@@ -391,21 +405,34 @@ impl HighLevel {
     fn seen(
         &self,
         text: &Instruction,
-        rgb: &Encoded,
-        depth: &Encoded,
+        frames: &Frames<'_>,
         (b, t): (usize, usize),
         dropout: &mut Dropout<'_>,
     ) -> Result<Seen> {
+        let (rgb, depth) = (frames.rgb, frames.depth);
+        let odometry = match (self.dims.odometry, frames.odometry) {
+            (false, _) => None,
+            (true, Some(o)) => Some(o.reshape((b, t, ODOMETRY))?),
+            (true, None) => {
+                return Err(candle_core::Error::Msg(
+                    "the high level reads odometry and none was given".into(),
+                ));
+            }
+        };
         if !self.dims.instruction_attention {
-            return Ok(Seen::Pooled(
-                self.seen_inputs(text, rgb, depth, (b, t), dropout)?
-                    .reshape((b, t, ()))?,
-            ));
+            let seen = self
+                .seen_inputs(text, rgb, depth, (b, t), dropout)?
+                .reshape((b, t, ()))?;
+            return Ok(Seen::Pooled(match odometry {
+                Some(o) => Tensor::cat(&[seen, o], D::Minus1)?,
+                None => seen,
+            }));
         }
         if !self.dims.vision {
             return Ok(Seen::Tokens {
                 contexts: Vec::new(),
                 globals: None,
+                odometry,
             });
         }
         let (_, l, d) = text.features.dims3()?;
@@ -418,15 +445,20 @@ impl HighLevel {
         Ok(Seen::Tokens {
             contexts,
             globals: Some(globals),
+            odometry,
         })
     }
 
     /// Step `i` of `seen`, `[B, inputs − embedding]`; `h` `[B, hidden]` is the LSTM's output
     /// at the step before, which attends over the tokens when they are not pooled yet.
     fn seen_at(&self, seen: &Seen, text: &Instruction, i: usize, h: &Tensor) -> Result<Tensor> {
-        let (contexts, globals) = match seen {
+        let (contexts, globals, odometry) = match seen {
             Seen::Pooled(x) => return x.narrow(1, i, 1)?.squeeze(1),
-            Seen::Tokens { contexts, globals } => (contexts, globals),
+            Seen::Tokens {
+                contexts,
+                globals,
+                odometry,
+            } => (contexts, globals, odometry),
         };
         let query = self.query.as_ref().ok_or_else(|| {
             candle_core::Error::Msg("instruction attention without its query".into())
@@ -441,6 +473,9 @@ impl HighLevel {
             parts.push(g.narrow(1, i, 1)?.squeeze(1)?);
         }
         parts.push(pool(&text.features)?);
+        if let Some(o) = odometry {
+            parts.push(o.narrow(1, i, 1)?.squeeze(1)?);
+        }
         Tensor::cat(&parts, D::Minus1)
     }
 
@@ -535,3 +570,6 @@ mod progress_tests;
 
 #[cfg(test)]
 mod attention_tests;
+
+#[cfg(test)]
+mod odometry_tests;

@@ -9,6 +9,7 @@ pub mod flat;
 pub mod hcm;
 pub mod high_level;
 pub mod low_level;
+pub mod odometry;
 pub mod pretrained;
 pub mod trainer;
 

@@ -23,6 +23,7 @@ use super::hcm::{
     rgb_tensor, write_high_metadata,
 };
 use super::high_level::PROGRESS_HEAD;
+use super::odometry::ODOMETRY;
 use crate::feature_maps::FeatureMaps;
 use crate::rt::weights::TensorFile;
 
@@ -51,6 +52,8 @@ pub struct Batch {
     /// [m/s, rad/s].
     pub action: Vec<[f32; 2]>,
     pub previous_action: Vec<[f32; 2]>,
+    /// `[B·T]` the robot's motion since its episode's start ([`super::odometry`]).
+    pub odometry: Vec<[f32; ODOMETRY]>,
     /// `[B·T]` 1 on the declared stop.
     pub stop: Vec<f32>,
     /// `[B·T]` the share of its episode done at the step, 0 at the first and 1 at the last.
@@ -277,6 +280,11 @@ impl Trainer {
         let subgoal = Tensor::from_slice(&batch.subgoal, (b, t), d)?;
         let previous_subgoal = Tensor::from_slice(&batch.previous_subgoal, (b, t), d)?;
         let previous_action = Tensor::from_vec(norm(&batch.previous_action), (b, t, 2), d)?;
+        let odometry = Tensor::from_vec(
+            batch.odometry.iter().flatten().copied().collect(),
+            (b, t, ODOMETRY),
+            d,
+        )?;
         let keep: Vec<f32> = batch.starts.iter().map(|&s| f32::from(!s)).collect();
         let keep = Tensor::from_vec(keep, (b, 1), d)?;
         let start = carried.for_next(&keep)?;
@@ -301,6 +309,7 @@ impl Trainer {
             subgoal: &subgoal,
             previous_subgoal: &previous_subgoal,
             previous_action: &previous_action,
+            odometry: Some(&odometry),
             own_previous: self.settings.own_previous_subgoal,
             low_level_own: self.settings.low_level_own_subgoal,
         };
@@ -566,7 +575,7 @@ pub(crate) mod tests {
     #![allow(clippy::unwrap_used)]
 
     use super::*;
-    use crate::model::high_level::HighLevelDims;
+    use crate::model::high_level::{Frames, HighLevelDims};
     use crate::model::low_level::{CandleLowLevel, CandleState, LowLevelDims};
     use crate::rt::low_level::LowLevelPolicy;
 
@@ -587,6 +596,7 @@ pub(crate) mod tests {
             pretrained_text: false,
             progress_head: false,
             instruction_attention: false,
+            odometry: false,
         },
         low: LowLevelDims {
             rgb: 16,
@@ -625,6 +635,7 @@ pub(crate) mod tests {
         for v in [&mut data.action, &mut data.previous_action] {
             v.truncate(t);
         }
+        data.odometry.truncate(t);
         for v in [
             &mut data.stop,
             &mut data.progress,
@@ -647,6 +658,12 @@ pub(crate) mod tests {
         (&data.rgb[k * px * 3..(k + 1) * px * 3], depth)
     }
 
+    /// The pose at step `k` of every lane of [`batch`]: a curve, so odometry varies.
+    pub(crate) fn pose(k: usize) -> [f64; 3] {
+        let k = k as f64;
+        [1.0 + 0.05 * k, -2.0 + 0.02 * k * k, 0.3 + 0.1 * k]
+    }
+
     /// `reasoner`'s decisions over lane 0 of `data`, as one episode from its start.
     pub(crate) fn drive(
         reasoner: &mut crate::model::hcm::HcmReasoner,
@@ -656,7 +673,9 @@ pub(crate) mod tests {
         (0..data.steps)
             .map(|k| {
                 let (rgb, depth) = frame(data, k);
-                reasoner.observe(k as u64, rgb, &depth, 64, 64).unwrap()
+                reasoner
+                    .observe(k as u64, pose(k), rgb, &depth, 64, 64)
+                    .unwrap()
             })
             .collect()
     }
@@ -706,6 +725,9 @@ pub(crate) mod tests {
             previous_subgoal,
             action,
             previous_action,
+            odometry: (0..b * t)
+                .map(|i| crate::model::odometry::odometry(pose(0), pose(i % t), (i % t) as u64))
+                .collect(),
             stop: (0..b * t).map(|i| f32::from(i % t == t - 1)).collect(),
             progress: (0..b * t)
                 .map(|i| (i % t) as f32 / (t - 1) as f32)
@@ -1025,14 +1047,23 @@ pub(crate) mod tests {
         for tokens in [&[][..], &[0, 0][..]] {
             reasoner.start_episode(tokens).unwrap();
             reasoner
-                .observe(0, &data.rgb[..64 * 64 * 3], &[1.0; 64 * 64], 64, 64)
+                .observe(
+                    0,
+                    pose(0),
+                    &data.rgb[..64 * 64 * 3],
+                    &[1.0; 64 * 64],
+                    64,
+                    64,
+                )
                 .unwrap();
         }
         reasoner.start_episode(&[2, 3, 4, 0]).unwrap();
         let mut chosen = Vec::new();
         for k in 0..t {
             let (rgb, depth) = frame(&data, k);
-            let decision = reasoner.observe(k as u64, rgb, &depth, 64, 64).unwrap();
+            let decision = reasoner
+                .observe(k as u64, pose(k), rgb, &depth, 64, 64)
+                .unwrap();
             assert_eq!(decision.features.len(), DIMS.low.rgb + DIMS.low.depth);
             chosen.push(decision);
         }
@@ -1060,7 +1091,17 @@ pub(crate) mod tests {
         let prev = Tensor::from_slice(&data.previous_subgoal, (1, t), &d).unwrap();
         let (logits, _) = m
             .high
-            .forward_sequence(&text, &r, &dd, &prev, None, &mut Dropout::off())
+            .forward_sequence(
+                &text,
+                &Frames {
+                    rgb: &r,
+                    depth: &dd,
+                    odometry: None,
+                },
+                &prev,
+                None,
+                &mut Dropout::off(),
+            )
             .unwrap();
         let p = candle_nn::ops::softmax_last_dim(&logits)
             .unwrap()
@@ -1168,6 +1209,7 @@ pub(crate) mod tests {
             b.previous_subgoal = rows.iter().map(|&r| whole.previous_subgoal[r]).collect();
             b.action = rows.iter().map(|&r| whole.action[r]).collect();
             b.previous_action = rows.iter().map(|&r| whole.previous_action[r]).collect();
+            b.odometry = rows.iter().map(|&r| whole.odometry[r]).collect();
             b.stop = rows.iter().map(|&r| whole.stop[r]).collect();
             b.valid = vec![1.0; rows.len()];
             b.expert = vec![1.0; rows.len()];

@@ -167,7 +167,7 @@ impl HighLevel {
             } => {
                 let (rgb, depth, hh, w) = frame(o);
                 let d = reasoner
-                    .observe(o.tick, rgb, depth, hh, w)
+                    .observe(o.tick, o.pose, rgb, depth, hh, w)
                     .map_err(|e| RoleError::Runtime(format!("high level: {e}")))?;
                 let label = if *oracle {
                     usize::from(o.oracle.min(3))

@@ -8,6 +8,7 @@ use std::path::Path;
 use std::rc::Rc;
 
 use robovln_policy::feature_maps::FeatureMaps;
+use robovln_policy::model::odometry::odometry;
 use robovln_policy::model::pretrained::minilm::MiniLm;
 use robovln_policy::model::trainer::Batch;
 use robovln_policy::rt::low_level::NO_SUBGOAL;
@@ -162,6 +163,7 @@ impl<'a> Lanes<'a> {
             previous_subgoal: vec![NO_SUBGOAL as u32; b * steps],
             action: vec![[0.0; 2]; b * steps],
             previous_action: vec![[0.0; 2]; b * steps],
+            odometry: vec![odometry([0.0; 3], [0.0; 3], 0); b * steps],
             stop: vec![0.0; b * steps],
             progress: vec![0.0; b * steps],
             valid: vec![0.0; b * steps],
@@ -173,6 +175,7 @@ impl<'a> Lanes<'a> {
             let n = (p.to - p.at).min(steps);
             let c = &p.chunk;
             let last = (p.to - p.from).saturating_sub(1).max(1) as f32;
+            let start = c.pose[p.from].map(f64::from);
             batch.tokens[lane * token_len..lane * token_len + p.tokens.len()]
                 .copy_from_slice(&p.tokens);
             for k in 0..n {
@@ -195,6 +198,8 @@ impl<'a> Lanes<'a> {
                 batch.action[dst] = c.action[src];
                 batch.stop[dst] = f32::from(c.stop[src]);
                 batch.progress[dst] = (src - p.from) as f32 / last;
+                batch.odometry[dst] =
+                    odometry(start, c.pose[src].map(f64::from), (src - p.from) as u64);
                 batch.valid[dst] = 1.0;
                 batch.expert[dst] = f32::from(c.expert[src]);
                 if src > p.from {
@@ -264,8 +269,8 @@ pub fn split_tokens(
 mod tests {
     use super::*;
 
-    /// A chunk of two episodes, 3 and 5 steps, whose step `t` has action `[t, 0]` and every
-    /// value of its map `t`.
+    /// A chunk of two episodes, 3 and 5 steps, whose step `t` has action `[t, 0]`, every
+    /// value of its map `t`, and its pose `t` metres along x.
     fn chunk() -> Chunk {
         let mut c = Chunk::new(1, 1);
         let mut maps = FeatureMaps::new(2, 1, 1);
@@ -275,7 +280,7 @@ mod tests {
             c.subgoal.push(0);
             c.action.push([f32::from(t), 0.0]);
             c.stop.push(0);
-            c.pose.push([0.0; 3]);
+            c.pose.push([f32::from(t), 0.0, 0.0]);
             c.expert.push(1);
             maps.values.extend([half::f16::from_f32(f32::from(t)); 2]);
         }
@@ -298,6 +303,7 @@ mod tests {
         };
         let mut lanes = Lanes::new(dir.path(), &[name], spec, &tokens, &mut keep);
         let mut seen = 0;
+        let mut ticks_seen = Vec::new();
         while let Some(b) = lanes.next_batch().unwrap() {
             let maps = b.rgb_maps.as_ref().unwrap();
             assert_eq!(maps.len(), b.lanes * b.steps);
@@ -308,10 +314,19 @@ mod tests {
                     0.0
                 };
                 assert!(maps.map(k).iter().all(|v| v.to_f32() == want), "slot {k}");
+                // A metre a tick from the episode's own start, in whichever window.
+                let [ahead, _, _, _, ticks] = b.odometry[k];
+                assert!((ahead * 5.0 - ticks * 500.0).abs() < 1e-4, "slot {k}");
                 seen += usize::from(b.valid[k] > 0.0);
+                if b.valid[k] > 0.0 {
+                    ticks_seen.push(ticks * 500.0);
+                }
             }
         }
         assert_eq!(seen, 8);
+        // Ticks 0–2 of the first episode and 0–4 of the second: each counts from its own.
+        let ticks: f32 = ticks_seen.iter().sum();
+        assert!((ticks - 13.0).abs() < 1e-3, "{ticks_seen:?}");
         // Without `rgb_maps` the batches carry none, and a chunk without maps is refused
         // when they are asked for.
         let mut plain = chunk();

@@ -467,6 +467,12 @@ fn agent_dims(cfg: &Config, vocabulary: usize) -> Result<AgentDims, DatasetError
             kind.name()
         )));
     }
+    if cfg.agent.odometry && kind.is_flat() {
+        return Err(DatasetError::BadInput(format!(
+            "agent.odometry = true: an input of a hierarchical high level, which {} has not",
+            kind.name()
+        )));
+    }
     let hcm = hcm_dims(cfg, vocabulary);
     let flat = |kind| {
         AgentDims::Flat(FlatDims {
@@ -626,6 +632,7 @@ fn hcm_dims(cfg: &Config, vocabulary: usize) -> HcmDims {
             pretrained_text: a.text_encoder == TextEncoder::Minilm,
             progress_head: a.progress_head,
             instruction_attention: a.instruction_attention,
+            odometry: a.odometry,
         },
         low: LowLevelDims {
             rgb: a.rgb_feature_dim as usize,
