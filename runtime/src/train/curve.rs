@@ -49,7 +49,11 @@ pub fn draw(log: &TrainLog, path: &Path) -> Result<(), String> {
     }
     draw_text(&mut pm, 10.0, TOP - 4.0, &format!("{top:.3}"), INK, 1.0);
     draw_text(&mut pm, 10.0, TOP + ph - 4.0, "0", INK, 1.0);
-    draw_text(&mut pm, LEFT, H - 30.0, "epoch", INK, 1.0);
+    draw_text(&mut pm, LEFT + pw / 2.0 - 20.0, H - 24.0, "epoch", INK, 1.0);
+    for i in 0..log.epochs.len() {
+        let label = (i + 1).to_string();
+        draw_text(&mut pm, x_of(i) - 4.0, TOP + ph + 10.0, &label, INK, 1.0);
+    }
     for (colour, pick) in [
         (
             TRAIN,
@@ -85,9 +89,77 @@ pub fn draw(log: &TrainLog, path: &Path) -> Result<(), String> {
             stroke(&mut pm, &p, [120, 120, 120], 1.0, dash);
         }
     }
-    fill(&mut pm, W - 250.0, 16.0, 12.0, 12.0, TRAIN);
-    draw_text(&mut pm, W - 232.0, 18.0, "train", INK, 1.0);
-    fill(&mut pm, W - 160.0, 16.0, 12.0, 12.0, VAL);
-    draw_text(&mut pm, W - 142.0, 18.0, "val_seen", INK, 1.0);
+    // The legend sits under the title, which a long stage name stretches across the top.
+    fill(&mut pm, LEFT, 38.0, 12.0, 12.0, TRAIN);
+    draw_text(&mut pm, LEFT + 18.0, 40.0, "train", INK, 1.0);
+    fill(&mut pm, LEFT + 90.0, 38.0, 12.0, 12.0, VAL);
+    draw_text(&mut pm, LEFT + 108.0, 40.0, "val_seen", INK, 1.0);
+    if log.best_epoch.is_some() {
+        draw_text(
+            &mut pm,
+            LEFT + 200.0,
+            40.0,
+            "- - best epoch",
+            [120, 120, 120],
+            1.0,
+        );
+    }
     save_png(&pm, path)
+}
+
+#[cfg(test)]
+mod tests {
+    #![allow(clippy::unwrap_used)]
+
+    use super::*;
+
+    fn log() -> TrainLog {
+        let epoch = |k: u32, train: f64, val: f64| super::super::EpochLog {
+            epoch: k,
+            train_loss: train,
+            val_seen_loss: val,
+            val_seen_parts: Default::default(),
+            steps: 100,
+            steps_per_second: 10.0,
+        };
+        TrainLog {
+            agent: "hcm".into(),
+            stage: "encoders, high level and low level".into(),
+            dataset_sha256: String::new(),
+            seed: 0,
+            epochs: vec![epoch(1, 1.6, 1.4), epoch(2, 1.3, 1.3), epoch(3, 1.2, 1.25)],
+            best_epoch: Some(3),
+            best_val_seen_loss: Some(1.25),
+            stopped: "max_epochs".into(),
+            init: None,
+            trainable: Vec::new(),
+        }
+    }
+
+    /// Pixels of `rgb` in rows `rows` of `pm`.
+    fn count(pm: &Pixmap, rows: std::ops::Range<u32>, rgb: [u8; 3]) -> usize {
+        rows.flat_map(|y| (0..pm.width()).map(move |x| (x, y)))
+            .filter(|&(x, y)| {
+                let p = pm.pixel(x, y).unwrap();
+                [p.red(), p.green(), p.blue()] == rgb
+            })
+            .count()
+    }
+
+    #[test]
+    fn the_legend_keeps_clear_of_the_title_and_both_curves_are_drawn() {
+        let dir = tempfile::tempdir().unwrap();
+        let file = dir.path().join("loss.png");
+        draw(&log(), &file).unwrap();
+        let pm = Pixmap::load_png(&file).unwrap();
+        assert_eq!((pm.width(), pm.height()), (W as u32, H as u32));
+        // The title's band holds ink and no legend swatch.
+        assert!(count(&pm, 10..32, INK) > 0);
+        assert_eq!(count(&pm, 10..32, TRAIN) + count(&pm, 10..32, VAL), 0);
+        // Both swatches sit under it, and both curves lie in the plot.
+        for colour in [TRAIN, VAL] {
+            assert!(count(&pm, 36..52, colour) >= 100, "{colour:?}");
+            assert!(count(&pm, TOP as u32..(H - BOTTOM) as u32, colour) > 100);
+        }
+    }
 }
