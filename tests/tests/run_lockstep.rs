@@ -135,6 +135,14 @@ fn threads_drive_the_same_trajectories_as_three_processes() {
     assert_eq!(mt["processes"], "threads");
     assert_eq!(driven(&p), driven(&t));
     assert_eq!(mp["task"], mt["task"]);
+    // --skip passes over the split's first episodes and takes --episodes from there: episodes
+    // 3–5, which both runs hold, drive as they did.
+    let skipped = run(&tmp.path().join("skip2"), &["--in-process", "--skip", "2"]);
+    let all = mt["task"]["episodes"].as_array().unwrap();
+    let rest = skipped["task"]["episodes"].as_array().unwrap();
+    assert!(rest.len() >= 3, "{}", rest.len());
+    assert_eq!(rest[..3], all[2..]);
+    assert_ne!(rest[0], all[0]);
 }
 
 #[test]

@@ -10,10 +10,10 @@ use nalgebra::{Isometry2, Vector2};
 pub const ODOMETRY: usize = 5;
 
 /// Metres of displacement that read as 1: about half an episode's path.
-const DISPLACEMENT_SCALE_M: f64 = 5.0;
+pub const DISPLACEMENT_SCALE_M: f64 = 5.0;
 
 /// Ticks that read as 1: about an expert episode's length.
-const TICK_SCALE: f64 = 500.0;
+pub const TICK_SCALE: f64 = 500.0;
 
 /// The features of pose `pose` `[x, y, yaw]` at tick `tick` of an episode that began at
 /// `start` [m, m, rad].

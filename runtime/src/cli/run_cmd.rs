@@ -49,6 +49,10 @@ pub struct RunArgs {
     /// Episodes from the split, in file order; 0 for all (default: run.episodes).
     #[arg(long, value_name = "N")]
     pub episodes: Option<u32>,
+    /// Episodes to pass over at the split's start before taking --episodes (default:
+    /// run.skip_episodes), so `--skip 40 --episodes 40` runs episodes 41–80.
+    #[arg(long, value_name = "K")]
+    pub skip: Option<u32>,
     /// Output directory (default: run.out_dir/run.name).
     #[arg(long, value_name = "DIR")]
     pub out: Option<PathBuf>,
@@ -175,6 +179,9 @@ pub fn run_supervised(args: RunArgs) -> Result<(), CliError> {
     }
     if let Some(n) = args.episodes {
         overrides.push(Override::new("run.episodes", i64::from(n), "--episodes"));
+    }
+    if let Some(k) = args.skip {
+        overrides.push(Override::new("run.skip_episodes", i64::from(k), "--skip"));
     }
     if args.in_process {
         overrides.push(Override::new("run.in_process", true, "--in-process"));

@@ -268,6 +268,7 @@ pub fn split_tokens(
 #[cfg(test)]
 mod tests {
     use super::*;
+    use robovln_policy::model::odometry::{DISPLACEMENT_SCALE_M, TICK_SCALE};
 
     /// A chunk of two episodes, 3 and 5 steps, whose step `t` has action `[t, 0]`, every
     /// value of its map `t`, and its pose `t` metres along x.
@@ -316,16 +317,20 @@ mod tests {
                 assert!(maps.map(k).iter().all(|v| v.to_f32() == want), "slot {k}");
                 // A metre a tick from the episode's own start, in whichever window.
                 let [ahead, _, _, _, ticks] = b.odometry[k];
-                assert!((ahead * 5.0 - ticks * 500.0).abs() < 1e-4, "slot {k}");
+                let (metres, ticks) = (
+                    f64::from(ahead) * DISPLACEMENT_SCALE_M,
+                    f64::from(ticks) * TICK_SCALE,
+                );
+                assert!((metres - ticks).abs() < 1e-4, "slot {k}");
                 seen += usize::from(b.valid[k] > 0.0);
                 if b.valid[k] > 0.0 {
-                    ticks_seen.push(ticks * 500.0);
+                    ticks_seen.push(ticks);
                 }
             }
         }
         assert_eq!(seen, 8);
         // Ticks 0–2 of the first episode and 0–4 of the second: each counts from its own.
-        let ticks: f32 = ticks_seen.iter().sum();
+        let ticks: f64 = ticks_seen.iter().sum();
         assert!((ticks - 13.0).abs() < 1e-3, "{ticks_seen:?}");
         // Without `rgb_maps` the batches carry none, and a chunk without maps is refused
         // when they are asked for.
