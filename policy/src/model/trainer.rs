@@ -680,6 +680,56 @@ pub(crate) mod tests {
             .collect()
     }
 
+    /// What [`trains_and_drives_as_trained`] gives: the exported file, the reasoner read from
+    /// it, the lane it drove, and the window's probabilities `[T·4]` on that lane.
+    pub(crate) struct Driven {
+        pub file: TensorFile,
+        pub reasoner: crate::model::hcm::HcmReasoner,
+        pub lane: Batch,
+        pub trained: Vec<f32>,
+    }
+
+    /// Trains an agent of `dims`, whose high level feeds back nothing a teacher-forced window
+    /// would not see, 30 steps on [`batch`]; checks that its sub-goal loss falls and that its
+    /// exported reasoner, driven over the first lane step by step, gives the window's
+    /// probabilities within 1e-5.
+    pub(crate) fn trains_and_drives_as_trained(dims: HcmDims) -> Driven {
+        let data = batch(3);
+        let mut trainer = Trainer::new(dims, 7, SETTINGS).unwrap();
+        let losses: Vec<_> = (0..30)
+            .map(|_| {
+                trainer
+                    .step(&data, &mut Carried::default())
+                    .unwrap()
+                    .subgoal
+            })
+            .collect();
+        assert!(losses[29] < 0.95 * losses[0], "{losses:?}");
+        let mut lane = first_lane(data);
+        lane.starts = vec![true];
+        let logits = trainer.predict(&lane).unwrap().logits.unwrap();
+        let trained = candle_nn::ops::softmax_last_dim(&logits)
+            .unwrap()
+            .flatten_all()
+            .unwrap()
+            .to_vec1::<f32>()
+            .unwrap();
+        let file = trainer.export_high_level("hcm", "test").unwrap();
+        let mut reasoner =
+            crate::model::hcm::HcmReasoner::from_file(&file, &Frozen::default()).unwrap();
+        for (k, decision) in drive(&mut reasoner, &lane).iter().enumerate() {
+            for (i, p) in decision.probabilities.iter().enumerate() {
+                assert!((trained[4 * k + i] - p).abs() < 1e-5, "step {k}");
+            }
+        }
+        Driven {
+            file,
+            reasoner,
+            lane,
+            trained,
+        }
+    }
+
     /// Frames that tell the sub-goal: brighter for turning, so a policy can learn it. Lane 1
     /// ends two steps early and is padded.
     pub(crate) fn batch(seed: u64) -> Batch {

@@ -6,9 +6,9 @@ use candle_core::{Device, Tensor};
 
 use super::{HighLevelDims, attention_weights};
 use crate::model::encoders::Frozen;
-use crate::model::hcm::{Carried, HcmDims, HcmReasoner};
+use crate::model::hcm::{HcmDims, HcmReasoner};
 use crate::model::trainer::Trainer;
-use crate::model::trainer::tests::{DIMS, SETTINGS, batch, drive, first_lane};
+use crate::model::trainer::tests::{DIMS, Driven, SETTINGS, trains_and_drives_as_trained};
 
 #[test]
 fn the_weights_skip_padding_and_follow_the_query() {
@@ -56,36 +56,9 @@ fn with_attention_the_high_level_trains_and_drives_as_trained() {
         },
         ..DIMS
     };
-    let data = batch(3);
-    let mut trainer = Trainer::new(dims, 7, SETTINGS).unwrap();
-    let losses: Vec<_> = (0..30)
-        .map(|_| {
-            trainer
-                .step(&data, &mut Carried::default())
-                .unwrap()
-                .subgoal
-        })
-        .collect();
-    assert!(losses[29] < 0.95 * losses[0], "{losses:?}");
-
-    let mut lane = first_lane(data);
-    lane.starts = vec![true];
-    let logits = trainer.predict(&lane).unwrap().logits.unwrap();
-    let trained = candle_nn::ops::softmax_last_dim(&logits)
-        .unwrap()
-        .flatten_all()
-        .unwrap()
-        .to_vec1::<f32>()
-        .unwrap();
-    let file = trainer.export_high_level("hcm", "test").unwrap();
+    let Driven { file, reasoner, .. } = trains_and_drives_as_trained(dims);
     assert!(file.tensors.contains_key("high.instruction_query.weight"));
-    let mut reasoner = HcmReasoner::from_file(&file, &Frozen::default()).unwrap();
     assert!(reasoner.dims().instruction_attention, "the file records it");
-    for (k, decision) in drive(&mut reasoner, &lane).iter().enumerate() {
-        for (i, p) in decision.probabilities.iter().enumerate() {
-            assert!((trained[4 * k + i] - p).abs() < 1e-5, "step {k}");
-        }
-    }
 
     // Weights without it read as without it.
     let plain = Trainer::new(DIMS, 7, SETTINGS)

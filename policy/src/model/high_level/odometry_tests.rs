@@ -3,9 +3,11 @@
 #![allow(clippy::unwrap_used)]
 
 use crate::model::encoders::Frozen;
-use crate::model::hcm::{Carried, HcmDims, HcmReasoner};
+use crate::model::hcm::{HcmDims, HcmReasoner};
 use crate::model::trainer::Trainer;
-use crate::model::trainer::tests::{DIMS, SETTINGS, batch, drive, first_lane, frame, pose};
+use crate::model::trainer::tests::{
+    DIMS, Driven, SETTINGS, frame, pose, trains_and_drives_as_trained,
+};
 
 use super::HighLevelDims;
 
@@ -20,36 +22,14 @@ fn with_odometry_the_high_level_trains_and_drives_as_trained() {
         },
         ..DIMS
     };
-    let data = batch(3);
-    let mut trainer = Trainer::new(dims, 7, SETTINGS).unwrap();
-    let losses: Vec<_> = (0..30)
-        .map(|_| {
-            trainer
-                .step(&data, &mut Carried::default())
-                .unwrap()
-                .subgoal
-        })
-        .collect();
-    assert!(losses[29] < 0.95 * losses[0], "{losses:?}");
-
-    let mut lane = first_lane(data);
-    lane.starts = vec![true];
-    let logits = trainer.predict(&lane).unwrap().logits.unwrap();
-    let trained = candle_nn::ops::softmax_last_dim(&logits)
-        .unwrap()
-        .flatten_all()
-        .unwrap()
-        .to_vec1::<f32>()
-        .unwrap();
-    let file = trainer.export_high_level("hcm", "test").unwrap();
-    let mut reasoner = HcmReasoner::from_file(&file, &Frozen::default()).unwrap();
-    assert!(reasoner.dims().odometry, "the file records it");
     // The reasoner measures from the first pose it sees, as the lanes do from the episode's.
-    for (k, decision) in drive(&mut reasoner, &lane).iter().enumerate() {
-        for (i, p) in decision.probabilities.iter().enumerate() {
-            assert!((trained[4 * k + i] - p).abs() < 1e-5, "step {k}");
-        }
-    }
+    let Driven {
+        mut reasoner,
+        lane,
+        trained,
+        ..
+    } = trains_and_drives_as_trained(dims);
+    assert!(reasoner.dims().odometry, "the file records it");
 
     // The same frames along another path give other probabilities: the pose is read.
     reasoner.start_episode(&lane.tokens).unwrap();
@@ -76,6 +56,14 @@ fn with_odometry_the_high_level_trains_and_drives_as_trained() {
         .unwrap()
         .export_high_level("hcm", "test")
         .unwrap();
-    let reasoner = HcmReasoner::from_file(&plain, &Frozen::default()).unwrap();
+    let mut reasoner = HcmReasoner::from_file(&plain, &Frozen::default()).unwrap();
     assert!(!reasoner.dims().odometry);
+    let mut second_step = |tick: u64, at: [f64; 3]| {
+        reasoner.start_episode(&lane.tokens).unwrap();
+        let (rgb, depth) = frame(&lane, 0);
+        reasoner.observe(0, pose(0), rgb, &depth, 64, 64).unwrap();
+        let (rgb, depth) = frame(&lane, 1);
+        reasoner.observe(tick, at, rgb, &depth, 64, 64).unwrap()
+    };
+    assert_eq!(second_step(1, pose(1)), second_step(400, far));
 }
