@@ -65,7 +65,7 @@ fn shards_merge_into_the_whole_evaluation() {
     let header =
         |dir: &str| std::fs::read_to_string(tmp.path().join(dir).join("results.md")).unwrap();
     assert!(
-        header("whole").contains("episodes 1–3 of each split"),
+        header("whole").contains("episodes 1–2 of val_seen, episodes 1–3 of val_unseen"),
         "{}",
         header("whole")
     );
@@ -94,7 +94,7 @@ fn shards_merge_into_the_whole_evaluation() {
     let skipped = report(&eval(&tmp.path().join("skip1"), &["--skip", "1"]));
     assert_eq!(skipped["skipped_per_split"], 1);
     assert!(
-        header("skip1").contains("episodes 2–4 of each split"),
+        header("skip1").contains("episode 2 of val_seen, episodes 2–4 of val_unseen"),
         "{}",
         header("skip1")
     );

@@ -220,17 +220,30 @@ fn write(report: &EvalReport, out: &Path) -> Result<(), RunError> {
 }
 
 /// Which of each split's episodes ran, in words: a table from a `--skip` run must not read as
-/// one over the split's first episodes.
+/// one over the split's first episodes. Where every shard is in the report, a split that
+/// holds fewer episodes than were asked for is named with the range it really ran.
 fn episode_range(report: &EvalReport) -> String {
     let first = report.skipped_per_split + 1;
-    match report.episodes_per_split {
-        0 if report.skipped_per_split == 0 => "all episodes of each split".into(),
-        0 => format!("episodes {first} to the end of each split"),
-        n => format!(
-            "episodes {first}–{} of each split",
-            report.skipped_per_split + n
-        ),
+    let asked = match report.episodes_per_split {
+        0 if report.skipped_per_split == 0 => return "all episodes of each split".into(),
+        0 => return format!("episodes {first} to the end of each split"),
+        n => report.skipped_per_split + n,
+    };
+    let complete = report.shards.len() as u32 == report.shard_count;
+    let last = |s: &SplitResult| report.skipped_per_split + s.episodes.len() as u32;
+    if !complete || report.splits.iter().all(|s| last(s) == asked) {
+        return format!("episodes {first}–{asked} of each split");
     }
+    let ranges: Vec<String> = report
+        .splits
+        .iter()
+        .map(|s| match last(s) {
+            l if l < first => format!("no episodes of {}", s.split),
+            l if l == first => format!("episode {first} of {}", s.split),
+            l => format!("episodes {first}–{l} of {}", s.split),
+        })
+        .collect();
+    ranges.join(", ")
 }
 
 /// The columns of the table, as (heading, `mean` key). The last is the high level's
