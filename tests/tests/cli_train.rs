@@ -108,12 +108,12 @@ fn agents_not_built_and_demos_of_another_dataset_exit_2() {
         let o = train(&tmp.path().join("a"), &["--agent", agent]);
         assert_refused(&o, &["agent.kind", why]);
     }
-    // Settings that do not fit the agent: (agent, setting, what the refusal names).
-    let misfits: [(&str, &str, &[&str]); 6] = [
+    // Settings that do not fit the agent: (agent, settings, what the refusal names).
+    let misfits: [(&str, &[&str], &[&str]); 8] = [
         // Its own previous sub-goal, for a high level that takes none.
         (
             "hcm",
-            "train.own_previous_subgoal=true",
+            &["train.own_previous_subgoal=true"],
             &[
                 "train.own_previous_subgoal",
                 "agent.feed_previous_subgoal = false",
@@ -122,39 +122,65 @@ fn agents_not_built_and_demos_of_another_dataset_exit_2() {
         // Its high level's own sub-goal, for an agent with no low level.
         (
             "pm",
-            "train.low_level_own_subgoal=true",
+            &["train.low_level_own_subgoal=true"],
             &["train.low_level_own_subgoal", "pm"],
         ),
         // The high level's instruction attention, for a flat agent with its own encoder.
         (
             "cma",
-            "agent.instruction_attention=true",
+            &["agent.instruction_attention=true"],
             &["agent.instruction_attention", "cma"],
         ),
         // A progress head, for a flat agent.
         (
             "seq2seq",
-            "agent.progress_head=true",
+            &["agent.progress_head=true"],
             &["agent.progress_head", "seq2seq"],
         ),
         // Odometry, an input of the hierarchical high level, for a flat agent.
         (
             "hcm_flat",
-            "agent.odometry=true",
+            &["agent.odometry=true"],
             &["agent.odometry", "hcm_flat"],
         ),
         // A prefix that names none of the agent's parameters.
         (
             "hcm",
-            "train.trainable=[\"high.nothing.\"]",
+            &["train.trainable=[\"high.nothing.\"]"],
             &["train.trainable", "high.nothing."],
         ),
+        // Its own choices, picked by a rule training does not follow.
+        (
+            "hcm",
+            &[
+                "agent.feed_previous_subgoal=true",
+                "train.own_previous_subgoal=true",
+                "agent.earliest_stop_tick=143",
+            ],
+            &[
+                "train.own_previous_subgoal",
+                "agent.earliest_stop_tick = 143",
+            ],
+        ),
+        (
+            "hcm",
+            &[
+                "train.low_level_own_subgoal=true",
+                "agent.progress_head=true",
+                "agent.stop_phase_progress=0.9",
+            ],
+            &[
+                "train.low_level_own_subgoal",
+                "agent.stop_phase_progress = 0.9",
+            ],
+        ),
     ];
-    for (i, (agent, setting, words)) in misfits.into_iter().enumerate() {
-        let o = train(
-            &tmp.path().join(format!("misfit{i}")),
-            &["--agent", agent, "--set", setting],
-        );
+    for (i, (agent, settings, words)) in misfits.into_iter().enumerate() {
+        let mut args = vec!["--agent", agent];
+        for s in settings {
+            args.extend(["--set", s]);
+        }
+        let o = train(&tmp.path().join(format!("misfit{i}")), &args);
         assert_refused(&o, words);
     }
 

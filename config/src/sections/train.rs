@@ -50,14 +50,16 @@ pub struct TrainConfig {
     pub threads: u32,
     /// A hierarchical agent's high level that takes its previous sub-goal
     /// (`agent.feed_previous_subgoal`) is fed its own previous choice while it trains, as it
-    /// is when it drives, instead of the oracle's, which it learns to copy [bool].
+    /// is when it drives, instead of the oracle's, which it learns to copy. Its choices are
+    /// picked with `agent.stop_phase_probability` alone, so `agent.earliest_stop_tick` and a
+    /// progress head's `agent.stop_phase_progress` must keep their defaults [bool].
     pub own_previous_subgoal: bool,
-    /// A hierarchical agent's low level is fed its high level's own choice while it trains
-    /// (picked with `agent.stop_phase_probability`), as it is when the agent drives, instead
-    /// of the oracle's sub-goal, which its high level gets wrong on more than half the steps.
-    /// With `trainable = ["lstm.", "action_head.", "stop_head.", "subgoal_embedding."]`
-    /// (the low level's parameters) it fits a low level to a trained, frozen high level
-    /// [bool].
+    /// A hierarchical agent's low level is fed its high level's own choice while it trains,
+    /// as it is when the agent drives, instead of the oracle's sub-goal, which its high level
+    /// gets wrong on more than half the steps. The choice is picked as for
+    /// `own_previous_subgoal`. With `trainable = ["lstm.", "action_head.", "stop_head.",
+    /// "subgoal_embedding."]` (the low level's parameters) it fits a low level to a trained,
+    /// frozen high level [bool].
     pub low_level_own_subgoal: bool,
     /// Only the parameters whose names start with one of these learn; the rest keep their
     /// `--init` (or seeded) values. `["high.progress."]` fits a progress head

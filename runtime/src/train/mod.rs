@@ -212,6 +212,35 @@ pub fn train(cfg: &Config, plan: &TrainPlan) -> Result<TrainLog, DatasetError> {
             cfg.agent.kind.name()
         )));
     }
+    // Training picks its own sub-goals by the stop-phase probability alone; under either
+    // of these rules the reasoner would pick others, and the run would learn from choices
+    // driving never makes.
+    let own = [
+        ("train.own_previous_subgoal", t.own_previous_subgoal),
+        ("train.low_level_own_subgoal", t.low_level_own_subgoal),
+    ];
+    let rules = [
+        (
+            "agent.earliest_stop_tick",
+            cfg.agent.earliest_stop_tick > 0,
+            cfg.agent.earliest_stop_tick.to_string(),
+        ),
+        (
+            "agent.stop_phase_progress",
+            cfg.agent.progress_head && cfg.agent.stop_phase_progress < 1.0,
+            cfg.agent.stop_phase_progress.to_string(),
+        ),
+    ];
+    if let (Some((own, _)), Some((rule, _, value))) = (
+        own.iter().find(|(_, on)| *on),
+        rules.iter().find(|(_, on, _)| *on),
+    ) {
+        return Err(DatasetError::BadInput(format!(
+            "{own} = true picks the high level's own sub-goals by agent.stop_phase_probability \
+             alone, and {rule} = {value} would make the reasoner pick others; train with {rule} \
+             at its default and set it for evaluation only"
+        )));
+    }
     let mut trainer = Trainer::with_frozen(dims, t.seed, settings, &frozen).map_err(fail)?;
     let log_file = plan.out.join("train.json");
     let checkpoint = plan.out.join("checkpoint.safetensors");
