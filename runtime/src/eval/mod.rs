@@ -283,7 +283,21 @@ pub fn markdown(reports: &[EvalReport]) -> String {
             t.push('\n');
         }
     }
+    t.push_str(&ne_notes(reports));
     t
+}
+
+/// Under either table, a line for each split whose NE mean leaves out unreachable ends.
+fn ne_notes(reports: &[EvalReport]) -> String {
+    let mut notes = String::new();
+    for r in reports {
+        for s in &r.splits {
+            if let Some(note) = report::ne_unreachable_note(&s.mean, s.episodes.len()) {
+                let _ = write!(notes, "\n{} on {}: {note}\n", r.agent, s.split);
+            }
+        }
+    }
+    notes
 }
 
 /// The same table in fixed-width text, for a terminal.
@@ -309,5 +323,6 @@ pub fn text(reports: &[EvalReport]) -> String {
             t.push('\n');
         }
     }
+    t.push_str(&ne_notes(reports));
     t
 }

@@ -65,28 +65,47 @@ pub const TASK_METRICS: [&str; 10] = [
 /// agents that choose sub-goals.
 pub const SUBGOAL_AGREEMENT: &str = "subgoal_agreement";
 
-/// The mean of each of [`TASK_METRICS`] over per-episode rows, and of
-/// [`SUBGOAL_AGREEMENT`] over the rows that have it, when any do.
+/// The count, beside the means, of the episodes without an NE: they ended where the goal cannot
+/// be reached on the navigation grid (the geodesic distance is infinite, null in JSON).
+pub const NE_UNREACHABLE: &str = "ne_unreachable";
+
+/// The mean of each of [`TASK_METRICS`] and of [`SUBGOAL_AGREEMENT`] over the per-episode rows
+/// that have a number for it (every row but NE's unreachable ends, and the sub-goal agreement
+/// of agents that choose none), null where none has; and [`NE_UNREACHABLE`]. An unreachable end
+/// is left out of NE's mean rather than counted as zero, which would flatter it.
 pub fn task_mean(episodes: &[Value]) -> serde_json::Map<String, Value> {
-    let n = episodes.len().max(1) as f64;
+    let mean_of = |key: &str| {
+        let values: Vec<f64> = episodes.iter().filter_map(|e| e[key].as_f64()).collect();
+        if values.is_empty() {
+            Value::Null
+        } else {
+            json!(values.iter().sum::<f64>() / values.len() as f64)
+        }
+    };
     let mut mean: serde_json::Map<String, Value> = TASK_METRICS
         .iter()
-        .map(|key| {
-            let sum: f64 = episodes.iter().filter_map(|e| e[*key].as_f64()).sum();
-            ((*key).to_owned(), json!(sum / n))
-        })
+        .map(|key| ((*key).to_owned(), mean_of(key)))
         .collect();
-    let agreed: Vec<f64> = episodes
-        .iter()
-        .filter_map(|e| e[SUBGOAL_AGREEMENT].as_f64())
-        .collect();
-    if !agreed.is_empty() {
-        mean.insert(
-            SUBGOAL_AGREEMENT.into(),
-            json!(agreed.iter().sum::<f64>() / agreed.len() as f64),
-        );
+    let unreachable = episodes.iter().filter(|e| e["ne"].is_null()).count();
+    mean.insert(NE_UNREACHABLE.into(), json!(unreachable));
+    let agreement = mean_of(SUBGOAL_AGREEMENT);
+    if !agreement.is_null() {
+        mean.insert(SUBGOAL_AGREEMENT.into(), agreement);
     }
     mean
+}
+
+/// A line under a table of means that says how many episodes NE's mean leaves out, if any.
+pub fn ne_unreachable_note(
+    mean: &serde_json::Map<String, Value>,
+    episodes: usize,
+) -> Option<String> {
+    match mean.get(NE_UNREACHABLE).and_then(Value::as_u64) {
+        Some(n) if n > 0 => Some(format!(
+            "NE leaves out {n} of {episodes} episodes, which ended where the goal cannot be reached."
+        )),
+        _ => None,
+    }
 }
 
 /// `reasoner.json`'s sub-goal counts over the whole run, without the per-episode ones (the
@@ -351,6 +370,12 @@ pub fn tables(metrics: &Value) -> String {
         let _ = write!(s, " {:>9.3}", mean[key].as_f64().unwrap_or(f64::NAN));
     }
     let _ = writeln!(s, "\n");
+    if let Some(line) = mean
+        .as_object()
+        .and_then(|m| ne_unreachable_note(m, episodes))
+    {
+        let _ = writeln!(s, "{line}\n");
+    }
     if let Some(line) = subgoal_line(&metrics["subgoals"]) {
         let _ = writeln!(s, "{line}\n");
     }
@@ -427,4 +452,38 @@ fn maps(cfg: &Config, dir: &Path, sim: &Value) -> Result<(), RunError> {
             .map_err(|er| RunError::Runtime(er.to_string()))?;
     }
     Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    #![allow(clippy::unwrap_used)] // a test that cannot unwrap has failed
+
+    use super::*;
+
+    #[test]
+    fn an_unreachable_end_is_left_out_of_the_ne_mean_and_counted() {
+        let episodes = [
+            json!({ "ne": 2.0, "success_strict": 1.0 }),
+            json!({ "ne": null, "success_strict": 0.0 }),
+            json!({ "ne": 4.0, "success_strict": 0.0 }),
+        ];
+        let mean = task_mean(&episodes);
+        // Counted as zero, the unreachable end would give 2.0.
+        assert_eq!(mean["ne"], 3.0);
+        assert_eq!(mean[NE_UNREACHABLE], 1);
+        assert_eq!(mean["success_strict"], 1.0 / 3.0);
+        assert!(mean.get(SUBGOAL_AGREEMENT).is_none(), "{mean:?}");
+        let note = ne_unreachable_note(&mean, episodes.len()).unwrap();
+        assert!(note.contains("1 of 3 episodes"), "{note}");
+    }
+
+    #[test]
+    fn every_end_reachable_gives_no_note_and_no_rows_give_no_numbers() {
+        let mean = task_mean(&[json!({ "ne": 1.5, "subgoal_agreement": 0.5 })]);
+        assert_eq!(mean[NE_UNREACHABLE], 0);
+        assert_eq!(mean[SUBGOAL_AGREEMENT], 0.5);
+        assert_eq!(ne_unreachable_note(&mean, 1), None);
+        let none = task_mean(&[]);
+        assert!(none["ne"].is_null() && none["spl"].is_null(), "{none:?}");
+    }
 }
