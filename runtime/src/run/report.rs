@@ -6,6 +6,7 @@ use std::path::Path;
 
 use nalgebra::Point2;
 use robovln_config::Config;
+use robovln_config::Mode;
 use robovln_sim::map::TopDownMap;
 use robovln_sim::robot::RobotSpec;
 use serde_json::{Value, json};
@@ -321,11 +322,22 @@ fn subgoal_line(subgoals: &Value) -> Option<String> {
 }
 
 /// Each stage's p99 against its warn and fail budgets from `[timing.budget]`.
+/// The stages that, in lockstep, include the wait for the reasoner's sub-goal of the same tick,
+/// and so the high level's compute: a figure of the sim-in-the-loop protocol, not of the loop.
+/// Their budgets are judged in realtime mode, where the controller reads latest values.
+const WAIT_FOR_REASONER_IN_LOCKSTEP: [&str; 2] = ["input", "obs_to_cmd"];
+
+/// The status of a stage [`budgets`] does not judge.
+const NOT_JUDGED: &str = "lockstep";
+
 fn budgets(cfg: &Config, latency: &Value) -> Value {
+    let lockstep = cfg.run.mode == Mode::Lockstep;
     let mut out = serde_json::Map::new();
     for (stage, warn, fail) in cfg.timing.budget.stages() {
         let p99 = latency[stage]["p99_us"].as_f64().unwrap_or(0.0);
-        let status = if fail > 0 && p99 > f64::from(fail) {
+        let status = if lockstep && WAIT_FOR_REASONER_IN_LOCKSTEP.contains(&stage) {
+            NOT_JUDGED
+        } else if fail > 0 && p99 > f64::from(fail) {
             "fail"
         } else if warn > 0 && p99 > f64::from(warn) {
             "warn"
@@ -404,6 +416,18 @@ pub fn tables(metrics: &Value) -> String {
             metrics["budgets"][stage]["status"].as_str().unwrap_or("")
         );
     }
+    let unjudged: Vec<&str> = STAGES
+        .into_iter()
+        .filter(|stage| metrics["budgets"][*stage]["status"] == NOT_JUDGED)
+        .collect();
+    if !unjudged.is_empty() {
+        let _ = writeln!(
+            s,
+            "({}: not judged in lockstep, where the controller waits for the reasoner's \
+             sub-goal of the same tick, so they include the high level's compute)",
+            unjudged.join(" and ")
+        );
+    }
     let _ = writeln!(
         s,
         "\nallocations in the loop after warm-up: {}; overruns: {}; ticks with stale inputs: {}",
@@ -475,6 +499,24 @@ mod tests {
         assert!(mean.get(SUBGOAL_AGREEMENT).is_none(), "{mean:?}");
         let note = ne_unreachable_note(&mean, episodes.len()).unwrap();
         assert!(note.contains("1 of 3 episodes"), "{note}");
+    }
+
+    #[test]
+    fn lockstep_leaves_the_stages_that_wait_for_the_reasoner_unjudged() {
+        let mut cfg = Config::default();
+        cfg.timing.budget.input_fail_us = 1000;
+        cfg.timing.budget.obs_to_cmd_fail_us = 1000;
+        cfg.timing.budget.policy_fail_us = 1000;
+        let slow = json!({ "p99_us": 5000.0 });
+        let latency = json!({ "input": slow, "policy": slow, "obs_to_cmd": slow });
+        let status = |cfg: &Config, stage: &str| budgets(cfg, &latency)[stage]["status"].clone();
+        cfg.run.mode = Mode::Lockstep;
+        assert_eq!(status(&cfg, "input"), NOT_JUDGED);
+        assert_eq!(status(&cfg, "obs_to_cmd"), NOT_JUDGED);
+        assert_eq!(status(&cfg, "policy"), "fail");
+        cfg.run.mode = Mode::Realtime;
+        assert_eq!(status(&cfg, "input"), "fail");
+        assert_eq!(status(&cfg, "obs_to_cmd"), "fail");
     }
 
     #[test]
