@@ -18,14 +18,11 @@ pub fn robovln_bin() -> PathBuf {
             .expect("test executables live in target/<profile>/deps");
         let cargo = std::env::var_os("CARGO").unwrap_or_else(|| "cargo".into());
         let mut build = Command::new(cargo);
-        build.args([
-            "build",
-            "--quiet",
-            "-p",
-            "robovln-runtime",
-            "--bin",
-            "robovln",
-        ]);
+        // The whole workspace's feature resolution, as `cargo build` at the root (and the
+        // suite's release build) has it: `-p robovln-runtime` alone resolves robovln-policy
+        // without its default features, a different build of it and of the runtime, and cost
+        // the suite about a minute of recompiling on a cold machine.
+        build.args(["build", "--quiet", "--workspace", "--bin", "robovln"]);
         if profile_dir.file_name().is_some_and(|n| n == "release") {
             build.arg("--release");
         }

@@ -321,7 +321,6 @@ fn subgoal_line(subgoals: &Value) -> Option<String> {
     Some(line)
 }
 
-/// Each stage's p99 against its warn and fail budgets from `[timing.budget]`.
 /// The stages that, in lockstep, include the wait for the reasoner's sub-goal of the same tick,
 /// and so the high level's compute: a figure of the sim-in-the-loop protocol, not of the loop.
 /// Their budgets are judged in realtime mode, where the controller reads latest values.
@@ -330,6 +329,7 @@ const WAIT_FOR_REASONER_IN_LOCKSTEP: [&str; 2] = ["input", "obs_to_cmd"];
 /// The status of a stage [`budgets`] does not judge.
 const NOT_JUDGED: &str = "lockstep";
 
+/// Each stage's p99 against its warn and fail budgets from `[timing.budget]`.
 fn budgets(cfg: &Config, latency: &Value) -> Value {
     let lockstep = cfg.run.mode == Mode::Lockstep;
     let mut out = serde_json::Map::new();
