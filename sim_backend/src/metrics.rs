@@ -104,24 +104,6 @@ pub fn geodesic(grid: &NavGrid, field: &GeodesicField) -> impl Fn(&Point2<f64>) 
     move |p| field.at(grid, p)
 }
 
-/// The mean of every metric over episodes; zeros when there are none.
-pub fn mean(all: &[EpisodeMetrics]) -> EpisodeMetrics {
-    let n = all.len().max(1) as f64;
-    let sum = |f: fn(&EpisodeMetrics) -> f64| all.iter().map(f).sum::<f64>() / n;
-    EpisodeMetrics {
-        ne: sum(|m| m.ne),
-        success_paper: sum(|m| m.success_paper),
-        success_strict: sum(|m| m.success_strict),
-        os: sum(|m| m.os),
-        spl: sum(|m| m.spl),
-        spl_paper: sum(|m| m.spl_paper),
-        tl: sum(|m| m.tl),
-        ndtw: sum(|m| m.ndtw),
-        sdtw: sum(|m| m.sdtw),
-        steps: sum(|m| m.steps),
-    }
-}
-
 /// Sum of the Euclidean step lengths [m].
 pub fn path_length(points: &[Point2<f64>]) -> f64 {
     points.windows(2).map(|w| (w[1] - w[0]).norm()).sum()
