@@ -330,7 +330,11 @@ fn the_flat_agents_and_the_ablations_train_and_drive_without_allocating() {
         "hcm_early_fusion",
     ] {
         let w = tmp.path().join(agent);
-        let log = log_of(&train(&w, &["--agent", agent, "--max-steps", "2"]));
+        let mirror = "train.mirror_probability=0.5";
+        let log = log_of(&train(
+            &w,
+            &["--agent", agent, "--max-steps", "2", "--set", mirror],
+        ));
         assert_eq!(log["agent"], agent);
         // A flat agent is one network in the reasoner; the ablations keep the rt low level.
         assert_eq!(
@@ -380,7 +384,15 @@ fn the_hcm_trains_and_drives_over_frozen_mobilenet_and_minilm_and_bad_encoder_se
     let rgb = ["--set", "agent.rgb_encoder=mobilenet_v2", "--set", &assets];
     let text = ["--set", "agent.text_encoder=minilm"];
     let w = tmp.path().join("w");
-    let mut args = vec!["--agent", "hcm", "--max-steps", "2"];
+    // Every episode mirrored: MobileNetV2 takes flipped frames, MiniLM the swapped words.
+    let mut args = vec![
+        "--agent",
+        "hcm",
+        "--max-steps",
+        "2",
+        "--set",
+        "train.mirror_probability=1",
+    ];
     args.extend_from_slice(&rgb);
     args.extend_from_slice(&text);
     log_of(&train(&w, &args));
@@ -542,6 +554,15 @@ fn mobilenet_feature_maps_cached_at_collection_train_as_the_frames_they_were_com
             "{key}: {a} cached, {b} computed"
         );
     }
+
+    // Maps cannot be mirrored as frames can.
+    let mut mirrored = args.to_vec();
+    mirrored.extend_from_slice(&rgb);
+    mirrored.extend_from_slice(&["--set", "train.mirror_probability=0.5"]);
+    assert_refused(
+        &train_on(&cached, &tmp.path().join("m"), &mirrored),
+        &["train.mirror_probability", "cannot be mirrored"],
+    );
 
     // The small CNN reads frames, not maps; a chunk that lacks the maps its manifest promises
     // is refused.

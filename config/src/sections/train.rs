@@ -66,6 +66,12 @@ pub struct TrainConfig {
     /// (`agent.progress_head`) on top of frozen trained weights. Empty, all learn; a prefix
     /// that names no parameter is refused [names].
     pub trainable: Vec<String>,
+    /// Each train episode is played mirrored, left for right, with this probability: its
+    /// frames flipped, "left" and "right" swapped in its instruction and its sub-goals, its
+    /// turn rates and sideways motion negated. A mirrored scene is as real as the scene, so
+    /// the agent sees twice the layouts and cannot favour one turn. Validation is never
+    /// mirrored; 0 plays every episode as it was collected [probability].
+    pub mirror_probability: f64,
 }
 
 impl Default for TrainConfig {
@@ -89,6 +95,7 @@ impl Default for TrainConfig {
             own_previous_subgoal: false,
             low_level_own_subgoal: false,
             trainable: Vec::new(),
+            mirror_probability: 0.0,
         }
     }
 }
@@ -112,6 +119,12 @@ impl TrainConfig {
             positive("train.subgoal_weights", w)?;
         }
         non_negative("train.progress_loss_weight", self.progress_loss_weight)?;
+        ensure(
+            (0.0..=1.0).contains(&self.mirror_probability),
+            "train.mirror_probability",
+            self.mirror_probability,
+            "must be within [0, 1]",
+        )?;
         within_int("train.threads", self.threads, 1, 1024)
     }
 }

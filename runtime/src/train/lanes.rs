@@ -13,6 +13,7 @@ use robovln_policy::model::pretrained::minilm::MiniLm;
 use robovln_policy::model::trainer::Batch;
 use robovln_policy::rt::low_level::NO_SUBGOAL;
 
+use super::mirror::{self, Mirror};
 use crate::dataset::DatasetError;
 use crate::demos::{self, Chunk};
 
@@ -26,6 +27,8 @@ struct Playing {
     to: usize,
     at: usize,
     tokens: Rc<Vec<u32>>,
+    /// Played left for right ([`mirror`]).
+    mirrored: bool,
 }
 
 /// How windows are cut.
@@ -48,6 +51,7 @@ pub struct Lanes<'a> {
     rgb_maps: bool,
     tokens: &'a Tokens,
     shuffle: &'a mut dyn FnMut(&mut Vec<usize>),
+    mirror: Option<Mirror<'a>>,
 }
 
 impl<'a> Lanes<'a> {
@@ -68,6 +72,15 @@ impl<'a> Lanes<'a> {
             rgb_maps: spec.rgb_maps,
             tokens,
             shuffle,
+            mirror: None,
+        }
+    }
+
+    /// Plays the episodes that `mirror.pick` picks mirrored, as each starts.
+    pub fn mirrored(self, mirror: Mirror<'a>) -> Self {
+        Self {
+            mirror: Some(mirror),
+            ..self
         }
     }
 
@@ -93,7 +106,18 @@ impl<'a> Lanes<'a> {
             return Ok(None);
         };
         let id = chunk.episode_id[e];
-        let tokens = self.tokens.get(&id).ok_or_else(|| {
+        let mirrored = self.mirror.as_mut().is_some_and(|m| (m.pick)());
+        if mirrored && self.rgb_maps {
+            return Err(DatasetError::BadInput(format!(
+                "{}: cached RGB feature maps cannot be mirrored; set train.mirror_probability = 0",
+                self.dir.display()
+            )));
+        }
+        let tokens = match (&self.mirror, mirrored) {
+            (Some(m), true) => m.tokens,
+            _ => self.tokens,
+        };
+        let tokens = tokens.get(&id).ok_or_else(|| {
             DatasetError::BadInput(format!(
                 "{}: episode {id} is not in the dataset's split",
                 self.dir.display()
@@ -106,6 +130,7 @@ impl<'a> Lanes<'a> {
             to,
             at: from,
             tokens: Rc::new(tokens.clone()),
+            mirrored,
         }))
     }
 
@@ -175,15 +200,42 @@ impl<'a> Lanes<'a> {
             let n = (p.to - p.at).min(steps);
             let c = &p.chunk;
             let last = (p.to - p.from).saturating_sub(1).max(1) as f32;
-            let start = c.pose[p.from].map(f64::from);
+            let m = p.mirrored;
+            let pose = |t: usize| {
+                if m {
+                    mirror::pose(c.pose[t])
+                } else {
+                    c.pose[t]
+                }
+                .map(f64::from)
+            };
+            let action = |t: usize| {
+                if m {
+                    mirror::action(c.action[t])
+                } else {
+                    c.action[t]
+                }
+            };
+            let subgoal = |t: usize| {
+                u32::from(if m {
+                    mirror::subgoal(c.subgoal[t])
+                } else {
+                    c.subgoal[t]
+                })
+            };
+            let start = pose(p.from);
             batch.tokens[lane * token_len..lane * token_len + p.tokens.len()]
                 .copy_from_slice(&p.tokens);
             for k in 0..n {
                 let (src, dst) = (p.at + k, lane * steps + k);
-                batch.rgb[dst * px * 3..(dst + 1) * px * 3]
-                    .copy_from_slice(&c.rgb[src * px * 3..(src + 1) * px * 3]);
-                batch.depth_mm[dst * px..(dst + 1) * px]
-                    .copy_from_slice(&c.depth_mm[src * px..(src + 1) * px]);
+                let rgb = &mut batch.rgb[dst * px * 3..(dst + 1) * px * 3];
+                rgb.copy_from_slice(&c.rgb[src * px * 3..(src + 1) * px * 3]);
+                let depth = &mut batch.depth_mm[dst * px..(dst + 1) * px];
+                depth.copy_from_slice(&c.depth_mm[src * px..(src + 1) * px]);
+                if m {
+                    mirror::flip_rows(rgb, w, 3);
+                    mirror::flip_rows(depth, w, 1);
+                }
                 if let (Some(to), Some(from)) = (batch.rgb_maps.as_mut(), c.rgb_map.as_ref()) {
                     let per = to.per_map();
                     if from.per_map() != per {
@@ -194,17 +246,16 @@ impl<'a> Lanes<'a> {
                     }
                     to.values[dst * per..(dst + 1) * per].copy_from_slice(from.map(src));
                 }
-                batch.subgoal[dst] = u32::from(c.subgoal[src]);
-                batch.action[dst] = c.action[src];
+                batch.subgoal[dst] = subgoal(src);
+                batch.action[dst] = action(src);
                 batch.stop[dst] = f32::from(c.stop[src]);
                 batch.progress[dst] = (src - p.from) as f32 / last;
-                batch.odometry[dst] =
-                    odometry(start, c.pose[src].map(f64::from), (src - p.from) as u64);
+                batch.odometry[dst] = odometry(start, pose(src), (src - p.from) as u64);
                 batch.valid[dst] = 1.0;
                 batch.expert[dst] = f32::from(c.expert[src]);
                 if src > p.from {
-                    batch.previous_subgoal[dst] = u32::from(c.subgoal[src - 1]);
-                    batch.previous_action[dst] = c.action[src - 1];
+                    batch.previous_subgoal[dst] = subgoal(src - 1);
+                    batch.previous_action[dst] = action(src - 1);
                 }
             }
             p.at += n;
@@ -215,28 +266,54 @@ impl<'a> Lanes<'a> {
 
 /// The instruction tokens of every episode of a dataset split, cut to `max_tokens`, and the
 /// size of the dataset's vocabulary: its word indices, or with `wordpiece` MiniLM's ids of the
-/// instruction's text.
+/// instruction's text. `mirrored` swaps "left" and "right" in every instruction first.
 pub fn split_tokens(
     data: &Path,
     split: crate::dataset::Split,
     max_tokens: usize,
     wordpiece: Option<&MiniLm>,
+    mirrored: bool,
 ) -> Result<(Tokens, usize), DatasetError> {
     let loaded = crate::dataset::check::load_split(data, split)?;
-    let vocabulary = loaded.episodes.vocabulary.as_ref().map_or(0, |v| v.len());
+    let words = loaded
+        .episodes
+        .vocabulary
+        .as_ref()
+        .map_or(&[][..], |v| &v.words[..]);
+    let vocabulary = words.len();
     if vocabulary < 2 {
         return Err(DatasetError::BadInput(format!(
             "{}: no vocabulary; rebuild the dataset with `robovln dataset build`",
             loaded.file.display()
         )));
     }
+    let index =
+        |word: &str| {
+            words.iter().position(|w| w == word).map(|i| i as u32).ok_or_else(|| {
+            DatasetError::BadInput(format!(
+                "{}: no \"{word}\" in the vocabulary, so instructions cannot be mirrored; set \
+                 train.mirror_probability = 0",
+                loaded.file.display()
+            ))
+        })
+        };
+    let swap = if mirrored {
+        Some((index(mirror::LEFT)?, index(mirror::RIGHT)?))
+    } else {
+        None
+    };
     if let Some(m) = wordpiece {
         let tokens = loaded
             .episodes
             .episodes
             .iter()
             .map(|e| {
-                m.tokens(&e.instruction_text, max_tokens)
+                let text = if mirrored {
+                    mirror::swap_words(&e.instruction_text)
+                } else {
+                    e.instruction_text.clone()
+                };
+                m.tokens(&text, max_tokens)
                     .map(|t| (e.episode_id, t))
                     .map_err(|err| {
                         DatasetError::Runtime(format!("episode {}: {err}", e.episode_id))
@@ -253,8 +330,12 @@ pub fn split_tokens(
             let mut t: Vec<u32> = e
                 .instruction_tokens
                 .iter()
-                .copied()
                 .take(max_tokens)
+                .map(|&t| match swap {
+                    Some((l, r)) if t == l => r,
+                    Some((l, r)) if t == r => l,
+                    _ => t,
+                })
                 .collect();
             while t.last() == Some(&0) {
                 t.pop();
@@ -355,5 +436,68 @@ mod tests {
         };
         let mut lanes = Lanes::new(dir.path(), &[name], spec, &tokens, &mut keep);
         assert!(lanes.next_batch().unwrap().unwrap().rgb_maps.is_none());
+    }
+
+    #[test]
+    fn a_mirrored_episode_plays_left_for_right_and_the_next_as_it_was() {
+        use robovln_sim::oracle::HighLevelAction::{Forward, Left, Right};
+        // Two episodes of two steps in frames one row of two pixels: the left pixel dark,
+        // the right one bright. Both turn left while driving along a curve to the left.
+        let mut c = Chunk::new(2, 1);
+        for t in 0..4u8 {
+            c.rgb.extend([10, 11, 12, 200, 201, 202]);
+            c.depth_mm.extend([1000, 3000]);
+            c.subgoal
+                .push(if t % 2 == 0 { Left } else { Forward } as u8);
+            c.action.push([0.5, 0.25]);
+            c.stop.push(0);
+            let s = f32::from(t % 2);
+            c.pose.push([s, 0.5 * s, 0.3 * s]);
+            c.expert.push(1);
+        }
+        c.episode_id = vec![10, 11];
+        c.offset = vec![0, 2, 4];
+        let dir = tempfile::tempdir().unwrap();
+        let name = demos::write_chunk(dir.path(), "train", 0, &c).unwrap();
+        let tokens: Tokens = [(10, vec![5]), (11, vec![5])].into_iter().collect();
+        let swapped: Tokens = [(10, vec![6]), (11, vec![6])].into_iter().collect();
+        let mut keep = |_: &mut Vec<usize>| {};
+        let mut first = true;
+        let mut pick = || std::mem::replace(&mut first, false);
+        let spec = LaneSpec {
+            lanes: 1,
+            window: 2,
+            rgb_maps: false,
+        };
+        let mut lanes =
+            Lanes::new(dir.path(), &[name], spec, &tokens, &mut keep).mirrored(super::Mirror {
+                tokens: &swapped,
+                pick: &mut pick,
+            });
+        let mirrored = lanes.next_batch().unwrap().unwrap();
+        assert_eq!(mirrored.tokens, [6]);
+        assert_eq!(&mirrored.rgb[..6], [200, 201, 202, 10, 11, 12]);
+        assert_eq!(&mirrored.depth_mm[..2], [3000, 1000]);
+        assert_eq!(mirrored.subgoal, [Right as u32, Forward as u32]);
+        assert_eq!(mirrored.previous_subgoal[1], Right as u32);
+        assert_eq!(mirrored.action, [[0.5, -0.25]; 2]);
+        assert_eq!(mirrored.previous_action[1], [0.5, -0.25]);
+        let [ahead, leftward, sin, cos, _] = mirrored.odometry[1];
+        let plain = odometry([0.0; 3], [1.0, 0.5, 0.3], 1);
+        assert!((ahead - plain[0]).abs() < 1e-6 && (cos - plain[3]).abs() < 1e-6);
+        assert!(
+            leftward < 0.0 && (leftward + plain[1]).abs() < 1e-6,
+            "it moved to the right"
+        );
+        assert!(
+            sin < 0.0 && (sin + plain[2]).abs() < 1e-6,
+            "it turned to the right"
+        );
+        let plain_batch = lanes.next_batch().unwrap().unwrap();
+        assert_eq!(plain_batch.tokens, [5]);
+        assert_eq!(&plain_batch.rgb[..6], [10, 11, 12, 200, 201, 202]);
+        assert_eq!(plain_batch.subgoal, [Left as u32, Forward as u32]);
+        assert_eq!(plain_batch.action, [[0.5, 0.25]; 2]);
+        assert!((plain_batch.odometry[1][1] - plain[1]).abs() < 1e-6);
     }
 }

@@ -10,12 +10,13 @@
 mod curve;
 pub mod frame_maps;
 mod lanes;
+mod mirror;
 
 use std::path::{Path, PathBuf};
 use std::sync::Arc;
 
-use rand::SeedableRng;
 use rand::seq::SliceRandom;
+use rand::{RngExt, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use robovln_config::{AgentKind, Config, RgbEncoder, TextEncoder};
 use robovln_policy::model::encoders::{Frozen, FrozenRgb, GRID_SIDE};
@@ -35,6 +36,10 @@ use crate::dataset::Split;
 use crate::demos::{self, Manifest};
 use crate::roles::{HIGH_LEVEL_FILE, LOW_LEVEL_FILE};
 use lanes::{LaneSpec, Lanes, Tokens, split_tokens};
+use mirror::Mirror;
+
+/// Mixed into the seed of the stream that picks the mirrored episodes.
+const MIRROR_SEED: u64 = 0x6d69_7272_6f72;
 
 /// The frame size the small encoders take [pixels].
 const FRAME_PX: u32 = robovln_policy::model::encoders::FRAME_PX as u32;
@@ -176,8 +181,14 @@ pub fn train(cfg: &Config, plan: &TrainPlan) -> Result<TrainLog, DatasetError> {
     let frozen = frozen_encoders(cfg)?;
     let max_tokens = cfg.agent.max_instruction_tokens as usize;
     let wordpiece = frozen.text.as_deref();
-    let (train_tokens, vocabulary) = split_tokens(&plan.data, Split::Train, max_tokens, wordpiece)?;
-    let (val_tokens, _) = split_tokens(&plan.data, Split::ValSeen, max_tokens, wordpiece)?;
+    let (train_tokens, vocabulary) =
+        split_tokens(&plan.data, Split::Train, max_tokens, wordpiece, false)?;
+    let (val_tokens, _) = split_tokens(&plan.data, Split::ValSeen, max_tokens, wordpiece, false)?;
+    let mirror_tokens = if cfg.train.mirror_probability > 0.0 {
+        split_tokens(&plan.data, Split::Train, max_tokens, wordpiece, true)?.0
+    } else {
+        Tokens::new()
+    };
     let dims = agent_dims(cfg, vocabulary)?;
     let t = &cfg.train;
     let settings = TrainSettings {
@@ -300,6 +311,14 @@ pub fn train(cfg: &Config, plan: &TrainPlan) -> Result<TrainLog, DatasetError> {
     }
     let window = t.tbptt_steps as usize;
     let rgb_maps = reads_cached_maps(cfg, &manifest, &plan.demos);
+    if rgb_maps && t.mirror_probability > 0.0 {
+        return Err(DatasetError::BadInput(format!(
+            "train.mirror_probability = {}: {} caches MobileNetV2's feature maps, which cannot \
+             be mirrored; set it to 0",
+            t.mirror_probability,
+            plan.demos.display()
+        )));
+    }
     let clock = MonotonicClock;
     let mut optimiser_steps = 0u64;
     while log.stopped.is_empty() {
@@ -323,7 +342,18 @@ pub fn train(cfg: &Config, plan: &TrainPlan) -> Result<TrainLog, DatasetError> {
             window,
             rgb_maps,
         };
+        // Its own stream, so that a run without mirroring draws the episode order it drew
+        // before mirroring existed.
+        let mut mirror_rng =
+            ChaCha8Rng::seed_from_u64(t.seed ^ u64::from(epoch).wrapping_mul(0x9e37) ^ MIRROR_SEED);
+        let mut pick = || mirror_rng.random_bool(t.mirror_probability);
         let mut stream = Lanes::new(&plan.demos, &order, spec, &train_tokens, &mut shuffle);
+        if t.mirror_probability > 0.0 {
+            stream = stream.mirrored(Mirror {
+                tokens: &mirror_tokens,
+                pick: &mut pick,
+            });
+        }
         let mut sum = LossSum::default();
         let mut carried = Carried::default();
         while let Some(batch) = stream.next_batch()? {
