@@ -508,21 +508,29 @@ impl<T: Debug + ZeroCopySend + Copy + 'static> LatestReader<T> {
     pub fn wait_for(
         &self,
         timeout: Duration,
-        mut wanted: impl FnMut(&T) -> bool,
+        wanted: impl FnMut(&T) -> bool,
     ) -> Result<T, IpcError> {
+        self.wait_within(timeout, wanted)?
+            .ok_or_else(|| timed_out(&self.name, timeout))
+    }
+
+    /// As [`Self::wait_for`], with `None` when `timeout` runs out: a wait in slices that
+    /// allocates nothing until it gives up, as the control loop's must.
+    pub fn wait_within(
+        &self,
+        timeout: Duration,
+        mut wanted: impl FnMut(&T) -> bool,
+    ) -> Result<Option<T>, IpcError> {
         let clock = MonotonicClock;
         let deadline = clock.now_ns() + timeout.as_nanos() as u64;
         loop {
             let v = self.get();
             if wanted(&v) {
-                return Ok(v);
+                return Ok(Some(v));
             }
             let now = clock.now_ns();
             if now >= deadline {
-                return Err(IpcError::Timeout {
-                    service: self.name.clone(),
-                    timeout_ms: timeout.as_millis() as u64,
-                });
+                return Ok(None);
             }
             let slice = Duration::from_nanos((deadline - now).min(50_000_000));
             sleep_on(&self.listener, &self.name, slice)?;
@@ -610,22 +618,30 @@ impl<T: Debug + ZeroCopySend + 'static> Receiver<T> {
     pub fn wait_for(
         &self,
         timeout: Duration,
-        mut wanted: impl FnMut(&T) -> bool,
+        wanted: impl FnMut(&T) -> bool,
     ) -> Result<Received<T>, IpcError> {
+        self.wait_within(timeout, wanted)?
+            .ok_or_else(|| timed_out(&self.name, timeout))
+    }
+
+    /// As [`Self::wait_for`], with `None` when `timeout` runs out: a wait in slices that
+    /// allocates nothing until it gives up, as the control loop's must.
+    pub fn wait_within(
+        &self,
+        timeout: Duration,
+        mut wanted: impl FnMut(&T) -> bool,
+    ) -> Result<Option<Received<T>>, IpcError> {
         let clock = MonotonicClock;
         let deadline = clock.now_ns() + timeout.as_nanos() as u64;
         loop {
             while let Some(s) = self.subscriber.receive().map_err(|e| self.fail(e))? {
                 if wanted(s.payload()) {
-                    return Ok(s);
+                    return Ok(Some(s));
                 }
             }
             let now = clock.now_ns();
             if now >= deadline {
-                return Err(IpcError::Timeout {
-                    service: self.name.clone(),
-                    timeout_ms: timeout.as_millis() as u64,
-                });
+                return Ok(None);
             }
             // Bounded so that a missed wake-up costs at most this much.
             let slice = Duration::from_nanos((deadline - now).min(50_000_000));
@@ -663,6 +679,14 @@ fn sleep_on(listener: &Listener<Svc>, service: &str, timeout: Duration) -> Resul
     }
 }
 
+/// `service` gave no answer within `timeout`.
+fn timed_out(service: &str, timeout: Duration) -> IpcError {
+    IpcError::Timeout {
+        service: service.to_owned(),
+        timeout_ms: timeout.as_millis() as u64,
+    }
+}
+
 /// Waits until `ready` holds, checking every millisecond, for at most `timeout`: the start-up
 /// barrier that has every port connected before the first tick.
 pub fn wait_until(
@@ -674,10 +698,7 @@ pub fn wait_until(
     let deadline = clock.now_ns() + timeout.as_nanos() as u64;
     while !ready() {
         if clock.now_ns() >= deadline {
-            return Err(IpcError::Timeout {
-                service: what.to_owned(),
-                timeout_ms: timeout.as_millis() as u64,
-            });
+            return Err(timed_out(what, timeout));
         }
         std::thread::sleep(Duration::from_millis(1));
     }

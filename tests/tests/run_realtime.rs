@@ -256,25 +256,14 @@ fn a_supervised_real_time_run_reaches_the_goal() {
     assert!(m["overruns"].is_u64(), "{m}");
 }
 
-#[test]
-fn sigterm_stops_every_role_and_closes_the_record() {
-    let dataset = small_benchmark();
-    let tmp = tempfile::tempdir().unwrap();
-    let out = tmp.path().join("stopped");
-    let data = format!("dataset.dir={}", dataset.display());
+/// Runs `robovln ARGS`, sends SIGTERM to it alone (as a service manager does) `after` its
+/// first episode starts, and returns how it exited and its log.
+fn sigterm_after_the_first_episode_starts(
+    args: &[&str],
+    after: Duration,
+) -> (std::process::ExitStatus, String) {
     let mut child = Command::new(robovln_bin())
-        .args([
-            "run",
-            "--agent",
-            "expert",
-            "--mode",
-            "realtime",
-            "--episodes",
-            "3",
-            "--out",
-        ])
-        .arg(&out)
-        .args(["--set", &data])
+        .args(args)
         .stdout(Stdio::null())
         .stderr(Stdio::piped())
         .spawn()
@@ -295,12 +284,35 @@ fn sigterm_stops_every_role_and_closes_the_record() {
             break;
         }
     }
-    std::thread::sleep(Duration::from_millis(1000));
-    // To the supervisor alone, as a service manager sends it; it passes it on.
+    std::thread::sleep(after);
     assert!(send_sigterm(child.id()), "kill -TERM runs");
     let status = wait_exit(&mut Role { name: "run", child }, Duration::from_secs(30));
     log.extend(rx.try_iter());
-    let log = log.join("\n");
+    (status, log.join("\n"))
+}
+
+#[test]
+fn sigterm_stops_every_role_and_closes_the_record() {
+    let tmp = tempfile::tempdir().unwrap();
+    let out = tmp.path().join("stopped");
+    let data = format!("dataset.dir={}", small_benchmark().display());
+    let out_arg = out.to_string_lossy();
+    let (status, log) = sigterm_after_the_first_episode_starts(
+        &[
+            "run",
+            "--agent",
+            "expert",
+            "--mode",
+            "realtime",
+            "--episodes",
+            "3",
+            "--out",
+            &out_arg,
+            "--set",
+            &data,
+        ],
+        Duration::from_secs(1),
+    );
     assert_eq!(status.code(), Some(130), "{log}");
     assert!(log.contains("interrupted"), "{log}");
     let channels = read_channels(&out.join("run.mcap")).unwrap();
@@ -311,6 +323,53 @@ fn sigterm_stops_every_role_and_closes_the_record() {
     let recorder: Value =
         serde_json::from_str(&std::fs::read_to_string(out.join("recorder.json")).unwrap()).unwrap();
     assert!(recorder["ticks"].as_u64().unwrap() > 10, "{recorder}");
+}
+
+#[test]
+fn sigterm_stops_a_lockstep_evaluation_whose_answers_never_keep_it_waiting() {
+    // In lockstep every answer comes within a wait's slice, so a role that looked for the
+    // signal only when a slice ran out went on to the end of the split.
+    let tmp = tempfile::tempdir().unwrap();
+    let out = tmp.path().join("eval");
+    let data = format!("dataset.dir={}", small_benchmark().display());
+    let out_arg = out.to_string_lossy();
+    let (status, log) = sigterm_after_the_first_episode_starts(
+        &[
+            "eval",
+            "--agent",
+            "expert",
+            "--split",
+            "val_unseen",
+            "--in-process",
+            "--out",
+            &out_arg,
+            "--set",
+            &data,
+        ],
+        Duration::ZERO,
+    );
+    assert_eq!(status.code(), Some(130), "{log}");
+    assert!(log.contains("interrupted"), "{log}");
+    // "episode 7 (1/6) starts in ...": the split's size, and its last episode never starts.
+    let first = log.lines().find(|l| l.contains("starts in")).unwrap();
+    let n: usize = first
+        .split("(1/")
+        .nth(1)
+        .unwrap()
+        .split(')')
+        .next()
+        .unwrap()
+        .parse()
+        .unwrap();
+    assert!(n >= 4, "{first}");
+    assert!(
+        !log.contains(&format!("({n}/{n}) starts")),
+        "it ran on to the end: {log}"
+    );
+    assert!(
+        !out.join("eval.json").exists(),
+        "no table is written for a split cut short"
+    );
 }
 
 /// `kill -TERM pid`.

@@ -131,34 +131,35 @@ pub fn await_answer<T: Debug + ZeroCopySend + 'static>(
     rx: &Receiver<T>,
     mut wanted: impl FnMut(&T) -> bool,
 ) -> Result<Received<T>, RoleError> {
-    await_in_slices(ctx, |slice| rx.wait_for(slice, &mut wanted))
+    await_in_slices(ctx, rx.name(), |slice| rx.wait_within(slice, &mut wanted))
 }
 
 /// Calls `wait` with slices of [`WAIT_SLICE_MS`] until it answers, the run is called off, or
-/// `timing.lockstep_timeout_ms` has passed in all.
+/// `timing.lockstep_timeout_ms` has passed in all. A slice that runs out costs no allocation,
+/// since a loaded machine can keep the control loop's answer waiting that long.
 fn await_in_slices<V>(
     ctx: &RoleContext,
-    mut wait: impl FnMut(Duration) -> Result<V, IpcError>,
+    service: &str,
+    mut wait: impl FnMut(Duration) -> Result<Option<V>, IpcError>,
 ) -> Result<V, RoleError> {
     let slice = Duration::from_millis(WAIT_SLICE_MS);
     let mut waited = Duration::ZERO;
     loop {
-        match wait(slice) {
-            Ok(v) => return Ok(v),
-            Err(IpcError::Timeout { service, .. }) => {
-                if ctx.cancelled() {
-                    return Err(RoleError::Cancelled);
-                }
-                waited += slice;
-                if waited >= ctx.answer_timeout() {
-                    return Err(IpcError::Timeout {
-                        service,
-                        timeout_ms: waited.as_millis() as u64,
-                    }
-                    .into());
-                }
+        // Looked for before every wait, not only when a slice runs out: in lockstep each
+        // answer comes within the slice, and a run would go on to its last episode.
+        if ctx.cancelled() {
+            return Err(RoleError::Cancelled);
+        }
+        if let Some(v) = wait(slice)? {
+            return Ok(v);
+        }
+        waited += slice;
+        if waited >= ctx.answer_timeout() {
+            return Err(IpcError::Timeout {
+                service: service.to_owned(),
+                timeout_ms: waited.as_millis() as u64,
             }
-            Err(e) => return Err(e.into()),
+            .into());
         }
     }
 }
@@ -190,25 +191,25 @@ pub fn next_observation(
     let slice = Duration::from_millis(WAIT_SLICE_MS);
     let mut silent = Duration::ZERO;
     loop {
-        match observations.wait_for(slice, |o| last != Some((o.episode_id, o.tick))) {
-            Ok(obs) => return Ok(Some(obs)),
-            Err(IpcError::Timeout { service, .. }) => {
-                if ends.latest()?.is_some_and(|e| e.payload().last != 0) {
-                    return Ok(None);
-                }
-                if ctx.cancelled() {
-                    return Err(RoleError::Cancelled);
-                }
-                silent += slice;
-                if silent >= ctx.startup_timeout() {
-                    return Err(IpcError::Timeout {
-                        service,
-                        timeout_ms: silent.as_millis() as u64,
-                    }
-                    .into());
-                }
+        // A slice that runs out allocates nothing, as in `await_in_slices`.
+        if let Some(obs) =
+            observations.wait_within(slice, |o| last != Some((o.episode_id, o.tick)))?
+        {
+            return Ok(Some(obs));
+        }
+        if ends.latest()?.is_some_and(|e| e.payload().last != 0) {
+            return Ok(None);
+        }
+        if ctx.cancelled() {
+            return Err(RoleError::Cancelled);
+        }
+        silent += slice;
+        if silent >= ctx.startup_timeout() {
+            return Err(IpcError::Timeout {
+                service: observations.name().to_owned(),
+                timeout_ms: silent.as_millis() as u64,
             }
-            Err(e) => return Err(e.into()),
+            .into());
         }
     }
 }
@@ -219,7 +220,7 @@ pub fn await_latest<T: Debug + ZeroCopySend + Copy + 'static>(
     rx: &LatestReader<T>,
     mut wanted: impl FnMut(&T) -> bool,
 ) -> Result<T, RoleError> {
-    await_in_slices(ctx, |slice| rx.wait_for(slice, &mut wanted))
+    await_in_slices(ctx, rx.name(), |slice| rx.wait_within(slice, &mut wanted))
 }
 
 /// Writes a role's summary as pretty JSON into the run directory.
