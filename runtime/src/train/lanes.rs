@@ -287,17 +287,8 @@ pub fn split_tokens(
             loaded.file.display()
         )));
     }
-    let index =
-        |word: &str| {
-            words.iter().position(|w| w == word).map(|i| i as u32).ok_or_else(|| {
-            DatasetError::BadInput(format!(
-                "{}: no \"{word}\" in the vocabulary, so instructions cannot be mirrored; set \
-                 train.mirror_probability = 0",
-                loaded.file.display()
-            ))
-        })
-        };
     let swap = if mirrored {
+        let index = |word| word_index(words, word, &loaded.file);
         Some((index(mirror::LEFT)?, index(mirror::RIGHT)?))
     } else {
         None
@@ -331,11 +322,7 @@ pub fn split_tokens(
                 .instruction_tokens
                 .iter()
                 .take(max_tokens)
-                .map(|&t| match swap {
-                    Some((l, r)) if t == l => r,
-                    Some((l, r)) if t == r => l,
-                    _ => t,
-                })
+                .map(|&t| swap.map_or(t, |pair| mirror::swap_token(t, pair)))
                 .collect();
             while t.last() == Some(&0) {
                 t.pop();
@@ -344,6 +331,18 @@ pub fn split_tokens(
         })
         .collect();
     Ok((tokens, vocabulary))
+}
+
+/// The index of `word` in a vocabulary read from `file`, which mirroring needs.
+fn word_index(words: &[String], word: &str, file: &Path) -> Result<u32, DatasetError> {
+    let found = words.iter().position(|w| w == word);
+    found.map(|i| i as u32).ok_or_else(|| {
+        DatasetError::BadInput(format!(
+            "{}: no \"{word}\" in the vocabulary, so instructions cannot be mirrored; set \
+             train.mirror_probability = 0",
+            file.display()
+        ))
+    })
 }
 
 #[cfg(test)]

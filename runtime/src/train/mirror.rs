@@ -56,6 +56,17 @@ pub fn pose([x, y, yaw]: [f32; 3]) -> [f32; 3] {
     [x, -y, -yaw]
 }
 
+/// Token `t` of an instruction with the indices `(left, right)` of the two words swapped.
+pub fn swap_token(t: u32, (left, right): (u32, u32)) -> u32 {
+    if t == left {
+        right
+    } else if t == right {
+        left
+    } else {
+        t
+    }
+}
+
 /// `text` with the whole words "left" and "right" swapped, in any case.
 pub fn swap_words(text: &str) -> String {
     let mut out = String::with_capacity(text.len());
@@ -141,6 +152,13 @@ mod tests {
         for (m, w) in mirrored.iter().zip(want) {
             assert!((m - w).abs() < 1e-6, "{mirrored:?} against {want:?}");
         }
+    }
+
+    #[test]
+    fn the_two_word_indices_swap_and_no_other() {
+        let tokens = [57, 4, 75, 94, 3, 55, 0];
+        let swapped: Vec<u32> = tokens.iter().map(|&t| swap_token(t, (55, 75))).collect();
+        assert_eq!(swapped, [57, 4, 55, 94, 3, 75, 0]);
     }
 
     #[test]
