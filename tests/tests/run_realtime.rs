@@ -257,11 +257,9 @@ fn a_supervised_real_time_run_reaches_the_goal() {
 }
 
 /// Runs `robovln ARGS`, sends SIGTERM to it alone (as a service manager does) `after` its
-/// first episode starts, and returns how it exited and its log.
-fn sigterm_after_the_first_episode_starts(
-    args: &[&str],
-    after: Duration,
-) -> (std::process::ExitStatus, String) {
+/// first episode starts, checks that it exits 130 saying it was interrupted, and returns its
+/// log.
+fn sigterm_after_the_first_episode_starts(args: &[&str], after: Duration) -> String {
     let mut child = Command::new(robovln_bin())
         .args(args)
         .stdout(Stdio::null())
@@ -288,7 +286,10 @@ fn sigterm_after_the_first_episode_starts(
     assert!(send_sigterm(child.id()), "kill -TERM runs");
     let status = wait_exit(&mut Role { name: "run", child }, Duration::from_secs(30));
     log.extend(rx.try_iter());
-    (status, log.join("\n"))
+    let log = log.join("\n");
+    assert_eq!(status.code(), Some(130), "{log}");
+    assert!(log.contains("interrupted"), "{log}");
+    log
 }
 
 #[test]
@@ -297,7 +298,7 @@ fn sigterm_stops_every_role_and_closes_the_record() {
     let out = tmp.path().join("stopped");
     let data = format!("dataset.dir={}", small_benchmark().display());
     let out_arg = out.to_string_lossy();
-    let (status, log) = sigterm_after_the_first_episode_starts(
+    sigterm_after_the_first_episode_starts(
         &[
             "run",
             "--agent",
@@ -313,8 +314,6 @@ fn sigterm_stops_every_role_and_closes_the_record() {
         ],
         Duration::from_secs(1),
     );
-    assert_eq!(status.code(), Some(130), "{log}");
-    assert!(log.contains("interrupted"), "{log}");
     let channels = read_channels(&out.join("run.mcap")).unwrap();
     assert!(
         channels["/cmd"].len() > 10,
@@ -333,7 +332,7 @@ fn sigterm_stops_a_lockstep_evaluation_whose_answers_never_keep_it_waiting() {
     let out = tmp.path().join("eval");
     let data = format!("dataset.dir={}", small_benchmark().display());
     let out_arg = out.to_string_lossy();
-    let (status, log) = sigterm_after_the_first_episode_starts(
+    let log = sigterm_after_the_first_episode_starts(
         &[
             "eval",
             "--agent",
@@ -348,8 +347,6 @@ fn sigterm_stops_a_lockstep_evaluation_whose_answers_never_keep_it_waiting() {
         ],
         Duration::ZERO,
     );
-    assert_eq!(status.code(), Some(130), "{log}");
-    assert!(log.contains("interrupted"), "{log}");
     // "episode 7 (1/6) starts in ...": the split's size, and its last episode never starts.
     let first = log.lines().find(|l| l.contains("starts in")).unwrap();
     let n: usize = first
