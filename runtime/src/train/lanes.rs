@@ -76,12 +76,20 @@ impl<'a> Lanes<'a> {
         }
     }
 
-    /// Plays the episodes that `mirror.pick` picks mirrored, as each starts.
-    pub fn mirrored(self, mirror: Mirror<'a>) -> Self {
-        Self {
+    /// Plays the episodes that `mirror.pick` picks mirrored, as each starts. Refused over
+    /// cached RGB feature maps, which cannot be flipped as frames can.
+    pub fn mirrored(self, mirror: Mirror<'a>) -> Result<Self, DatasetError> {
+        if self.rgb_maps {
+            return Err(DatasetError::BadInput(format!(
+                "train.mirror_probability: {} caches MobileNetV2's feature maps, which cannot be \
+                 mirrored; set it to 0",
+                self.dir.display()
+            )));
+        }
+        Ok(Self {
             mirror: Some(mirror),
             ..self
-        }
+        })
     }
 
     /// The next episode to start, reading the next chunk when the last is used up.
@@ -107,12 +115,6 @@ impl<'a> Lanes<'a> {
         };
         let id = chunk.episode_id[e];
         let mirrored = self.mirror.as_mut().is_some_and(|m| (m.pick)());
-        if mirrored && self.rgb_maps {
-            return Err(DatasetError::BadInput(format!(
-                "{}: cached RGB feature maps cannot be mirrored; set train.mirror_probability = 0",
-                self.dir.display()
-            )));
-        }
         let tokens = match (&self.mirror, mirrored) {
             (Some(m), true) => m.tokens,
             _ => self.tokens,
@@ -468,11 +470,12 @@ mod tests {
             window: 2,
             rgb_maps: false,
         };
-        let mut lanes =
-            Lanes::new(dir.path(), &[name], spec, &tokens, &mut keep).mirrored(super::Mirror {
+        let mut lanes = Lanes::new(dir.path(), &[name], spec, &tokens, &mut keep)
+            .mirrored(super::Mirror {
                 tokens: &swapped,
                 pick: &mut pick,
-            });
+            })
+            .unwrap();
         let mirrored = lanes.next_batch().unwrap().unwrap();
         assert_eq!(mirrored.tokens, [6]);
         assert_eq!(&mirrored.rgb[..6], [200, 201, 202, 10, 11, 12]);

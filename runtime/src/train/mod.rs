@@ -311,14 +311,6 @@ pub fn train(cfg: &Config, plan: &TrainPlan) -> Result<TrainLog, DatasetError> {
     }
     let window = t.tbptt_steps as usize;
     let rgb_maps = reads_cached_maps(cfg, &manifest, &plan.demos);
-    if rgb_maps && t.mirror_probability > 0.0 {
-        return Err(DatasetError::BadInput(format!(
-            "train.mirror_probability = {}: {} caches MobileNetV2's feature maps, which cannot \
-             be mirrored; set it to 0",
-            t.mirror_probability,
-            plan.demos.display()
-        )));
-    }
     let clock = MonotonicClock;
     let mut optimiser_steps = 0u64;
     while log.stopped.is_empty() {
@@ -352,7 +344,7 @@ pub fn train(cfg: &Config, plan: &TrainPlan) -> Result<TrainLog, DatasetError> {
             stream = stream.mirrored(Mirror {
                 tokens: &mirror_tokens,
                 pick: &mut pick,
-            });
+            })?;
         }
         let mut sum = LossSum::default();
         let mut carried = Carried::default();
