@@ -84,8 +84,25 @@ fn an_epoch_lowers_the_loss_exports_rt_weights_and_a_second_resumes() {
     let rt = LowLevelPolicy::load(&out.join("low_level.safetensors")).unwrap();
     assert_eq!(rt.spec().hidden, 256, "the small profile's LSTM");
 
-    let o = train(&out, &["--agent", "hcm", "--set", "train.max_epochs=2"]);
-    assert!(String::from_utf8_lossy(&o.stderr).contains("resuming after epoch 1"));
+    // Resumed at a lower learning rate, as a schedule would: both epochs record theirs, and
+    // the change is named, but the raised epoch limit is not.
+    let lower = ["--set", "train.learning_rate=0.002"];
+    let o = train(
+        &out,
+        &[
+            &["--agent", "hcm", "--set", "train.max_epochs=2"][..],
+            &lower,
+        ]
+        .concat(),
+    );
+    let stderr = String::from_utf8_lossy(&o.stderr);
+    assert!(stderr.contains("resuming after epoch 1"), "{stderr}");
+    assert!(
+        stderr.contains("epoch 1 trained with train.learning_rate = 0.003")
+            && stderr.contains("train with train.learning_rate = 0.002"),
+        "{stderr}"
+    );
+    assert!(!stderr.contains("train.max_epochs ="), "{stderr}");
     let second = log_of(&o);
     let epochs = second["epochs"].as_array().unwrap();
     assert_eq!(epochs.len(), 2);
@@ -93,6 +110,8 @@ fn an_epoch_lowers_the_loss_exports_rt_weights_and_a_second_resumes() {
         epochs[0], first["epochs"][0],
         "the first epoch is kept as it was"
     );
+    let rate = |e: &Value| e["recipe"]["train.learning_rate"].as_f64().unwrap();
+    assert_eq!((rate(&epochs[0]), rate(&epochs[1])), (0.003, 0.002));
     // Trained on the same episode again, the model fits it better.
     let loss = |e: &Value| e["train_loss"].as_f64().unwrap();
     assert!(loss(&epochs[1]) < loss(&epochs[0]), "{epochs:?}");

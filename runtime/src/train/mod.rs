@@ -11,6 +11,7 @@ mod curve;
 pub mod frame_maps;
 mod lanes;
 mod mirror;
+mod recipe;
 
 use std::path::{Path, PathBuf};
 use std::sync::Arc;
@@ -72,6 +73,9 @@ pub struct EpochLog {
     /// Demonstration steps trained on, and their rate.
     pub steps: u64,
     pub steps_per_second: f64,
+    /// The settings it was trained under (dotted keys); empty in logs older than it.
+    #[serde(default, skip_serializing_if = "recipe::Recipe::is_empty")]
+    pub recipe: recipe::Recipe,
 }
 
 /// The parts of a loss, averaged over steps.
@@ -289,6 +293,7 @@ pub fn train(cfg: &Config, plan: &TrainPlan) -> Result<TrainLog, DatasetError> {
                 log.epochs.len(),
                 checkpoint.display()
             );
+            warn_of_changes(&log, cfg, &log_file);
             log
         }
         None => {
@@ -379,6 +384,7 @@ pub fn train(cfg: &Config, plan: &TrainPlan) -> Result<TrainLog, DatasetError> {
             val_seen_parts: val_parts,
             steps,
             steps_per_second: steps as f64 / seconds.max(1e-9),
+            recipe: recipe::of(cfg),
         };
         tracing::info!(
             "epoch {epoch}: train loss {:.4}, val_seen loss {val:.4} (sub-goal {:.4}, action \
@@ -404,6 +410,23 @@ pub fn train(cfg: &Config, plan: &TrainPlan) -> Result<TrainLog, DatasetError> {
     }
     write_log(&log_file, &log)?;
     Ok(log)
+}
+
+/// Warns of each setting a resume changes from the last epoch's, so that a lower learning
+/// rate meant as a schedule is on record and one given by mistake is seen.
+fn warn_of_changes(log: &TrainLog, cfg: &Config, file: &Path) {
+    let Some(last) = log.epochs.last() else {
+        return;
+    };
+    let now = recipe::of(cfg);
+    for (key, before, after) in recipe::changes(&last.recipe, &now) {
+        tracing::warn!(
+            "{}: epoch {} trained with {key} = {before}; the epochs from here train with \
+             {key} = {after}",
+            file.display(),
+            last.epoch
+        );
+    }
 }
 
 /// The log of a run that starts now, from `init` when given.
