@@ -115,6 +115,17 @@ fn shards_merge_into_the_whole_evaluation() {
     assert!(o.status.success());
     let table = String::from_utf8_lossy(&o.stdout);
     assert!(table.contains("| random | val_unseen | 3 |"), "{table}");
+    // The strict SR's interval, beside it, holds it.
+    assert!(table.contains("| SR strict | strict 95% |"), "{table}");
+    let row = table
+        .lines()
+        .find(|l| l.starts_with("| random | val_unseen |"))
+        .unwrap();
+    let cells: Vec<&str> = row.split('|').map(str::trim).collect();
+    let strict: f64 = cells[5].parse().unwrap();
+    let (lo, hi) = cells[6].split_once('–').unwrap();
+    let (lo, hi): (f64, f64) = (lo.parse().unwrap(), hi.parse().unwrap());
+    assert!(lo <= strict && strict <= hi && hi > lo, "{row}");
 
     // A shard missing, or one given twice, is refused.
     let bad = tmp.path().join("bad");

@@ -6,6 +6,8 @@
 //! (`run.shard_index` of `run.shard_count`) runs every n-th episode; `robovln eval merge` checks
 //! that the shards are one evaluation, cut whole, and joins them.
 
+mod interval;
+
 use std::fmt::Write as _;
 use std::path::{Path, PathBuf};
 
@@ -246,17 +248,40 @@ fn episode_range(report: &EvalReport) -> String {
     ranges.join(", ")
 }
 
-/// The columns of the table, as (heading, `mean` key). The last is the high level's
-/// agreement with the oracle, blank for agents that choose no sub-goals.
-const COLUMNS: [(&str, &str); 7] = [
-    ("SR", "success_paper"),
-    ("SR strict", "success_strict"),
-    ("SPL", "spl"),
-    ("nDTW", "ndtw"),
-    ("TL m", "tl"),
-    ("NE m", "ne"),
-    ("sub-goal acc", report::SUBGOAL_AGREEMENT),
+/// What a column of the table shows.
+#[derive(Clone, Copy)]
+enum Column {
+    /// A split's `mean` of this key.
+    Mean(&'static str),
+    /// The 95% interval of this success rate over the split's episodes.
+    Interval(&'static str),
+}
+
+/// The columns of the table. The last is the high level's agreement with the oracle, blank
+/// for agents that choose no sub-goals.
+const COLUMNS: [(&str, Column); 8] = [
+    ("SR", Column::Mean("success_paper")),
+    ("SR strict", Column::Mean("success_strict")),
+    ("strict 95%", Column::Interval("success_strict")),
+    ("SPL", Column::Mean("spl")),
+    ("nDTW", Column::Mean("ndtw")),
+    ("TL m", Column::Mean("tl")),
+    ("NE m", Column::Mean("ne")),
+    ("sub-goal acc", Column::Mean(report::SUBGOAL_AGREEMENT)),
 ];
+
+/// A column's cell for a split, or none where it has no value.
+fn cell(s: &SplitResult, column: Column) -> Option<String> {
+    match column {
+        Column::Mean(key) => s
+            .mean
+            .get(key)
+            .and_then(Value::as_f64)
+            .map(|v| format!("{v:.3}")),
+        Column::Interval(key) => interval::success_interval95(&s.episodes, key)
+            .map(|[lo, hi]| format!("{lo:.3}–{hi:.3}")),
+    }
+}
 
 /// The paper-style table as Markdown: a row per agent and split.
 pub fn markdown(reports: &[EvalReport]) -> String {
@@ -272,20 +297,20 @@ pub fn markdown(reports: &[EvalReport]) -> String {
     for r in reports {
         for s in &r.splits {
             let _ = write!(t, "| {} | {} | {} |", r.agent, s.split, s.episodes.len());
-            for (_, k) in COLUMNS {
-                match s.mean.get(k).and_then(Value::as_f64) {
-                    Some(v) => {
-                        let _ = write!(t, " {v:.3} |");
-                    }
-                    None => t.push_str(" – |"),
-                }
+            for (_, c) in COLUMNS {
+                let _ = write!(t, " {} |", cell(s, c).as_deref().unwrap_or("–"));
             }
             t.push('\n');
         }
     }
     t.push_str(&ne_notes(reports));
+    t.push_str(INTERVAL_NOTE);
     t
 }
+
+/// Under either table: what the interval is.
+const INTERVAL_NOTE: &str = "\nstrict 95%: Wilson's interval for the strict SR, over the \
+                             episodes' count divided by the design effect of their scenes.\n";
 
 /// Under either table, a line for each split whose NE mean leaves out unreachable ends.
 fn ne_notes(reports: &[EvalReport]) -> String {
@@ -310,19 +335,13 @@ pub fn text(reports: &[EvalReport]) -> String {
     for r in reports {
         for s in &r.splits {
             let _ = write!(t, "{:<18} {:<12} {:>8}", r.agent, s.split, s.episodes.len());
-            for (_, k) in COLUMNS {
-                match s.mean.get(k).and_then(Value::as_f64) {
-                    Some(v) => {
-                        let _ = write!(t, " {v:>12.3}");
-                    }
-                    None => {
-                        let _ = write!(t, " {:>12}", "–");
-                    }
-                }
+            for (_, c) in COLUMNS {
+                let _ = write!(t, " {:>12}", cell(s, c).as_deref().unwrap_or("–"));
             }
             t.push('\n');
         }
     }
     t.push_str(&ne_notes(reports));
+    t.push_str(INTERVAL_NOTE);
     t
 }
