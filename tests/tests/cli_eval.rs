@@ -127,6 +127,42 @@ fn shards_merge_into_the_whole_evaluation() {
     let (lo, hi): (f64, f64) = (lo.parse().unwrap(), hi.parse().unwrap());
     assert!(lo <= strict && strict <= hi && hi > lo, "{row}");
 
+    // The merged shards and the whole run, compared, are the same episode for episode; the
+    // run that skipped one shares all but that one with the whole run.
+    let compare = |a: &str, b: &str| {
+        let (a, b) = (tmp.path().join(a), tmp.path().join(b));
+        robovln(&[
+            "eval",
+            "compare",
+            a.to_str().unwrap(),
+            b.to_str().unwrap(),
+            "--markdown",
+        ])
+    };
+    let o = compare("whole", "merged");
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let same = String::from_utf8_lossy(&o.stdout);
+    let rows: Vec<Vec<&str>> = same
+        .lines()
+        .filter(|l| l.starts_with("| val_"))
+        .map(|l| l.split('|').map(str::trim).collect())
+        .collect();
+    assert_eq!(rows.len(), 6, "three metrics on two splits: {same}");
+    for cells in &rows {
+        assert_eq!(cells[7], "+0.000", "no difference: {same}");
+        assert_eq!(cells[5], cells[6], "{same}");
+    }
+    let o = compare("whole", "skip1");
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let overlap = String::from_utf8_lossy(&o.stdout);
+    assert!(
+        overlap.contains("| val_seen | 1 |") && overlap.contains("| val_unseen | 2 |"),
+        "{overlap}"
+    );
+    let o = compare("whole", "nowhere");
+    assert_eq!(o.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&o.stderr).contains("nowhere"));
+
     // A shard missing, or one given twice, is refused.
     let bad = tmp.path().join("bad");
     for shards in [vec![d0.as_path()], vec![&d0, &d0]] {

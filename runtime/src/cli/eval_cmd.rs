@@ -1,5 +1,6 @@
 //! `robovln eval`: the paper-style table of an agent on whole splits; `eval merge` joins
-//! shards run elsewhere; `eval table` sets several evaluations side by side.
+//! shards run elsewhere; `eval table` sets several evaluations side by side, and `eval
+//! compare` two of the same episodes, with the interval of their difference.
 
 use std::path::PathBuf;
 
@@ -26,6 +27,9 @@ pub enum EvalAction {
     Merge(MergeArgs),
     /// Print several evaluations (directories with eval.json) as one table.
     Table(TableArgs),
+    /// Set two evaluations of the same episodes side by side: A − B on SR, strict SR and SPL,
+    /// paired episode by episode, with 95% intervals over the scenes (is B really better?).
+    Compare(CompareArgs),
 }
 
 #[derive(Debug, Args)]
@@ -93,6 +97,19 @@ pub struct TableArgs {
     pub markdown: bool,
 }
 
+#[derive(Debug, Args)]
+pub struct CompareArgs {
+    /// The first evaluation's directory (with eval.json).
+    #[arg(value_name = "A")]
+    pub a: PathBuf,
+    /// The second's, of the same dataset.
+    #[arg(value_name = "B")]
+    pub b: PathBuf,
+    /// Markdown instead of fixed-width text.
+    #[arg(long)]
+    pub markdown: bool,
+}
+
 /// `I/N` as (I, N), checked.
 fn parse_shard(s: &str) -> Result<(u32, u32), CliError> {
     let bad = || CliError::BadInput(format!("--shard {s:?}: expected I/N with 0 <= I < N"));
@@ -124,6 +141,20 @@ pub fn run(cmd: EvalCommand) -> Result<(), CliError> {
             } else {
                 output::stdout(&eval::text(&reports))
             }
+        }
+        Some(EvalAction::Compare(c)) => {
+            let (a, b) = (eval::read(&c.a)?, eval::read(&c.b)?);
+            let names = [c.a.display().to_string(), c.b.display().to_string()];
+            let rows = eval::compare::compare(&a, &b, [&names[0], &names[1]])?;
+            let head = format!(
+                "A: {} ({}, weights {})\nB: {} ({}, weights {})\n\n",
+                names[0], a.agent, a.weights, names[1], b.agent, b.weights
+            );
+            let table = match c.markdown {
+                true => eval::compare::markdown(&rows),
+                false => eval::compare::text(&rows),
+            };
+            output::stdout(&(head + &table))
         }
         None => evaluate(cmd.args),
     }

@@ -1,8 +1,10 @@
-//! A 95% interval for a success rate over a split's episodes. Episodes share scenes, and
-//! those of one scene succeed or fail together more often than chance, so the episodes are
-//! not independent draws: the interval is Wilson's score interval over an effective number of
-//! episodes, the count divided by the design effect that the scenes' clustering gives (never
-//! below 1, so it is never narrower than for independent episodes).
+//! 95% intervals over a split's episodes: for a success rate, and for the difference of two
+//! evaluations of the same episodes. Episodes share scenes, and those of one scene succeed or
+//! fail together more often than chance, so the episodes are not independent draws. A rate's
+//! interval is Wilson's score interval over an effective number of episodes: the count
+//! divided by the design effect that the scenes' clustering gives, never below 1, so that it is
+//! never narrower than for independent episodes. A difference is paired episode by episode and
+//! judged over the scenes.
 
 use std::collections::BTreeMap;
 
@@ -43,6 +45,45 @@ fn design_effect(rows: &[(&str, f64)], p: f64) -> f64 {
     let clustered =
         clusters / (clusters - 1.0) * residuals.values().map(|r| r * r).sum::<f64>() / (n * n);
     (clustered / independent).max(1.0)
+}
+
+/// The mean of paired differences (one per episode, with its scene) and its 95% interval:
+/// Student's t over the scenes, with their cluster-robust standard error and one degree of
+/// freedom fewer than there are scenes; none under two scenes.
+pub fn paired_difference95(rows: &[(&str, f64)]) -> Option<[f64; 3]> {
+    let n = rows.len() as f64;
+    let mean = rows.iter().map(|(_, d)| d).sum::<f64>() / n;
+    let mut residuals: BTreeMap<&str, f64> = BTreeMap::new();
+    for (scene, d) in rows {
+        *residuals.entry(scene).or_default() += d - mean;
+    }
+    let clusters = residuals.len();
+    if clusters < 2 {
+        return None;
+    }
+    let c = clusters as f64;
+    let se = (c / (c - 1.0) * residuals.values().map(|r| r * r).sum::<f64>()).sqrt() / n;
+    let half = t975(clusters - 1) * se;
+    Some([mean, mean - half, mean + half])
+}
+
+/// Student's t quantile at 0.975 for `df` degrees of freedom: tabled to 30, then its
+/// Cornish–Fisher expansion about the normal quantile (within 0.001 of it there).
+fn t975(df: usize) -> f64 {
+    const TABLE: [f64; 30] = [
+        12.706, 4.303, 3.182, 2.776, 2.571, 2.447, 2.365, 2.306, 2.262, 2.228, 2.201, 2.179, 2.160,
+        2.145, 2.131, 2.120, 2.110, 2.101, 2.093, 2.086, 2.080, 2.074, 2.069, 2.064, 2.060, 2.056,
+        2.052, 2.048, 2.045, 2.042,
+    ];
+    match df {
+        0 => f64::INFINITY,
+        1..=30 => TABLE[df - 1],
+        _ => {
+            let (z, v) = (Z95, df as f64);
+            z + (z.powi(3) + z) / (4.0 * v)
+                + (5.0 * z.powi(5) + 16.0 * z.powi(3) + 3.0 * z) / (96.0 * v * v)
+        }
+    }
 }
 
 /// Wilson's score interval for a proportion `p` over `n` trials.
@@ -96,6 +137,41 @@ mod tests {
         // Evenly mixed, the scenes explain nothing: no narrower than for independent episodes.
         let independent = success_interval95(&episodes(240, 60, 1), "ok").unwrap();
         assert!(close(mixed, independent), "{mixed:?} {independent:?}");
+    }
+
+    #[test]
+    fn a_paired_difference_is_judged_over_the_scenes() {
+        // Four scenes: B fails where A succeeds on one episode of each.
+        let rows: Vec<(&str, f64)> = ["a", "a", "b", "b", "c", "c", "d", "d"]
+            .iter()
+            .zip([1.0, 0.0, 1.0, 0.0, 1.0, 0.0, 1.0, 0.0])
+            .map(|(s, d)| (*s, d))
+            .collect();
+        // Every scene gains the same: no doubt about the mean.
+        assert_eq!(paired_difference95(&rows), Some([0.5, 0.5, 0.5]));
+        // All the gain in one scene of four: the mean is the same, the interval holds 0.
+        let lumped: Vec<(&str, f64)> = ["a", "a", "b", "b", "c", "c", "d", "d"]
+            .iter()
+            .zip([1.0, 1.0, 1.0, 1.0, 0.0, 0.0, 0.0, 0.0])
+            .map(|(s, d)| (*s, d))
+            .collect();
+        let [mean, lo, hi] = paired_difference95(&lumped).unwrap();
+        assert_eq!(mean, 0.5);
+        // Residuals ±1 per scene: se = sqrt(4/3 · 4) / 8, times t(3) = 3.182.
+        let half = 3.182 * (16.0f64 / 3.0).sqrt() / 8.0;
+        assert!(
+            (hi - lo - 2.0 * half).abs() < 1e-12 && lo < 0.0,
+            "{lo} {hi}"
+        );
+        assert_eq!(paired_difference95(&[("a", 1.0), ("a", 0.0)]), None);
+    }
+
+    #[test]
+    fn the_t_quantile_meets_its_table_and_the_normal_one() {
+        assert_eq!(t975(9), 2.262);
+        assert!((t975(31) - 2.040).abs() < 1e-3, "{}", t975(31));
+        assert!((t975(120) - 1.980).abs() < 1e-3, "{}", t975(120));
+        assert!((t975(100_000) - Z95).abs() < 1e-4);
     }
 
     #[test]

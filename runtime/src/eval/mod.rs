@@ -6,6 +6,7 @@
 //! (`run.shard_index` of `run.shard_count`) runs every n-th episode; `robovln eval merge` checks
 //! that the shards are one evaluation, cut whole, and joins them.
 
+pub mod compare;
 mod interval;
 
 use std::fmt::Write as _;

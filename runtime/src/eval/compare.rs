@@ -1,0 +1,276 @@
+//! `robovln eval compare A B`: two evaluations of the same episodes, side by side, with the
+//! difference A − B on each success metric and its 95% interval. Paired episode by episode,
+//! a difference is told far more surely than by setting two tables' intervals side by side.
+
+use std::collections::BTreeMap;
+use std::fmt::Write as _;
+
+use serde_json::Value;
+
+use super::interval::paired_difference95;
+use super::{EvalReport, SplitResult};
+use crate::run::RunError;
+
+/// The metrics compared, as (heading, per-episode key).
+const METRICS: [(&str, &str); 3] = [
+    ("SR", "success_paper"),
+    ("SR strict", "success_strict"),
+    ("SPL", "spl"),
+];
+
+/// One metric on one split.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Row {
+    pub split: String,
+    /// The episodes both evaluations ran, and their scenes.
+    pub episodes: usize,
+    pub scenes: usize,
+    pub metric: &'static str,
+    pub a: f64,
+    pub b: f64,
+    /// A − B, and its 95% interval where there are two scenes or more.
+    pub difference: f64,
+    pub interval: Option<[f64; 2]>,
+}
+
+/// The rows for every split both reports hold, over the episodes both ran. Episodes of one
+/// id in other scenes mean other datasets; no episode in common is nothing to compare.
+pub fn compare(a: &EvalReport, b: &EvalReport, names: [&str; 2]) -> Result<Vec<Row>, RunError> {
+    let mut rows = Vec::new();
+    for sa in &a.splits {
+        let Some(sb) = b.splits.iter().find(|s| s.split == sa.split) else {
+            continue;
+        };
+        let pairs = paired_episodes(sa, sb, names)?;
+        if pairs.is_empty() {
+            continue;
+        }
+        let scenes = pairs
+            .iter()
+            .map(|(scene, _, _)| *scene)
+            .collect::<std::collections::BTreeSet<_>>()
+            .len();
+        for (metric, key) in METRICS {
+            let values: Vec<(&str, f64, f64)> = pairs
+                .iter()
+                .filter_map(|(scene, ea, eb)| Some((*scene, ea[key].as_f64()?, eb[key].as_f64()?)))
+                .collect();
+            if values.is_empty() {
+                continue;
+            }
+            let n = values.len() as f64;
+            let diffs: Vec<(&str, f64)> = values.iter().map(|(s, x, y)| (*s, x - y)).collect();
+            let [difference, lo, hi] = match paired_difference95(&diffs) {
+                Some(d) => d,
+                None => [
+                    diffs.iter().map(|(_, d)| d).sum::<f64>() / n,
+                    f64::NAN,
+                    f64::NAN,
+                ],
+            };
+            rows.push(Row {
+                split: sa.split.clone(),
+                episodes: values.len(),
+                scenes,
+                metric,
+                a: values.iter().map(|(_, x, _)| x).sum::<f64>() / n,
+                b: values.iter().map(|(_, _, y)| y).sum::<f64>() / n,
+                difference,
+                interval: (!lo.is_nan()).then_some([lo, hi]),
+            });
+        }
+    }
+    if rows.is_empty() {
+        return Err(RunError::BadInput(format!(
+            "{} and {}: no split with episodes both ran",
+            names[0], names[1]
+        )));
+    }
+    Ok(rows)
+}
+
+/// The episodes of `b` matched to those of `a` by id, with their scene.
+fn paired_episodes<'a>(
+    a: &'a SplitResult,
+    b: &'a SplitResult,
+    names: [&str; 2],
+) -> Result<Vec<(&'a str, &'a Value, &'a Value)>, RunError> {
+    let by_id: BTreeMap<u64, &Value> = b
+        .episodes
+        .iter()
+        .filter_map(|e| Some((e["episode_id"].as_u64()?, e)))
+        .collect();
+    let mut pairs = Vec::new();
+    for ea in &a.episodes {
+        let Some(eb) = ea["episode_id"].as_u64().and_then(|id| by_id.get(&id)) else {
+            continue;
+        };
+        let scene = ea["scene_id"].as_str().unwrap_or("");
+        if eb["scene_id"].as_str().unwrap_or("") != scene {
+            return Err(RunError::BadInput(format!(
+                "{} and {}: episode {} of {} is in scene {scene:?} in one and {} in the other; \
+                 evaluations of other datasets cannot be compared",
+                names[0], names[1], ea["episode_id"], a.split, eb["scene_id"]
+            )));
+        }
+        pairs.push((scene, ea, *eb));
+    }
+    Ok(pairs)
+}
+
+/// What the interval is, under the table.
+const NOTE: &str = "A − B over the episodes both ran, paired episode by episode; its 95% \
+                    interval is Student's t over the scenes (their cluster-robust standard \
+                    error, scenes − 1 degrees of freedom). An interval that holds 0 does not tell \
+                    A from B on that split.\n";
+
+fn signed(v: f64) -> String {
+    format!("{v:+.3}")
+}
+
+fn interval(r: &Row) -> String {
+    match r.interval {
+        Some([lo, hi]) => format!("{} … {}", signed(lo), signed(hi)),
+        None => "–".into(),
+    }
+}
+
+/// The rows as Markdown.
+pub fn markdown(rows: &[Row]) -> String {
+    let mut t = String::from(
+        "| split | episodes | scenes | metric | A | B | A − B | 95% of A − B |\n\
+         |---|---:|---:|---|---:|---:|---:|---:|\n",
+    );
+    for r in rows {
+        let _ = writeln!(
+            t,
+            "| {} | {} | {} | {} | {:.3} | {:.3} | {} | {} |",
+            r.split,
+            r.episodes,
+            r.scenes,
+            r.metric,
+            r.a,
+            r.b,
+            signed(r.difference),
+            interval(r)
+        );
+    }
+    t.push('\n');
+    t.push_str(NOTE);
+    t
+}
+
+/// The rows in fixed-width text.
+pub fn text(rows: &[Row]) -> String {
+    let mut t = format!(
+        "{:<12} {:>8} {:>6}  {:<10} {:>7} {:>7} {:>7} {:>17}\n",
+        "split", "episodes", "scenes", "metric", "A", "B", "A − B", "95% of A − B"
+    );
+    for r in rows {
+        let _ = writeln!(
+            t,
+            "{:<12} {:>8} {:>6}  {:<10} {:>7.3} {:>7.3} {:>7} {:>17}",
+            r.split,
+            r.episodes,
+            r.scenes,
+            r.metric,
+            r.a,
+            r.b,
+            signed(r.difference),
+            interval(r)
+        );
+    }
+    t.push('\n');
+    t.push_str(NOTE);
+    t
+}
+
+#[cfg(test)]
+mod tests {
+    use serde_json::json;
+
+    use super::*;
+
+    fn report(split: &str, episodes: Vec<Value>) -> EvalReport {
+        EvalReport {
+            format: super::super::FORMAT.into(),
+            agent: "hcm".into(),
+            weights: "W".into(),
+            dataset: "D".into(),
+            episodes_per_split: 0,
+            skipped_per_split: 0,
+            shards: vec![0],
+            shard_count: 1,
+            splits: vec![SplitResult {
+                split: split.into(),
+                episodes,
+                mean: Default::default(),
+            }],
+            episodes_per_minute: 0.0,
+        }
+    }
+
+    fn episode(id: u64, scene: &str, strict: f64) -> Value {
+        json!({"episode_id": id, "scene_id": scene, "success_paper": 1.0,
+               "success_strict": strict, "spl": strict / 2.0})
+    }
+
+    #[test]
+    fn the_episodes_both_ran_are_paired_by_id() {
+        // A succeeds on 1 and 3; B, in another order and with an extra episode, on 3 alone.
+        let a = report(
+            "val_seen",
+            vec![
+                episode(1, "s", 1.0),
+                episode(2, "t", 0.0),
+                episode(3, "t", 1.0),
+            ],
+        );
+        let b = report(
+            "val_seen",
+            vec![
+                episode(3, "t", 1.0),
+                episode(9, "u", 1.0),
+                episode(2, "t", 0.0),
+                episode(1, "s", 0.0),
+            ],
+        );
+        let rows = compare(&a, &b, ["A", "B"]).unwrap();
+        assert_eq!(rows.len(), 3);
+        let strict = &rows[1];
+        assert_eq!(
+            (strict.metric, strict.episodes, strict.scenes),
+            ("SR strict", 3, 2)
+        );
+        assert!((strict.a - 2.0 / 3.0).abs() < 1e-12 && (strict.b - 1.0 / 3.0).abs() < 1e-12);
+        assert!((strict.difference - 1.0 / 3.0).abs() < 1e-12);
+        let [lo, hi] = strict.interval.unwrap();
+        assert!(lo < strict.difference && strict.difference < hi);
+        // The paper rule: the same on every episode, no difference and no doubt about it.
+        assert_eq!(
+            (rows[0].difference, rows[0].interval),
+            (0.0, Some([0.0, 0.0]))
+        );
+        assert!(
+            markdown(&rows).contains("| val_seen | 3 | 2 | SR strict | 0.667 | 0.333 | +0.333 |")
+        );
+    }
+
+    #[test]
+    fn other_datasets_and_nothing_in_common_are_refused() {
+        let a = report("val_seen", vec![episode(1, "s", 1.0)]);
+        let moved = report("val_seen", vec![episode(1, "elsewhere", 1.0)]);
+        let err = compare(&a, &moved, ["A", "B"]).unwrap_err().to_string();
+        assert!(
+            err.contains("episode 1") && err.contains("other datasets"),
+            "{err}"
+        );
+        let other_split = report("val_unseen", vec![episode(1, "s", 1.0)]);
+        let err = compare(&a, &other_split, ["A", "B"])
+            .unwrap_err()
+            .to_string();
+        assert!(err.contains("no split"), "{err}");
+        let disjoint = report("val_seen", vec![episode(2, "s", 1.0)]);
+        assert!(compare(&a, &disjoint, ["A", "B"]).is_err());
+    }
+}
