@@ -288,6 +288,10 @@ fn the_trained_agent_drives_without_allocating_in_the_loop() {
             "timing.strict_alloc=true",
         ],
     );
+    assert!(
+        !String::from_utf8_lossy(&o.stderr).contains("agent.reasoner_period"),
+        "no warning at the period it was trained at"
+    );
     let m = log_of(&o);
     assert_eq!(m["agent"], "hcm");
     assert_eq!(m["ticks"], 80, "{m}");
@@ -336,6 +340,23 @@ const DRIVE_40_TICKS: [&str; 8] = [
     "--set",
     "timing.strict_alloc=true",
 ];
+
+#[test]
+fn a_reasoner_slower_than_training_is_warned_of_and_still_drives_without_allocating() {
+    let tmp = tempfile::tempdir().unwrap();
+    let slower = [&DRIVE_40_TICKS[..], &["--set", "agent.reasoner_period=3"]].concat();
+    let o = run_hcm(&tmp.path().join("run"), smoke_weights(), &slower);
+    let err = String::from_utf8_lossy(&o.stderr).to_string();
+    assert!(
+        err.contains("agent.reasoner_period = 3")
+            && err.contains("trained answering every tick")
+            && err.contains("one frame in 3"),
+        "{err}"
+    );
+    let m = log_of(&o);
+    assert_eq!(m["ticks"], 40, "{m}");
+    assert_eq!(m["allocations_after_warmup"], 0, "{m}");
+}
 
 #[test]
 fn the_flat_agents_and_the_ablations_train_and_drive_without_allocating() {

@@ -241,6 +241,19 @@ fn load_learned(cfg: &Config) -> Result<HighLevel, RoleError> {
         )));
     }
     crate::train::check_encoders(cfg)?;
+    if cfg.agent.reasoner_period > 1 {
+        // Training steps every learned agent's recurrent state at every tick; a slower
+        // reasoner shows it every n-th frame and holds its answer between, which the shipped
+        // HCM drives measurably worse under (docs/results.md, "The high level at a lower
+        // rate").
+        tracing::warn!(
+            "agent.reasoner_period = {}: {} was trained answering every tick, and here sees \
+             one frame in {}; expect it to drive worse than at 1",
+            cfg.agent.reasoner_period,
+            file.display(),
+            cfg.agent.reasoner_period
+        );
+    }
     if cfg.agent.kind.is_flat() {
         let flat = FlatReasoner::from_file(&tensors).map_err(|e| bad(e.to_string()))?;
         return Ok(HighLevel::Flat(Box::new(flat)));
