@@ -17,7 +17,8 @@ pub struct AgentConfig {
     pub profile: Profile,
     /// Directory with the agent's safetensors weights [path].
     pub weights_dir: PathBuf,
-    /// The reasoner answers once every this many control ticks [ticks].
+    /// The reasoner answers once every this many control ticks. The learned agents are
+    /// trained answering every tick, and above 1 they drive worse (a warning says so) [ticks].
     pub reasoner_period: u32,
     /// Instruction text encoder of the HCM agents: `learned` word embeddings over the
     /// dataset's vocabulary, or `minilm`, frozen all-MiniLM-L6-v2 (`robovln assets fetch`)
