@@ -1,6 +1,7 @@
 //! `robovln eval compare A B`: two evaluations of the same episodes, side by side, with the
-//! difference A − B on each success metric and its 95% interval. Paired episode by episode,
-//! a difference is told far more surely than by setting two tables' intervals side by side.
+//! difference A − B on each success metric and its 95% interval. Two agents driven over the
+//! same episodes succeed and fail on many of the same, so paired episode by episode a
+//! difference is usually told more surely than by setting two tables' intervals side by side.
 
 use std::collections::BTreeMap;
 use std::fmt::Write as _;
@@ -60,13 +61,9 @@ pub fn compare(a: &EvalReport, b: &EvalReport, names: [&str; 2]) -> Result<Vec<R
             }
             let n = values.len() as f64;
             let diffs: Vec<(&str, f64)> = values.iter().map(|(s, x, y)| (*s, x - y)).collect();
-            let [difference, lo, hi] = match paired_difference95(&diffs) {
-                Some(d) => d,
-                None => [
-                    diffs.iter().map(|(_, d)| d).sum::<f64>() / n,
-                    f64::NAN,
-                    f64::NAN,
-                ],
+            let (difference, interval) = match paired_difference95(&diffs) {
+                Some([d, lo, hi]) => (d, Some([lo, hi])),
+                None => (diffs.iter().map(|(_, d)| d).sum::<f64>() / n, None),
             };
             rows.push(Row {
                 split: sa.split.clone(),
@@ -76,7 +73,7 @@ pub fn compare(a: &EvalReport, b: &EvalReport, names: [&str; 2]) -> Result<Vec<R
                 a: values.iter().map(|(_, x, _)| x).sum::<f64>() / n,
                 b: values.iter().map(|(_, _, y)| y).sum::<f64>() / n,
                 difference,
-                interval: (!lo.is_nan()).then_some([lo, hi]),
+                interval,
             });
         }
     }
