@@ -132,25 +132,42 @@ fn interval(r: &Row) -> String {
     }
 }
 
+/// The table's columns: heading, width in fixed-width text, and whether it reads from the
+/// left (words) rather than the right (numbers).
+const COLUMNS: [(&str, usize, bool); 8] = [
+    ("split", 12, true),
+    ("episodes", 8, false),
+    ("scenes", 6, false),
+    ("metric", 10, true),
+    ("A", 7, false),
+    ("B", 7, false),
+    ("A − B", 7, false),
+    ("95% of A − B", 17, false),
+];
+
+/// A row's cells, in the order of [`COLUMNS`].
+fn cells(r: &Row) -> [String; 8] {
+    [
+        r.split.clone(),
+        r.episodes.to_string(),
+        r.scenes.to_string(),
+        r.metric.into(),
+        format!("{:.3}", r.a),
+        format!("{:.3}", r.b),
+        signed(r.difference),
+        interval(r),
+    ]
+}
+
 /// The rows as Markdown.
 pub fn markdown(rows: &[Row]) -> String {
-    let mut t = String::from(
-        "| split | episodes | scenes | metric | A | B | A − B | 95% of A − B |\n\
-         |---|---:|---:|---|---:|---:|---:|---:|\n",
-    );
+    let mut t = format!("| {} |\n|", COLUMNS.map(|(h, _, _)| h).join(" | "));
+    for (_, _, left) in COLUMNS {
+        t.push_str(if left { "---|" } else { "---:|" });
+    }
+    t.push('\n');
     for r in rows {
-        let _ = writeln!(
-            t,
-            "| {} | {} | {} | {} | {:.3} | {:.3} | {} | {} |",
-            r.split,
-            r.episodes,
-            r.scenes,
-            r.metric,
-            r.a,
-            r.b,
-            signed(r.difference),
-            interval(r)
-        );
+        let _ = writeln!(t, "| {} |", cells(r).join(" | "));
     }
     t.push('\n');
     t.push_str(NOTE);
@@ -159,23 +176,20 @@ pub fn markdown(rows: &[Row]) -> String {
 
 /// The rows in fixed-width text.
 pub fn text(rows: &[Row]) -> String {
-    let mut t = format!(
-        "{:<12} {:>8} {:>6}  {:<10} {:>7} {:>7} {:>7} {:>17}\n",
-        "split", "episodes", "scenes", "metric", "A", "B", "A − B", "95% of A − B"
-    );
+    let line = |cells: [String; 8]| {
+        let padded: Vec<String> = COLUMNS
+            .iter()
+            .zip(cells)
+            .map(|(&(_, width, left), c)| match left {
+                true => format!("{c:<width$}"),
+                false => format!("{c:>width$}"),
+            })
+            .collect();
+        padded.join(" ") + "\n"
+    };
+    let mut t = line(COLUMNS.map(|(h, _, _)| h.to_string()));
     for r in rows {
-        let _ = writeln!(
-            t,
-            "{:<12} {:>8} {:>6}  {:<10} {:>7.3} {:>7.3} {:>7} {:>17}",
-            r.split,
-            r.episodes,
-            r.scenes,
-            r.metric,
-            r.a,
-            r.b,
-            signed(r.difference),
-            interval(r)
-        );
+        t.push_str(&line(cells(r)));
     }
     t.push('\n');
     t.push_str(NOTE);
