@@ -29,41 +29,40 @@ pub fn success_interval95(episodes: &[Value], key: &str) -> Option<[f64; 2]> {
     Some(wilson(p, n_eff))
 }
 
-/// The variance of the mean with the episodes clustered by scene (the sandwich estimate),
-/// over its variance for independent episodes; 1 where either cannot be told.
-fn design_effect(rows: &[(&str, f64)], p: f64) -> f64 {
+/// The variance of the mean `mean` of `rows` with the rows clustered by scene (the sandwich
+/// estimate: the scenes' summed residuals, squared), and how many scenes there are; none
+/// under two scenes, where it cannot be told.
+fn clustered_variance(rows: &[(&str, f64)], mean: f64) -> Option<(f64, usize)> {
     let mut residuals: BTreeMap<&str, f64> = BTreeMap::new();
     for (scene, y) in rows {
-        *residuals.entry(scene).or_default() += y - p;
+        *residuals.entry(scene).or_default() += y - mean;
     }
-    let clusters = residuals.len() as f64;
-    let n = rows.len() as f64;
-    let independent = p * (1.0 - p) / n;
-    if clusters < 2.0 || independent <= 0.0 {
-        return 1.0;
+    let clusters = residuals.len();
+    if clusters < 2 {
+        return None;
     }
-    let clustered =
-        clusters / (clusters - 1.0) * residuals.values().map(|r| r * r).sum::<f64>() / (n * n);
-    (clustered / independent).max(1.0)
+    let (c, n) = (clusters as f64, rows.len() as f64);
+    let squares = residuals.values().map(|r| r * r).sum::<f64>();
+    Some((c / (c - 1.0) * squares / (n * n), clusters))
+}
+
+/// The variance of the mean with the episodes clustered by scene over its variance for
+/// independent episodes; 1 where either cannot be told.
+fn design_effect(rows: &[(&str, f64)], p: f64) -> f64 {
+    let independent = p * (1.0 - p) / rows.len() as f64;
+    match clustered_variance(rows, p) {
+        Some((clustered, _)) if independent > 0.0 => (clustered / independent).max(1.0),
+        _ => 1.0,
+    }
 }
 
 /// The mean of paired differences (one per episode, with its scene) and its 95% interval:
 /// Student's t over the scenes, with their cluster-robust standard error and one degree of
 /// freedom fewer than there are scenes; none under two scenes.
 pub fn paired_difference95(rows: &[(&str, f64)]) -> Option<[f64; 3]> {
-    let n = rows.len() as f64;
-    let mean = rows.iter().map(|(_, d)| d).sum::<f64>() / n;
-    let mut residuals: BTreeMap<&str, f64> = BTreeMap::new();
-    for (scene, d) in rows {
-        *residuals.entry(scene).or_default() += d - mean;
-    }
-    let clusters = residuals.len();
-    if clusters < 2 {
-        return None;
-    }
-    let c = clusters as f64;
-    let se = (c / (c - 1.0) * residuals.values().map(|r| r * r).sum::<f64>()).sqrt() / n;
-    let half = t975(clusters - 1) * se;
+    let mean = rows.iter().map(|(_, d)| d).sum::<f64>() / rows.len() as f64;
+    let (variance, clusters) = clustered_variance(rows, mean)?;
+    let half = t975(clusters - 1) * variance.sqrt();
     Some([mean, mean - half, mean + half])
 }
 
