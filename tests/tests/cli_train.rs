@@ -128,7 +128,7 @@ fn agents_not_built_and_demos_of_another_dataset_exit_2() {
         assert_refused(&o, &["agent.kind", why]);
     }
     // Settings that do not fit the agent: (agent, settings, what the refusal names).
-    let misfits: [(&str, &[&str], &[&str]); 8] = [
+    let misfits: [(&str, &[&str], &[&str]); 10] = [
         // Its own previous sub-goal, for a high level that takes none.
         (
             "hcm",
@@ -161,6 +161,22 @@ fn agents_not_built_and_demos_of_another_dataset_exit_2() {
             "hcm_flat",
             &["agent.odometry=true"],
             &["agent.odometry", "hcm_flat"],
+        ),
+        // A slower reasoner, for an agent with no high level to hold.
+        (
+            "seq2seq",
+            &["agent.reasoner_period=5"],
+            &["agent.reasoner_period = 5", "seq2seq", "every tick"],
+        ),
+        // A period a window of the truncation would start between answers of.
+        (
+            "hcm",
+            &["agent.reasoner_period=3"],
+            &[
+                "agent.reasoner_period = 3",
+                "train.tbptt_steps = 25",
+                "such as 24",
+            ],
         ),
         // A prefix that names none of the agent's parameters.
         (
@@ -349,13 +365,47 @@ fn a_reasoner_slower_than_training_is_warned_of_and_still_drives_without_allocat
     let err = String::from_utf8_lossy(&o.stderr).to_string();
     assert!(
         err.contains("agent.reasoner_period = 3")
-            && err.contains("trained answering every tick")
+            && err.contains("trained answering one tick in 1,")
             && err.contains("one frame in 3"),
         "{err}"
     );
     let m = log_of(&o);
     assert_eq!(m["ticks"], 40, "{m}");
     assert_eq!(m["allocations_after_warmup"], 0, "{m}");
+}
+
+#[test]
+fn trained_at_a_reasoner_period_it_drives_there_unwarned_and_is_warned_of_elsewhere() {
+    let tmp = tempfile::tempdir().unwrap();
+    let w = tmp.path().join("w");
+    let slower = ["--set", "agent.reasoner_period=5"];
+    let log = log_of(&train(
+        &w,
+        &[&["--agent", "hcm", "--max-steps", "2"][..], &slower].concat(),
+    ));
+    assert_eq!(
+        log["epochs"][0]["recipe"]["agent.reasoner_period"], 5,
+        "{log}"
+    );
+    let warned = |o: &std::process::Output| {
+        String::from_utf8_lossy(&o.stderr).contains("agent.reasoner_period")
+    };
+    let at_5 = run_hcm(
+        &tmp.path().join("at5"),
+        &w,
+        &[&DRIVE_40_TICKS[..], &slower].concat(),
+    );
+    assert!(!warned(&at_5), "{}", String::from_utf8_lossy(&at_5.stderr));
+    let m = log_of(&at_5);
+    assert_eq!(m["ticks"], 40, "{m}");
+    assert_eq!(m["allocations_after_warmup"], 0, "{m}");
+    let at_1 = run_hcm(&tmp.path().join("at1"), &w, &DRIVE_40_TICKS);
+    let err = String::from_utf8_lossy(&at_1.stderr).to_string();
+    assert!(
+        err.contains("agent.reasoner_period = 1")
+            && err.contains("trained answering one tick in 5,"),
+        "{err}"
+    );
 }
 
 #[test]

@@ -17,8 +17,10 @@ pub struct AgentConfig {
     pub profile: Profile,
     /// Directory with the agent's safetensors weights [path].
     pub weights_dir: PathBuf,
-    /// The reasoner answers once every this many control ticks. The learned agents are
-    /// trained answering every tick, and above 1 they drive worse (a warning says so) [ticks].
+    /// The reasoner answers once every this many control ticks, and the controller holds its
+    /// answer between. `robovln train` steps a hierarchical agent's high level at this period
+    /// too (`train.tbptt_steps` must be a multiple of it; flat agents train at 1 only), and the
+    /// weights record it: run at another, they drive worse (a warning says so) [ticks].
     pub reasoner_period: u32,
     /// Instruction text encoder of the HCM agents: `learned` word embeddings over the
     /// dataset's vocabulary, or `minilm`, frozen all-MiniLM-L6-v2 (`robovln assets fetch`)

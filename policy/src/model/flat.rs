@@ -527,6 +527,7 @@ impl FlatReasoner {
             odometry: None,
             own_previous: None,
             low_level_own: None,
+            period: 1,
         };
         let (out, next) =
             self.model

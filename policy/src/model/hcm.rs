@@ -119,6 +119,19 @@ fn frozen_rgb_for<'a>(dims: &HighLevelDims, frozen: &'a Frozen) -> Result<Option
 pub const RGB_ENCODER_KEY: &str = "rgb_encoder";
 pub const RGB_ENCODER_CNN: &str = "cnn";
 pub const RGB_ENCODER_MOBILENET: &str = "mobilenet_v2";
+/// The metadata key of the period a high level was trained answering at (one tick in n, as
+/// `agent.reasoner_period`); files without it answered every tick.
+pub const REASONER_PERIOD_KEY: &str = "reasoner_period";
+
+/// The period [`REASONER_PERIOD_KEY`] records.
+pub fn trained_period(file: &TensorFile) -> Result<u32> {
+    if !file.metadata.contains_key(REASONER_PERIOD_KEY) {
+        return Ok(1);
+    }
+    file.meta::<u32>(REASONER_PERIOD_KEY)
+        .map_err(|e| candle_core::Error::Msg(e.to_string()))
+}
+
 /// The metadata key of the side frozen MobileNetV2 took frames at.
 pub const RGB_INPUT_PX_KEY: &str = "rgb_input_px";
 /// The metadata key naming a high level's text encoder, and its values; files without it
@@ -535,6 +548,42 @@ pub struct WindowInputs<'a> {
     /// drives: taught with the oracle's, the low level trusts sub-goals its high level gets
     /// wrong on more than half the steps.
     pub low_level_own: Option<f32>,
+    /// The high level answers one step in this many, from the window's first, as the reasoner
+    /// answers one tick in `agent.reasoner_period`; the low level holds its sub-goal and
+    /// global features between. A window must start on a step the high level answers.
+    pub period: usize,
+}
+
+/// Where a window's steps meet the high level's, at one answer every `period` steps.
+struct Answers {
+    /// `[T']` the steps the high level answers: 0, n, 2n, …
+    answered: Tensor,
+    /// `[T]` for each step, the index into `answered` of the answer it holds.
+    held: Tensor,
+    /// `[T]` for each step, the step of the answer it holds.
+    held_step: Tensor,
+    /// `[B·T']` rows of a `[B·T, …]` tensor at the answered steps.
+    rows: Tensor,
+    count: usize,
+}
+
+impl Answers {
+    fn new(lanes: usize, steps: usize, period: usize, device: &Device) -> Result<Self> {
+        let answered: Vec<u32> = (0..steps).step_by(period).map(|k| k as u32).collect();
+        let count = answered.len();
+        let held: Vec<u32> = (0..steps).map(|k| (k / period) as u32).collect();
+        let held_step: Vec<u32> = (0..steps).map(|k| (k - k % period) as u32).collect();
+        let rows: Vec<u32> = (0..lanes as u32)
+            .flat_map(|b| answered.iter().map(move |&k| b * steps as u32 + k))
+            .collect();
+        Ok(Self {
+            answered: Tensor::new(answered, device)?,
+            held: Tensor::new(held, device)?,
+            held_step: Tensor::new(held_step, device)?,
+            rows: Tensor::new(rows, device)?,
+            count,
+        })
+    }
 }
 
 impl Hcm {
@@ -546,12 +595,46 @@ impl Hcm {
         dropout: &mut Dropout<'_>,
     ) -> Result<(WindowOutputs, Carried)> {
         let (b, t) = x.subgoal.dims2()?;
-        let (rgb, depth) = self.encode(x.rgb, x.depth, x.rgb_map)?;
+        // At a period of 1 every step is answered and nothing is gathered.
+        let answers = match x.period {
+            0 | 1 => None,
+            n => Some(Answers::new(b, t, n, x.subgoal.device())?),
+        };
+        let (rgb, depth, rgb_map, odometry, previous_subgoal, th) = match &answers {
+            None => (
+                x.rgb.clone(),
+                x.depth.clone(),
+                x.rgb_map.cloned(),
+                x.odometry.cloned(),
+                x.previous_subgoal.clone(),
+                t,
+            ),
+            Some(a) => (
+                x.rgb.index_select(&a.rows, 0)?,
+                x.depth.index_select(&a.rows, 0)?,
+                x.rgb_map.map(|m| m.index_select(&a.rows, 0)).transpose()?,
+                x.odometry
+                    .map(|o| o.index_select(&a.answered, 1))
+                    .transpose()?,
+                // The oracle's sub-goal on the step before an answer: teacher forcing's
+                // stand-in for the reasoner's previous answer.
+                x.previous_subgoal.index_select(&a.answered, 1)?,
+                a.count,
+            ),
+        };
+        // Held between answers: `[B, T', …]` to `[B, T, …]`.
+        let hold = |x: Tensor| -> Result<Tensor> {
+            match &answers {
+                None => Ok(x),
+                Some(a) => x.index_select(&a.held, 1),
+            }
+        };
+        let (rgb, depth) = self.encode(&rgb, &depth, rgb_map.as_ref())?;
         let text = self.high.instruction(x.tokens)?;
         let frames = Frames {
             rgb: &rgb,
             depth: &depth,
-            odometry: x.odometry,
+            odometry: odometry.as_ref(),
         };
         let (hidden, high_last, previous) = match x.own_previous {
             Some(stop_phase_probability) => {
@@ -563,7 +646,7 @@ impl Hcm {
                     &text,
                     &frames,
                     &first,
-                    t,
+                    th,
                     carried.high.as_ref(),
                     dropout,
                     stop_phase_probability,
@@ -574,22 +657,28 @@ impl Hcm {
                 let (hidden, last) = self.high.hidden_sequence(
                     &text,
                     &frames,
-                    x.previous_subgoal,
+                    &previous_subgoal,
                     carried.high.as_ref(),
                     dropout,
                 )?;
                 (hidden, last, None)
             }
         };
-        let features = Tensor::cat(&[&rgb.global, &depth.global], 1)?.reshape((b, t, ()))?;
-        let logits = self.high.logits(&hidden)?;
+        let features =
+            hold(Tensor::cat(&[&rgb.global, &depth.global], 1)?.reshape((b, th, ()))?)?;
+        let logits = hold(self.high.logits(&hidden)?)?;
+        let progress = self.high.progress(&hidden)?.map(hold).transpose()?;
         let own = x
             .low_level_own
             .map(|threshold| own_choices(&logits, threshold))
             .transpose()?;
+        let oracle = match &answers {
+            None => x.subgoal.clone(),
+            Some(a) => x.subgoal.index_select(&a.held_step, 1)?,
+        };
         let (action, stop, low_last) = self.low.forward_sequence(
             &features,
-            own.as_ref().unwrap_or(x.subgoal),
+            own.as_ref().unwrap_or(&oracle),
             x.previous_action,
             carried.low.as_ref(),
         )?;
@@ -598,7 +687,7 @@ impl Hcm {
                 logits: Some(logits),
                 action,
                 stop,
-                progress: self.high.progress(&hidden)?,
+                progress,
             },
             Carried {
                 high: Some(high_last),
@@ -629,6 +718,9 @@ pub fn choices_of(logits: &Tensor, stop_phase_probability: f32) -> Result<Vec<u3
 
 #[cfg(test)]
 mod reasoner_tests;
+
+#[cfg(test)]
+mod period_tests;
 
 #[cfg(test)]
 mod tests {

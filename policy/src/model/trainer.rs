@@ -19,8 +19,8 @@ use super::attention::Dropout;
 use super::encoders::{Frozen, RgbEncoder};
 use super::flat::{Flat, FlatDims, write_flat_metadata};
 use super::hcm::{
-    Carried, Hcm, HcmDims, RGB_INPUT_PX_KEY, WindowInputs, WindowOutputs, is_reasoner_parameter,
-    rgb_tensor, write_high_metadata,
+    Carried, Hcm, HcmDims, REASONER_PERIOD_KEY, RGB_INPUT_PX_KEY, WindowInputs, WindowOutputs,
+    is_reasoner_parameter, rgb_tensor, write_high_metadata,
 };
 use super::high_level::PROGRESS_HEAD;
 use super::odometry::ODOMETRY;
@@ -91,6 +91,10 @@ pub struct TrainSettings {
     /// threshold, not the oracle's sub-goal: what the controller feeds it when the agent
     /// drives.
     pub low_level_own_subgoal: Option<f32>,
+    /// An HCM high level answers one step in this many, as the reasoner does at
+    /// `agent.reasoner_period`; only its answers are taught, and the low level holds them.
+    /// Windows must start on an answered step. Flat agents train at 1 only.
+    pub reasoner_period: usize,
 }
 
 /// The parts of a window's loss.
@@ -216,6 +220,12 @@ impl Trainer {
         let vb = VarBuilder::from_varmap(&varmap, DType::F32, &device);
         let model = match dims {
             AgentDims::Hcm(d) => Model::Hcm(Box::new(Hcm::new(d, frozen, vb, &device)?)),
+            AgentDims::Flat(_) if settings.reasoner_period > 1 => {
+                return Err(candle_core::Error::Msg(format!(
+                    "a flat agent trains answering every tick, not one in {}",
+                    settings.reasoner_period
+                )));
+            }
             AgentDims::Flat(d) => Model::Flat(Box::new(Flat::new(d, vb)?)),
         };
         let mut rng = ChaCha8Rng::seed_from_u64(seed);
@@ -312,6 +322,7 @@ impl Trainer {
             odometry: Some(&odometry),
             own_previous: self.settings.own_previous_subgoal,
             low_level_own: self.settings.low_level_own_subgoal,
+            period: self.settings.reasoner_period,
         };
         let (out, last) = self.model.forward_window(&inputs, &start, &mut dropout)?;
         *carried = last;
@@ -342,14 +353,18 @@ impl Trainer {
             Some(logits) => {
                 let log_p = candle_nn::ops::log_softmax(logits, D::Minus1)?;
                 let picked = log_p.gather(&subgoal.unsqueeze(2)?, 2)?;
+                // Only the steps the high level answers are its own; the rest hold them.
+                let period = self.settings.reasoner_period.max(1);
                 let weights: Vec<f32> = batch
                     .subgoal
                     .iter()
                     .zip(&batch.valid)
-                    .map(|(&g, &v)| {
+                    .enumerate()
+                    .map(|(i, (&g, &v))| {
                         // A label past the four fails the gather above.
                         let w = self.settings.subgoal_weights.get(g as usize).copied();
-                        v * w.unwrap_or(1.0) as f32
+                        let answered = (i % t).is_multiple_of(period);
+                        f32::from(answered) * v * w.unwrap_or(1.0) as f32
                     })
                     .collect();
                 Mask::new(&weights, (b, t, 1), d)?.mean(&picked.neg()?)?
@@ -486,6 +501,10 @@ impl Trainer {
                         .insert(RGB_INPUT_PX_KEY.into(), net.input_px.to_string());
                 }
                 file.metadata.insert("agent".into(), agent.to_owned());
+                file.metadata.insert(
+                    REASONER_PERIOD_KEY.into(),
+                    self.settings.reasoner_period.max(1).to_string(),
+                );
                 file
             }
             AgentDims::Flat(d) => {
@@ -619,6 +638,7 @@ pub(crate) mod tests {
         dropout: 0.1,
         own_previous_subgoal: None,
         low_level_own_subgoal: None,
+        reasoner_period: 1,
     };
 
     /// `data` cut to its first lane, which is not padded.

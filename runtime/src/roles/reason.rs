@@ -241,14 +241,14 @@ fn load_learned(cfg: &Config) -> Result<HighLevel, RoleError> {
         )));
     }
     crate::train::check_encoders(cfg)?;
-    if cfg.agent.reasoner_period > 1 {
-        // Training steps every learned agent's recurrent state at every tick; a slower
-        // reasoner shows it every n-th frame and holds its answer between, which the shipped
-        // HCM drives measurably worse under (docs/results.md, "The high level at a lower
-        // rate").
+    let trained =
+        robovln_policy::model::hcm::trained_period(&tensors).map_err(|e| bad(e.to_string()))?;
+    if cfg.agent.reasoner_period != trained {
+        // A recurrent high level learns the pace of the frames it was shown; at another it
+        // drives measurably worse (docs/results.md, "The high level at a lower rate").
         tracing::warn!(
-            "agent.reasoner_period = {}: {} was trained answering every tick, and here sees \
-             one frame in {}; expect it to drive worse than at 1",
+            "agent.reasoner_period = {}: {} was trained answering one tick in {trained}, and \
+             here sees one frame in {}; expect it to drive worse than at {trained}",
             cfg.agent.reasoner_period,
             file.display(),
             cfg.agent.reasoner_period

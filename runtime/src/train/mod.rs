@@ -147,10 +147,37 @@ fn fail(what: impl std::fmt::Display) -> DatasetError {
 }
 
 /// Trains as `plan` says, resuming from `plan.out` when a run there was cut short.
+/// Training at `agent.reasoner_period` = n steps the high level on every n-th tick, so each
+/// truncated-BPTT window must start on one, and only the hierarchical agents have a high
+/// level whose answer the low level holds.
+fn check_reasoner_period(cfg: &Config, dims: &AgentDims) -> Result<(), DatasetError> {
+    let (n, window) = (cfg.agent.reasoner_period, cfg.train.tbptt_steps);
+    if n <= 1 {
+        return Ok(());
+    }
+    if !matches!(dims, AgentDims::Hcm(_)) {
+        return Err(DatasetError::BadInput(format!(
+            "agent.reasoner_period = {n}: {} trains answering every tick; training at a slower \
+             reasoner is built for the hierarchical agents",
+            cfg.agent.kind.name()
+        )));
+    }
+    if !window.is_multiple_of(n) {
+        let below = window - window % n;
+        return Err(DatasetError::BadInput(format!(
+            "agent.reasoner_period = {n} does not divide train.tbptt_steps = {window}, so a \
+             window would start between the high level's answers; set train.tbptt_steps to a \
+             multiple of {n}, such as {}",
+            if below > 0 { below } else { n }
+        )));
+    }
+    Ok(())
+}
+
 pub fn train(cfg: &Config, plan: &TrainPlan) -> Result<TrainLog, DatasetError> {
     // An agent that does not train is refused before any demonstration is read (the
-    // vocabulary's size does not matter here).
-    agent_dims(cfg, 2)?;
+    // vocabulary's size does not matter here), as is a period it cannot train at.
+    check_reasoner_period(cfg, &agent_dims(cfg, 2)?)?;
     let manifest = demos::open(&plan.demos, &plan.data)?;
     if manifest.width != FRAME_PX || manifest.height != FRAME_PX {
         return Err(DatasetError::BadInput(format!(
@@ -209,6 +236,7 @@ pub fn train(cfg: &Config, plan: &TrainPlan) -> Result<TrainLog, DatasetError> {
         low_level_own_subgoal: t
             .low_level_own_subgoal
             .then_some(cfg.agent.stop_phase_probability as f32),
+        reasoner_period: cfg.agent.reasoner_period as usize,
     };
     if t.own_previous_subgoal
         && !(matches!(dims, AgentDims::Hcm(_)) && cfg.agent.feed_previous_subgoal)

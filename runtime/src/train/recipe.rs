@@ -15,8 +15,9 @@ pub type Recipe = BTreeMap<String, Value>;
 /// `train.max_epochs` is what a resume is for, and the demos are checked by their hash.
 const NOT_THE_RECIPE: [&str; 3] = ["train.max_epochs", "train.patience", "train.demos_dir"];
 
-/// The `[train]` section and the one `[agent]` key that shapes training without being
-/// recorded in the weights (`agent.dropout`).
+/// The `[train]` section and the `[agent]` keys that shape training beyond the weights'
+/// sizes: `agent.dropout`, and `agent.reasoner_period`, which the exported weights record but a
+/// resumed checkpoint would otherwise change silently.
 pub fn of(cfg: &Config) -> Recipe {
     let mut recipe = Recipe::new();
     if let Ok(Value::Object(section)) = serde_json::to_value(&cfg.train) {
@@ -25,6 +26,10 @@ pub fn of(cfg: &Config) -> Recipe {
         }
     }
     recipe.insert("agent.dropout".into(), Value::from(cfg.agent.dropout));
+    recipe.insert(
+        "agent.reasoner_period".into(),
+        Value::from(cfg.agent.reasoner_period),
+    );
     recipe
 }
 
@@ -60,6 +65,7 @@ mod tests {
             Value::from(cfg.train.batch_episodes)
         );
         assert_eq!(r["agent.dropout"], Value::from(0.1));
+        assert_eq!(r["agent.reasoner_period"], Value::from(1));
     }
 
     #[test]

@@ -2,7 +2,7 @@
 
 use super::*;
 use crate::model::trainer::tests::{DIMS, SETTINGS, batch, first_lane, frame};
-use crate::model::trainer::{Batch, Trainer};
+use crate::model::trainer::{Batch, TrainSettings, Trainer};
 
 const KINDS: [FlatKind; 4] = [
     FlatKind::Seq2Seq,
@@ -145,4 +145,18 @@ fn reversing_keeps_the_padding_in_place() {
     let tokens = Tensor::from_vec(vec![5u32, 6, 7, 0, 8, 9, 0, 0], (2, 4), &Device::Cpu).unwrap();
     let r = reverse_words(&tokens).unwrap().to_vec2::<u32>().unwrap();
     assert_eq!(r, [[2, 1, 0, 3], [1, 0, 2, 3]]);
+}
+
+#[test]
+fn a_flat_agent_refuses_to_train_at_a_reasoner_period() {
+    let settings = TrainSettings {
+        reasoner_period: 2,
+        ..SETTINGS
+    };
+    for kind in KINDS {
+        let err = Trainer::new(dims(kind), 1, settings)
+            .unwrap_err()
+            .to_string();
+        assert!(err.contains("every tick, not one in 2"), "{kind:?}: {err}");
+    }
 }
