@@ -146,7 +146,6 @@ fn fail(what: impl std::fmt::Display) -> DatasetError {
     DatasetError::Runtime(what.to_string())
 }
 
-/// Trains as `plan` says, resuming from `plan.out` when a run there was cut short.
 /// Training at `agent.reasoner_period` = n steps the high level on every n-th tick, so each
 /// truncated-BPTT window must start on one, and only the hierarchical agents have a high
 /// level whose answer the low level holds.
@@ -174,6 +173,7 @@ fn check_reasoner_period(cfg: &Config, dims: &AgentDims) -> Result<(), DatasetEr
     Ok(())
 }
 
+/// Trains as `plan` says, resuming from `plan.out` when a run there was cut short.
 pub fn train(cfg: &Config, plan: &TrainPlan) -> Result<TrainLog, DatasetError> {
     // An agent that does not train is refused before any demonstration is read (the
     // vocabulary's size does not matter here), as is a period it cannot train at.
