@@ -554,6 +554,12 @@ pub struct WindowInputs<'a> {
     pub period: usize,
 }
 
+/// Whether the high level answers step `step` of a window at one answer every `period` steps
+/// (a window starts on an answer); the steps between hold the last answer.
+pub fn is_answered(step: usize, period: usize) -> bool {
+    step.is_multiple_of(period.max(1))
+}
+
 /// Where a window's steps meet the high level's, at one answer every `period` steps.
 struct Answers {
     /// `[T']` the steps the high level answers: 0, n, 2n, …
@@ -569,7 +575,10 @@ struct Answers {
 
 impl Answers {
     fn new(lanes: usize, steps: usize, period: usize, device: &Device) -> Result<Self> {
-        let answered: Vec<u32> = (0..steps).step_by(period).map(|k| k as u32).collect();
+        let answered: Vec<u32> = (0..steps)
+            .filter(|&k| is_answered(k, period))
+            .map(|k| k as u32)
+            .collect();
         let count = answered.len();
         let held: Vec<u32> = (0..steps).map(|k| (k / period) as u32).collect();
         let held_step: Vec<u32> = (0..steps).map(|k| (k - k % period) as u32).collect();

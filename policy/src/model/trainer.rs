@@ -20,7 +20,7 @@ use super::encoders::{Frozen, RgbEncoder};
 use super::flat::{Flat, FlatDims, write_flat_metadata};
 use super::hcm::{
     Carried, Hcm, HcmDims, REASONER_PERIOD_KEY, RGB_INPUT_PX_KEY, WindowInputs, WindowOutputs,
-    is_reasoner_parameter, rgb_tensor, write_high_metadata,
+    is_answered, is_reasoner_parameter, rgb_tensor, write_high_metadata,
 };
 use super::high_level::PROGRESS_HEAD;
 use super::odometry::ODOMETRY;
@@ -354,7 +354,7 @@ impl Trainer {
                 let log_p = candle_nn::ops::log_softmax(logits, D::Minus1)?;
                 let picked = log_p.gather(&subgoal.unsqueeze(2)?, 2)?;
                 // Only the steps the high level answers are its own; the rest hold them.
-                let period = self.settings.reasoner_period.max(1);
+                let period = self.settings.reasoner_period;
                 let weights: Vec<f32> = batch
                     .subgoal
                     .iter()
@@ -363,7 +363,7 @@ impl Trainer {
                     .map(|(i, (&g, &v))| {
                         // A label past the four fails the gather above.
                         let w = self.settings.subgoal_weights.get(g as usize).copied();
-                        let answered = (i % t).is_multiple_of(period);
+                        let answered = is_answered(i % t, period);
                         f32::from(answered) * v * w.unwrap_or(1.0) as f32
                     })
                     .collect();
