@@ -59,6 +59,12 @@ fn shards_merge_into_the_whole_evaluation() {
     // The small benchmark has two val_seen episodes and more val_unseen ones.
     for (s, n) in splits.iter().zip([2, 3]) {
         assert_eq!(s["episodes"].as_array().unwrap().len(), n, "{s}");
+        // What drew the frames, the ray caster or an adapter, is on record.
+        let renderers = s["renderers"].as_array().unwrap();
+        assert!(
+            renderers.len() == 1 && renderers[0].as_str().unwrap().starts_with(['c', 'w']),
+            "{s}"
+        );
         let sr = s["mean"]["success_paper"].as_f64().unwrap();
         assert!((0.0..=1.0).contains(&sr));
     }
@@ -151,6 +157,28 @@ fn shards_merge_into_the_whole_evaluation() {
     for cells in &rows {
         assert_eq!(cells[7], "+0.000", "no difference: {same}");
         assert_eq!(cells[5], cells[6], "{same}");
+    }
+    assert!(!same.contains("Warning"), "one renderer drew both: {same}");
+    // The same episodes drawn by another renderer are compared, with a warning on each split.
+    let mut redrawn = whole.clone();
+    for s in redrawn["splits"].as_array_mut().unwrap() {
+        s["renderers"] = serde_json::json!(["wgpu: another adapter"]);
+    }
+    std::fs::create_dir_all(tmp.path().join("redrawn")).unwrap();
+    std::fs::write(
+        tmp.path().join("redrawn/eval.json"),
+        serde_json::to_string(&redrawn).unwrap(),
+    )
+    .unwrap();
+    let o = compare("whole", "redrawn");
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let warned = String::from_utf8_lossy(&o.stdout);
+    for split in ["val_seen", "val_unseen"] {
+        assert!(
+            warned.contains(&format!("Warning: {split}: "))
+                && warned.contains("with wgpu: another adapter; the renderers differ"),
+            "{warned}"
+        );
     }
     let o = compare("whole", "skip1");
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));

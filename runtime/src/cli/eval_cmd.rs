@@ -146,10 +146,14 @@ pub fn run(cmd: EvalCommand) -> Result<(), CliError> {
             let (a, b) = (eval::read(&c.a)?, eval::read(&c.b)?);
             let names = [c.a.display().to_string(), c.b.display().to_string()];
             let rows = eval::compare::compare(&a, &b, [&names[0], &names[1]])?;
-            let head = format!(
+            let mut head = format!(
                 "A: {} ({}, weights {})\nB: {} ({}, weights {})\n\n",
                 names[0], a.agent, a.weights, names[1], b.agent, b.weights
             );
+            for w in eval::compare::renderer_warnings(&a, &b, [&names[0], &names[1]]) {
+                tracing::warn!("{w}");
+                head.push_str(&format!("Warning: {w}.\n\n"));
+            }
             let table = match c.markdown {
                 true => eval::compare::markdown(&rows),
                 false => eval::compare::text(&rows),

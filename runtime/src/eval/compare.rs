@@ -86,6 +86,35 @@ pub fn compare(a: &EvalReport, b: &EvalReport, names: [&str; 2]) -> Result<Vec<R
     Ok(rows)
 }
 
+/// A line per split both reports hold whose frames were drawn by other renderers, or known to
+/// be drawn by one and not recorded by the other. The CPU ray caster and wgpu differ at
+/// silhouettes, and that turns a few episodes' outcomes, so part of A − B there may be the
+/// renderers' rather than the agents'.
+pub fn renderer_warnings(a: &EvalReport, b: &EvalReport, names: [&str; 2]) -> Vec<String> {
+    let drawn = |s: &SplitResult| match s.renderers.is_empty() {
+        true => "a renderer it does not record".to_string(),
+        false => s.renderers.join(" and "),
+    };
+    a.splits
+        .iter()
+        .filter_map(|sa| {
+            let sb = b.splits.iter().find(|s| s.split == sa.split)?;
+            let unknown = sa.renderers.is_empty() && sb.renderers.is_empty();
+            (!unknown && sa.renderers != sb.renderers).then(|| {
+                format!(
+                    "{}: {} drew its frames with {}, and {} with {}; the renderers differ at \
+                     silhouettes, which turns a few episodes, so part of A − B may be theirs",
+                    sa.split,
+                    names[0],
+                    drawn(sa),
+                    names[1],
+                    drawn(sb)
+                )
+            })
+        })
+        .collect()
+}
+
 /// The episodes of `b` matched to those of `a` by id, with their scene.
 fn paired_episodes<'a>(
     a: &'a SplitResult,
@@ -203,6 +232,10 @@ mod tests {
     use super::*;
 
     fn report(split: &str, episodes: Vec<Value>) -> EvalReport {
+        drawn_by(split, episodes, &[])
+    }
+
+    fn drawn_by(split: &str, episodes: Vec<Value>, renderers: &[&str]) -> EvalReport {
         EvalReport {
             format: super::super::FORMAT.into(),
             agent: "hcm".into(),
@@ -216,6 +249,7 @@ mod tests {
                 split: split.into(),
                 episodes,
                 mean: Default::default(),
+                renderers: renderers.iter().map(|r| r.to_string()).collect(),
             }],
             episodes_per_minute: 0.0,
         }
@@ -283,5 +317,30 @@ mod tests {
         assert!(err.contains("no split"), "{err}");
         let disjoint = report("val_seen", vec![episode(2, "s", 1.0)]);
         assert!(compare(&a, &disjoint, ["A", "B"]).is_err());
+    }
+
+    #[test]
+    fn other_renderers_are_warned_of_split_by_split() {
+        let e = || vec![episode(1, "s", 1.0)];
+        let cpu = drawn_by("val_seen", e(), &["cpu"]);
+        let lavapipe = drawn_by("val_seen", e(), &["wgpu: llvmpipe"]);
+        let unrecorded = report("val_seen", e());
+        assert!(renderer_warnings(&cpu, &cpu.clone(), ["A", "B"]).is_empty());
+        assert!(renderer_warnings(&unrecorded, &unrecorded.clone(), ["A", "B"]).is_empty());
+        let w = renderer_warnings(&cpu, &lavapipe, ["A", "B"]);
+        assert_eq!(w.len(), 1);
+        assert!(
+            w[0].starts_with("val_seen: A drew its frames with cpu, and B with wgpu: llvmpipe"),
+            "{}",
+            w[0]
+        );
+        let w = renderer_warnings(&unrecorded, &cpu, ["old", "new"]);
+        assert!(
+            w.len() == 1 && w[0].contains("old drew its frames with a renderer it does not record"),
+            "{w:?}"
+        );
+        // Another split is not this one's business.
+        let elsewhere = drawn_by("val_unseen", e(), &["wgpu: llvmpipe"]);
+        assert!(renderer_warnings(&cpu, &elsewhere, ["A", "B"]).is_empty());
     }
 }

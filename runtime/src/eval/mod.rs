@@ -30,6 +30,10 @@ pub struct SplitResult {
     pub episodes: Vec<Value>,
     /// The means of [`report::TASK_METRICS`] over them.
     pub mean: serde_json::Map<String, Value>,
+    /// What drew the frames ([`sim_backend::sensor::RendererInfo::frames_from`]); empty in
+    /// files written before it was recorded.
+    #[serde(default)]
+    pub renderers: Vec<String>,
 }
 
 /// `eval.json`.
@@ -77,6 +81,7 @@ pub fn evaluate(
             split: split.clone(),
             episodes: task["episodes"].as_array().cloned().unwrap_or_default(),
             mean: task["mean"].as_object().cloned().unwrap_or_default(),
+            renderers: serde_json::from_value(r.metrics["renderers"].clone()).unwrap_or_default(),
         });
     }
     let minutes = (clock.now_ns() - began) as f64 / 60e9;
@@ -167,10 +172,15 @@ pub fn merge(shards: &[PathBuf], out: &Path) -> Result<EvalReport, RunError> {
                 .collect();
             episodes.sort_by_key(|e| e["episode_id"].as_u64().unwrap_or(u64::MAX));
             let mean = report::task_mean(&episodes);
+            let renderers: std::collections::BTreeSet<String> = reports
+                .iter()
+                .flat_map(|r| r.splits[i].renderers.clone())
+                .collect();
             SplitResult {
                 split: s.split.clone(),
                 episodes,
                 mean,
+                renderers: renderers.into_iter().collect(),
             }
         })
         .collect();
@@ -209,17 +219,31 @@ fn write(report: &EvalReport, out: &Path) -> Result<(), RunError> {
     let file = out.join("eval.json");
     std::fs::write(&file, text + "\n").map_err(|e| fail(format!("{}: {e}", file.display())))?;
     let md = format!(
-        "# Evaluation of `{}`\n\nWeights `{}`, dataset `{}`, {}, shards {:?} of {}.\n\n{}",
+        "# Evaluation of `{}`\n\nWeights `{}`, dataset `{}`, {}, shards {:?} of {}; frames \
+         drawn by {}.\n\n{}",
         report.agent,
         report.weights,
         report.dataset,
         episode_range(report),
         report.shards,
         report.shard_count,
+        renderers(report),
         markdown(std::slice::from_ref(report))
     );
     let file = out.join("results.md");
     std::fs::write(&file, md).map_err(|e| fail(format!("{}: {e}", file.display())))
+}
+
+/// What drew each split's frames, in words.
+fn renderers(report: &EvalReport) -> String {
+    let mut all = std::collections::BTreeSet::new();
+    for s in &report.splits {
+        all.extend(s.renderers.iter().map(String::as_str));
+    }
+    match all.len() {
+        0 => "an unrecorded renderer".into(),
+        _ => all.into_iter().collect::<Vec<_>>().join(" and "),
+    }
 }
 
 /// Which of each split's episodes ran, in words: a table from a `--skip` run must not read as

@@ -176,6 +176,7 @@ pub fn write(
         "processes": if in_process { "threads" } else { "three processes" },
         "config_hash": hash.to_string(),
         "task": { "episodes": episodes, "mean": mean },
+        "renderers": sim["renderers"],
         "latency_us": control["latency_us"],
         "budgets": budgets,
         "ticks": control["ticks"],

@@ -87,6 +87,18 @@ pub struct RendererInfo {
     pub reason: String,
 }
 
+impl RendererInfo {
+    /// What decides the pixels, for telling whether two runs saw the same frames: the CPU ray
+    /// caster draws the same on any machine and any number of threads; wgpu's frames depend on
+    /// the adapter and its driver, and differ from the ray caster's at silhouettes.
+    pub fn frames_from(&self) -> String {
+        match self.backend {
+            "cpu" => "cpu".into(),
+            backend => format!("{backend}: {}", self.device),
+        }
+    }
+}
+
 /// Draws frames of one scene from one camera. Everything per scene is made at construction;
 /// a frame only writes into the buffers it is handed.
 pub trait Renderer: Send + std::fmt::Debug {

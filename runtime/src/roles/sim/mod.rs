@@ -114,6 +114,8 @@ pub fn run(ctx: &RoleContext) -> Result<Vec<EpisodeOutcome>, RoleError> {
     let mut pacing = Pacing::new(cfg, ack_rx);
     // Episodes come scene by scene, so one scene (with its renderer) is kept at a time.
     let mut loaded_world: Option<(String, World)> = None;
+    // What drew the frames, so evaluations made on other renderers are told apart.
+    let mut renderers = std::collections::BTreeSet::new();
     let mut outcomes = Vec::with_capacity(episodes.len());
     let mut sim_time_ns = 0u64;
     let bar = crate::progress::bar(episodes.len() as u64, "episodes", split.name());
@@ -124,7 +126,9 @@ pub fn run(ctx: &RoleContext) -> Result<Vec<EpisodeOutcome>, RoleError> {
         {
             // The old scene's renderer goes before the new one is made.
             drop(loaded_world.take());
-            loaded_world = Some((e.scene_id.clone(), World::load(cfg, &dir, &e.scene_id)?));
+            let world = World::load(cfg, &dir, &e.scene_id)?;
+            renderers.insert(world.renderer.info().frames_from());
+            loaded_world = Some((e.scene_id.clone(), world));
         }
         let Some((_, w)) = loaded_world.as_mut() else {
             return Err(RoleError::Runtime("no scene loaded".into()));
@@ -277,7 +281,12 @@ pub fn run(ctx: &RoleContext) -> Result<Vec<EpisodeOutcome>, RoleError> {
     write_summary(
         ctx,
         "sim.json",
-        &json!({ "split": split.name(), "watchdog": pacing.watchdog(), "episodes": summary }),
+        &json!({
+            "split": split.name(),
+            "watchdog": pacing.watchdog(),
+            "renderers": renderers,
+            "episodes": summary,
+        }),
     )?;
     Ok(outcomes)
 }
