@@ -110,7 +110,7 @@ pub trait Renderer: Send + std::fmt::Debug {
     fn info(&self) -> &RendererInfo;
 }
 
-/// The renderer `[sensor]` asks for, logged once: wgpu or the CPU ray caster when asked by
+/// The renderer `[sensor]` asks for, logged when it differs from the one opened before: wgpu or the CPU ray caster when asked by
 /// name, and under `auto` wgpu when an adapter exists, else the CPU ray caster.
 pub fn open(scene: &Scene, cfg: &Config) -> Result<Box<dyn Renderer>, RenderError> {
     let camera = Camera::from_config(cfg);
@@ -144,7 +144,18 @@ pub fn open(scene: &Scene, cfg: &Config) -> Result<Box<dyn Renderer>, RenderErro
         },
     };
     let info = renderer.info();
-    tracing::info!(backend = info.backend, device = %info.device, reason = %info.reason, "renderer chosen");
+    // A split opens a renderer per scene; the choice is news only when it changes.
+    static LAST_CHOSEN: std::sync::Mutex<Option<RendererInfo>> = std::sync::Mutex::new(None);
+    let news = LAST_CHOSEN.lock().map_or(true, |mut last| {
+        let news = last.as_ref() != Some(info);
+        *last = Some(info.clone());
+        news
+    });
+    if news {
+        tracing::info!(backend = info.backend, device = %info.device, reason = %info.reason, "renderer chosen");
+    } else {
+        tracing::debug!(backend = info.backend, device = %info.device, "renderer chosen again");
+    }
     Ok(renderer)
 }
 
