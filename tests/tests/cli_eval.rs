@@ -62,7 +62,8 @@ fn shards_merge_into_the_whole_evaluation() {
         // What drew the frames, the ray caster or an adapter, is on record.
         let renderers = s["renderers"].as_array().unwrap();
         assert!(
-            renderers.len() == 1 && renderers[0].as_str().unwrap().starts_with(['c', 'w']),
+            renderers.len() == 1
+                && (renderers[0] == "cpu" || renderers[0].as_str().unwrap().starts_with("wgpu: ")),
             "{s}"
         );
         let sr = s["mean"]["success_paper"].as_f64().unwrap();

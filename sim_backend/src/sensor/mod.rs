@@ -110,8 +110,9 @@ pub trait Renderer: Send + std::fmt::Debug {
     fn info(&self) -> &RendererInfo;
 }
 
-/// The renderer `[sensor]` asks for, logged when it differs from the one opened before: wgpu or the CPU ray caster when asked by
-/// name, and under `auto` wgpu when an adapter exists, else the CPU ray caster.
+/// The renderer `[sensor]` asks for, logged when it differs from the one opened before: wgpu
+/// or the CPU ray caster when asked by name, and under `auto` wgpu when an adapter exists, else
+/// the CPU ray caster.
 pub fn open(scene: &Scene, cfg: &Config) -> Result<Box<dyn Renderer>, RenderError> {
     let camera = Camera::from_config(cfg);
     let threads = cpu_threads(cfg);
