@@ -128,7 +128,7 @@ fn agents_not_built_and_demos_of_another_dataset_exit_2() {
         assert_refused(&o, &["agent.kind", why]);
     }
     // Settings that do not fit the agent: (agent, settings, what the refusal names).
-    let misfits: [(&str, &[&str], &[&str]); 10] = [
+    let misfits: [(&str, &[&str], &[&str]); 11] = [
         // Its own previous sub-goal, for a high level that takes none.
         (
             "hcm",
@@ -161,6 +161,12 @@ fn agents_not_built_and_demos_of_another_dataset_exit_2() {
             "hcm_flat",
             &["agent.odometry=true"],
             &["agent.odometry", "hcm_flat"],
+        ),
+        // A top-down memory, attended to beside the frames, for the high level without them.
+        (
+            "hcm_novision",
+            &["agent.top_down_map=true"],
+            &["agent.top_down_map", "hcm_novision"],
         ),
         // A slower reasoner, for an agent with no high level to hold.
         (
@@ -372,6 +378,40 @@ fn a_reasoner_slower_than_training_is_warned_of_and_still_drives_without_allocat
     let m = log_of(&o);
     assert_eq!(m["ticks"], 40, "{m}");
     assert_eq!(m["allocations_after_warmup"], 0, "{m}");
+}
+
+#[test]
+fn with_a_top_down_memory_it_drives_without_allocating_and_another_camera_exits_2() {
+    let tmp = tempfile::tempdir().unwrap();
+    let w = tmp.path().join("w");
+    let memory = ["--set", "agent.top_down_map=true"];
+    let log = log_of(&train(
+        &w,
+        &[&["--agent", "hcm", "--max-steps", "2"][..], &memory].concat(),
+    ));
+    assert_eq!(log["stopped"], "max_steps", "{log}");
+    let high = TensorFile::read(&w.join("high_level.safetensors")).unwrap();
+    assert!(high.tensors.contains_key("high.map_code"));
+    let recorded = |k: &str| high.metadata.get(k).cloned();
+    assert_eq!(recorded("top_down_hfov_deg").as_deref(), Some("90"));
+    assert_eq!(
+        recorded("top_down_camera_height_m").as_deref(),
+        Some("1.25")
+    );
+    let m = log_of(&run_hcm(&tmp.path().join("run"), &w, &DRIVE_40_TICKS));
+    assert_eq!(m["ticks"], 40, "{m}");
+    assert_eq!(m["allocations_after_warmup"], 0, "{m}");
+    // The weights record the camera the memory was built with; another is refused.
+    let wider = [&DRIVE_40_TICKS[..], &["--set", "sensor.hfov_deg=100"]].concat();
+    let o = run_hcm(&tmp.path().join("wider"), &w, &wider);
+    assert_refused(
+        &o,
+        &[
+            "high_level.safetensors",
+            "top-down memory",
+            "sensor.hfov_deg",
+        ],
+    );
 }
 
 #[test]

@@ -101,6 +101,14 @@ pub struct AgentConfig {
     /// hierarchical agents have it; the flat ones refuse it. Weights record whether they
     /// were trained with it [bool].
     pub odometry: bool,
+    /// The HCM high level also attends to a top-down memory of what the robot has seen where:
+    /// each depth frame it is given projected onto the floor (free, obstacle and the
+    /// obstacle's colour, and where the robot has been), read out as a 6 m grid around the
+    /// robot turned to its heading. A frame shows 90°; the memory keeps the doorway passed
+    /// and the sofa glimpsed before a turn. Projected with `sensor.hfov_deg` and
+    /// `robot.camera_height_m`, which the weights record and the reasoner then requires.
+    /// The hierarchical agents but `hcm_novision` have it; the flat ones refuse it [bool].
+    pub top_down_map: bool,
     /// A high level with a progress head enters the stop phase, whatever its probability,
     /// once it estimates more than this share of the episode done; 1 never [share].
     pub stop_phase_progress: f64,
@@ -238,6 +246,7 @@ impl Default for AgentConfig {
             progress_head: false,
             instruction_attention: false,
             odometry: false,
+            top_down_map: false,
             stop_phase_progress: 1.0,
             feed_previous_command: false,
             oracle_subgoals: false,

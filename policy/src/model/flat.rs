@@ -311,6 +311,7 @@ impl Flat {
                     rgb: &rgb,
                     depth: &depth,
                     odometry: None,
+                    map: None,
                 };
                 let (h, s) =
                     high.hidden_sequence(text, &frames, x.previous_subgoal, first, dropout)?;
@@ -525,6 +526,7 @@ impl FlatReasoner {
             previous_subgoal: &sub,
             previous_action: &Tensor::from_slice(&previous, (1, 1, 2), d)?,
             odometry: None,
+            map: None,
             own_previous: None,
             low_level_own: None,
             period: 1,

@@ -16,6 +16,7 @@ use super::encoders::{Encoded, Frozen, FrozenRgb, VisualEncoder};
 use super::high_level::{CHOICES, Frames, HighLevel, HighLevelDims, Instruction};
 use super::low_level::{CandleLowLevel, CandleState, LowLevelDims};
 use super::odometry::{ODOMETRY, odometry};
+use super::top_down::{MAP_CELLS, MAP_CHANNELS, MapCamera, TopDownMap};
 use crate::rt::low_level::NO_SUBGOAL;
 use crate::rt::weights::TensorFile;
 
@@ -139,6 +140,10 @@ pub const RGB_INPUT_PX_KEY: &str = "rgb_input_px";
 pub const TEXT_ENCODER_KEY: &str = "text_encoder";
 pub const TEXT_ENCODER_LEARNED: &str = "learned";
 pub const TEXT_ENCODER_MINILM: &str = "minilm";
+/// The metadata keys of the camera a high level's top-down memory projects frames with
+/// ([`HighLevelDims::top_down`]); files without them have no memory.
+pub const TOP_DOWN_HFOV_KEY: &str = "top_down_hfov_deg";
+pub const TOP_DOWN_HEIGHT_KEY: &str = "top_down_camera_height_m";
 
 /// The metadata keys a high-level file records its sizes under.
 const META: [&str; 14] = [
@@ -191,6 +196,27 @@ pub fn write_high_metadata(file: &mut TensorFile, dims: &HighLevelDims) {
         TEXT_ENCODER_LEARNED
     };
     file.metadata.insert(TEXT_ENCODER_KEY.into(), text.into());
+    if let Some(camera) = dims.top_down {
+        file.metadata
+            .insert(TOP_DOWN_HFOV_KEY.into(), camera.hfov_deg.to_string());
+        file.metadata
+            .insert(TOP_DOWN_HEIGHT_KEY.into(), camera.height_m.to_string());
+    }
+}
+
+/// The camera [`write_high_metadata`] recorded for a top-down memory, if it did.
+fn top_down_camera(file: &TensorFile) -> Result<Option<MapCamera>> {
+    if !file.metadata.contains_key(TOP_DOWN_HFOV_KEY) {
+        return Ok(None);
+    }
+    let get = |k: &str| -> Result<f64> {
+        file.meta::<f64>(k)
+            .map_err(|e| candle_core::Error::Msg(e.to_string()))
+    };
+    Ok(Some(MapCamera {
+        hfov_deg: get(TOP_DOWN_HFOV_KEY)?,
+        height_m: get(TOP_DOWN_HEIGHT_KEY)?,
+    }))
 }
 
 /// Whether metadata `key` names `yes` (true) or `no` (false, also when absent).
@@ -238,6 +264,7 @@ pub fn read_high_metadata(file: &TensorFile) -> Result<HighLevelDims> {
         progress_head: meta_flag(file, META[11], false)?,
         instruction_attention: meta_flag(file, META[12], false)?,
         odometry: meta_flag(file, META[13], false)?,
+        top_down: top_down_camera(file)?,
         pretrained_rgb: named(
             file,
             RGB_ENCODER_KEY,
@@ -292,6 +319,9 @@ pub struct HcmReasoner {
     stop_phase_earliest_tick: u64,
     /// The pose of the episode's first observation, which odometry is measured from.
     start_pose: Option<[f64; 3]>,
+    /// The top-down memory of the episode so far, and the grid read from it, for a high
+    /// level that attends to one.
+    map: Option<(TopDownMap, Vec<f32>)>,
 }
 
 /// What the high level decides at one observation.
@@ -322,7 +352,11 @@ impl HcmReasoner {
         )?;
         let high = HighLevel::new(dims, frozen.text.as_ref(), vb.pp("high"))?;
         let state = high.zero_state(1)?;
+        let map = dims
+            .top_down
+            .map(|camera| (TopDownMap::new(camera), vec![0.0; MAP_CELLS * MAP_CHANNELS]));
         Ok(Self {
+            map,
             encoder,
             high,
             device,
@@ -366,6 +400,9 @@ impl HcmReasoner {
         self.state = self.high.zero_state(1)?;
         self.previous = NO_SUBGOAL;
         self.start_pose = None;
+        if let Some((map, _)) = &mut self.map {
+            map.reset();
+        }
         Ok(())
     }
 
@@ -402,10 +439,23 @@ impl HcmReasoner {
             )?),
             false => None,
         };
+        let map = match &mut self.map {
+            Some((map, grid)) => {
+                map.observe(pose, rgb, |i| f64::from(depth_m[i]), h, w);
+                map.egocentric(pose, grid);
+                Some(Tensor::from_slice(
+                    grid,
+                    (1, MAP_CELLS, MAP_CHANNELS),
+                    &self.device,
+                )?)
+            }
+            None => None,
+        };
         let frames = Frames {
             rgb: &r,
             depth: &d,
             odometry: odometry.as_ref(),
+            map: map.as_ref(),
         };
         let (logits, progress) = self
             .high
@@ -540,6 +590,9 @@ pub struct WindowInputs<'a> {
     /// `[B, T, ODOMETRY]` the robot's motion since its episode's start
     /// ([`super::odometry`]), which a high level with odometry reads.
     pub odometry: Option<&'a Tensor>,
+    /// `[B·T, MAP_CELLS, MAP_CHANNELS]` the top-down memory around the robot
+    /// ([`super::top_down`]), which a high level with one reads.
+    pub map: Option<&'a Tensor>,
     /// Feed the high level its own previous choice, picked with this stop-phase threshold,
     /// instead of `previous_subgoal` (see [`HighLevel::forward_own_previous`]).
     pub own_previous: Option<f32>,
@@ -609,12 +662,13 @@ impl Hcm {
             0 | 1 => None,
             n => Some(Answers::new(b, t, n, x.subgoal.device())?),
         };
-        let (rgb, depth, rgb_map, odometry, previous_subgoal, th) = match &answers {
+        let (rgb, depth, rgb_map, odometry, map, previous_subgoal, th) = match &answers {
             None => (
                 x.rgb.clone(),
                 x.depth.clone(),
                 x.rgb_map.cloned(),
                 x.odometry.cloned(),
+                x.map.cloned(),
                 x.previous_subgoal.clone(),
                 t,
             ),
@@ -625,6 +679,7 @@ impl Hcm {
                 x.odometry
                     .map(|o| o.index_select(&a.answered, 1))
                     .transpose()?,
+                x.map.map(|m| m.index_select(&a.rows, 0)).transpose()?,
                 // The oracle's sub-goal on the step before an answer: teacher forcing's
                 // stand-in for the reasoner's previous answer.
                 x.previous_subgoal.index_select(&a.answered, 1)?,
@@ -644,6 +699,7 @@ impl Hcm {
             rgb: &rgb,
             depth: &depth,
             odometry: odometry.as_ref(),
+            map: map.as_ref(),
         };
         let (hidden, high_last, previous) = match x.own_previous {
             Some(stop_phase_probability) => {

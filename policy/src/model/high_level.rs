@@ -11,6 +11,9 @@
 //! With `odometry`, each step's pose in the start frame and the ticks elapsed
 //! ([`super::odometry`]) are an LSTM input beside what it sees.
 //!
+//! With `top_down`, the tokens also attend, with their own weights, to the cells of a
+//! top-down memory of what the robot has seen where ([`super::top_down`]), a third context.
+//!
 //! Without vision (the `hcm_novision` ablation) the LSTM sees the pooled instruction and the
 //! previous sub-goal only. With early fusion (the `hcm_early_fusion` ablation) each grid cell's
 //! RGB and depth channels become one key, and one block attends to the fused grid.
@@ -26,6 +29,7 @@ use super::encoders::{Encoded, GRID_CHANNELS, GRID_SIDE, RgbEncoder};
 use super::hcm::choices_of;
 use super::odometry::ODOMETRY;
 use super::pretrained::minilm::{self, MiniLm};
+use super::top_down::{MAP_CELLS, MAP_CHANNELS, MapCamera};
 use crate::rt::low_level::{NO_SUBGOAL, SUBGOALS};
 
 /// The four sub-goals the high level chooses among: forward, left, right, stop phase.
@@ -70,6 +74,9 @@ pub struct HighLevelDims {
     pub instruction_attention: bool,
     /// The robot's motion since the episode's start ([`super::odometry`]) is an input.
     pub odometry: bool,
+    /// The tokens attend to a top-down memory ([`super::top_down`]) of depth frames
+    /// projected with this camera; `None` without one. Needs vision.
+    pub top_down: Option<MapCamera>,
 }
 
 /// What the high level is given at each of `B·T` steps, in sequence-major order.
@@ -80,6 +87,9 @@ pub struct Frames<'a> {
     /// `[B, T, ODOMETRY]` or `[B·T, ODOMETRY]`, which a high level with
     /// [`HighLevelDims::odometry`] requires and any other ignores.
     pub odometry: Option<&'a Tensor>,
+    /// `[B·T, MAP_CELLS, MAP_CHANNELS]` the top-down memory around the robot, which a high
+    /// level with [`HighLevelDims::top_down`] requires and any other ignores.
+    pub map: Option<&'a Tensor>,
 }
 
 /// The instruction encoded once per episode: `[B, L, d]` features and the `[B, L]` token
@@ -103,6 +113,17 @@ pub struct HighLevel {
     progress: Option<Linear>,
     /// The LSTM state's query over the tokens, with `instruction_attention`.
     query: Option<Linear>,
+    /// The tokens' attention to the top-down memory, with `top_down`.
+    map: Option<MapAttention>,
+}
+
+/// The top-down memory's cells as keys, each with its place's code, and the block that
+/// attends to them.
+#[derive(Debug, Clone)]
+struct MapAttention {
+    cells: Linear,
+    code: Tensor,
+    block: CrossAttentionBlock,
 }
 
 /// What the instruction and the frames give the LSTM at each of `T` steps, before the
@@ -158,7 +179,7 @@ impl HighLevel {
     ) -> Result<Self> {
         let d = dims.d_model;
         let cells = GRID_SIDE * GRID_SIDE;
-        let contexts = if dims.early_fusion { 1 } else { 2 };
+        let contexts = if dims.early_fusion { 1 } else { 2 } + usize::from(dims.top_down.is_some());
         let inputs = match (dims.vision, dims.instruction_attention) {
             // The attended words beside the contexts.
             (true, true) => (contexts + 1) * d + dims.rgb + dims.depth + dims.embedding,
@@ -209,6 +230,21 @@ impl HighLevel {
                 .instruction_attention
                 .then(|| linear(dims.hidden, d, vb.pp("instruction_query")))
                 .transpose()?,
+            map: match (dims.top_down, dims.vision) {
+                (None, _) => None,
+                (Some(_), true) => Some(MapAttention {
+                    cells: linear(MAP_CHANNELS, d, vb.pp("map_cells"))?,
+                    code: vb.get((MAP_CELLS, d), "map_code")?,
+                    block: block("map_attention")?,
+                }),
+                (Some(_), false) => {
+                    return Err(candle_core::Error::Msg(
+                        "a top-down memory is attended to beside the frames; the high level \
+                         without vision has none"
+                            .into(),
+                    ));
+                }
+            },
         })
     }
 
@@ -421,7 +457,7 @@ impl HighLevel {
         };
         if !self.dims.instruction_attention {
             let seen = self
-                .seen_inputs(text, rgb, depth, (b, t), dropout)?
+                .seen_inputs(text, frames, (b, t), dropout)?
                 .reshape((b, t, ()))?;
             return Ok(Seen::Pooled(match odometry {
                 Some(o) => Tensor::cat(&[seen, o], D::Minus1)?,
@@ -437,7 +473,7 @@ impl HighLevel {
         }
         let (_, l, d) = text.features.dims3()?;
         let contexts = self
-            .token_contexts(text, rgb, depth, dropout)?
+            .token_contexts(text, frames, dropout)?
             .into_iter()
             .map(|c| c.reshape((b, t, l, d)))
             .collect::<Result<_>>()?;
@@ -484,8 +520,7 @@ impl HighLevel {
     fn seen_inputs(
         &self,
         text: &Instruction,
-        rgb: &Encoded,
-        depth: &Encoded,
+        frames: &Frames<'_>,
         (b, t): (usize, usize),
         dropout: &mut Dropout<'_>,
     ) -> Result<Tensor> {
@@ -505,23 +540,23 @@ impl HighLevel {
                 .reshape((n, d));
         }
         let mut parts = self
-            .token_contexts(text, rgb, depth, dropout)?
+            .token_contexts(text, frames, dropout)?
             .iter()
             .map(|c| masked_mean(c, &mask))
             .collect::<Result<Vec<_>>>()?;
-        parts.extend([rgb.global.clone(), depth.global.clone()]);
+        parts.extend([frames.rgb.global.clone(), frames.depth.global.clone()]);
         Tensor::cat(&parts, D::Minus1)
     }
 
     /// Each cross-modal block's outputs, `[B·T, L, d]`: every token of the instruction
-    /// attending to each frame's grid.
+    /// attending to each frame's grid, and to the top-down memory when there is one.
     fn token_contexts(
         &self,
         text: &Instruction,
-        rgb: &Encoded,
-        depth: &Encoded,
+        frames: &Frames<'_>,
         dropout: &mut Dropout<'_>,
     ) -> Result<Vec<Tensor>> {
+        let (rgb, depth) = (frames.rgb, frames.depth);
         let keys = |grid: &Tensor, cells: &Linear| -> Result<Tensor> {
             // [N, C, S, S] → [N, S·S, C] → [N, S·S, d], each cell with its place's code.
             // Contiguous first: candle's batched matmul misreads a transposed batch past the
@@ -529,7 +564,7 @@ impl HighLevel {
             let g = grid.flatten_from(2)?.transpose(1, 2)?.contiguous()?;
             cells.forward(&g)?.broadcast_add(&self.cell_code)
         };
-        Ok(match &self.grids {
+        let mut contexts = match &self.grids {
             Grids::Separate {
                 rgb_cells,
                 depth_cells,
@@ -548,7 +583,17 @@ impl HighLevel {
                 let grid = Tensor::cat(&[&rgb.grid, &depth.grid], 1)?;
                 vec![block.forward(&text.features, &keys(&grid, cells)?, dropout)?]
             }
-        })
+        };
+        if let Some(m) = &self.map {
+            let map = frames.map.ok_or_else(|| {
+                candle_core::Error::Msg(
+                    "the high level attends to a top-down memory and none was given".into(),
+                )
+            })?;
+            let keys = m.cells.forward(map)?.broadcast_add(&m.code)?;
+            contexts.push(m.block.forward(&text.features, &keys, dropout)?);
+        }
+        Ok(contexts)
     }
 }
 
@@ -573,3 +618,6 @@ mod attention_tests;
 
 #[cfg(test)]
 mod odometry_tests;
+
+#[cfg(test)]
+mod top_down_tests;

@@ -11,6 +11,7 @@ pub mod high_level;
 pub mod low_level;
 pub mod odometry;
 pub mod pretrained;
+pub mod top_down;
 pub mod trainer;
 
 /// The vocabulary's unknown-word index (`<UNK>`, after `<PAD>` at 0).

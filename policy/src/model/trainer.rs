@@ -24,6 +24,7 @@ use super::hcm::{
 };
 use super::high_level::PROGRESS_HEAD;
 use super::odometry::ODOMETRY;
+use super::top_down::{MAP_CELLS, MAP_CHANNELS};
 use crate::feature_maps::FeatureMaps;
 use crate::rt::weights::TensorFile;
 
@@ -54,6 +55,10 @@ pub struct Batch {
     pub previous_action: Vec<[f32; 2]>,
     /// `[B·T]` the robot's motion since its episode's start ([`super::odometry`]).
     pub odometry: Vec<[f32; ODOMETRY]>,
+    /// `[B·T·MAP_CELLS·MAP_CHANNELS]` the top-down memory around the robot
+    /// ([`super::top_down`]) at each step the high level answers (zeros between), for a high
+    /// level that reads one; empty otherwise.
+    pub map: Vec<f32>,
     /// `[B·T]` 1 on the declared stop.
     pub stop: Vec<f32>,
     /// `[B·T]` the share of its episode done at the step, 0 at the first and 1 at the last.
@@ -295,6 +300,14 @@ impl Trainer {
             (b, t, ODOMETRY),
             d,
         )?;
+        let map = match batch.map.len() {
+            0 => None,
+            _ => Some(Tensor::from_slice(
+                &batch.map,
+                (n, MAP_CELLS, MAP_CHANNELS),
+                d,
+            )?),
+        };
         let keep: Vec<f32> = batch.starts.iter().map(|&s| f32::from(!s)).collect();
         let keep = Tensor::from_vec(keep, (b, 1), d)?;
         let start = carried.for_next(&keep)?;
@@ -320,6 +333,7 @@ impl Trainer {
             previous_subgoal: &previous_subgoal,
             previous_action: &previous_action,
             odometry: Some(&odometry),
+            map: map.as_ref(),
             own_previous: self.settings.own_previous_subgoal,
             low_level_own: self.settings.low_level_own_subgoal,
             period: self.settings.reasoner_period,
@@ -616,6 +630,7 @@ pub(crate) mod tests {
             progress_head: false,
             instruction_attention: false,
             odometry: false,
+            top_down: None,
         },
         low: LowLevelDims {
             rgb: 16,
@@ -656,6 +671,7 @@ pub(crate) mod tests {
             v.truncate(t);
         }
         data.odometry.truncate(t);
+        data.map.truncate(t * MAP_CELLS * MAP_CHANNELS);
         for v in [
             &mut data.stop,
             &mut data.progress,
@@ -714,7 +730,11 @@ pub(crate) mod tests {
     /// exported reasoner, driven over the first lane step by step, gives the window's
     /// probabilities within 1e-5.
     pub(crate) fn trains_and_drives_as_trained(dims: HcmDims) -> Driven {
-        let data = batch(3);
+        trains_and_drives_on(dims, batch(3))
+    }
+
+    /// As [`trains_and_drives_as_trained`], on `data`.
+    pub(crate) fn trains_and_drives_on(dims: HcmDims, data: Batch) -> Driven {
         let mut trainer = Trainer::new(dims, 7, SETTINGS).unwrap();
         let losses: Vec<_> = (0..30)
             .map(|_| {
@@ -798,6 +818,7 @@ pub(crate) mod tests {
             odometry: (0..b * t)
                 .map(|i| crate::model::odometry::odometry(pose(0), pose(i % t), (i % t) as u64))
                 .collect(),
+            map: Vec::new(),
             stop: (0..b * t).map(|i| f32::from(i % t == t - 1)).collect(),
             progress: (0..b * t)
                 .map(|i| (i % t) as f32 / (t - 1) as f32)
@@ -1167,6 +1188,7 @@ pub(crate) mod tests {
                     rgb: &r,
                     depth: &dd,
                     odometry: None,
+                    map: None,
                 },
                 &prev,
                 None,

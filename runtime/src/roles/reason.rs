@@ -272,6 +272,15 @@ fn load_learned(cfg: &Config) -> Result<HighLevel, RoleError> {
             a.stop_phase_progress
         )));
     }
+    if let Some(camera) = dims.top_down
+        && (camera.hfov_deg, camera.height_m) != (cfg.sensor.hfov_deg, cfg.robot.camera_height_m)
+    {
+        return Err(bad(format!(
+            "its top-down memory projects the frames of a camera of {}° {} m above the floor; \
+             sensor.hfov_deg and robot.camera_height_m are {} and {}",
+            camera.hfov_deg, camera.height_m, cfg.sensor.hfov_deg, cfg.robot.camera_height_m
+        )));
+    }
     if dims.rgb + dims.depth > msg::MAX_FEATURES
         || dims.rgb != a.rgb_feature_dim as usize
         || dims.depth != a.depth_feature_dim as usize

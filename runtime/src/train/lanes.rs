@@ -10,6 +10,7 @@ use std::rc::Rc;
 use robovln_policy::feature_maps::FeatureMaps;
 use robovln_policy::model::odometry::odometry;
 use robovln_policy::model::pretrained::minilm::MiniLm;
+use robovln_policy::model::top_down::{MAP_CELLS, MAP_CHANNELS, MapCamera, TopDownMap};
 use robovln_policy::model::trainer::Batch;
 use robovln_policy::rt::low_level::NO_SUBGOAL;
 
@@ -29,16 +30,23 @@ struct Playing {
     tokens: Rc<Vec<u32>>,
     /// Played left for right ([`mirror`]).
     mirrored: bool,
+    /// The episode's top-down memory so far, when batches carry one.
+    map: Option<TopDownMap>,
 }
 
 /// How windows are cut.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+#[derive(Debug, Clone, Copy, PartialEq)]
 pub struct LaneSpec {
     /// Lanes side by side, and steps a window.
     pub lanes: usize,
     pub window: usize,
     /// Batches carry the chunks' cached RGB feature maps (which every chunk must hold).
     pub rgb_maps: bool,
+    /// Batches carry the top-down memory ([`robovln_policy::model::top_down`]) built with
+    /// this camera from the frames of the steps the high level answers, one in `period`, as
+    /// the reasoner builds it from the frames it is sent.
+    pub top_down: Option<MapCamera>,
+    pub period: usize,
 }
 
 /// Episodes of a list of chunks, in a given order, played in lanes.
@@ -49,6 +57,8 @@ pub struct Lanes<'a> {
     lanes: Vec<Option<Playing>>,
     window: usize,
     rgb_maps: bool,
+    top_down: Option<MapCamera>,
+    period: usize,
     tokens: &'a Tokens,
     shuffle: &'a mut dyn FnMut(&mut Vec<usize>),
     mirror: Option<Mirror<'a>>,
@@ -70,6 +80,8 @@ impl<'a> Lanes<'a> {
             lanes: (0..spec.lanes.max(1)).map(|_| None).collect(),
             window: spec.window.max(1),
             rgb_maps: spec.rgb_maps,
+            top_down: spec.top_down,
+            period: spec.period.max(1),
             tokens,
             shuffle,
             mirror: None,
@@ -133,6 +145,7 @@ impl<'a> Lanes<'a> {
             at: from,
             tokens: Rc::new(tokens.clone()),
             mirrored,
+            map: self.top_down.map(TopDownMap::new),
         }))
     }
 
@@ -191,6 +204,10 @@ impl<'a> Lanes<'a> {
             action: vec![[0.0; 2]; b * steps],
             previous_action: vec![[0.0; 2]; b * steps],
             odometry: vec![odometry([0.0; 3], [0.0; 3], 0); b * steps],
+            map: match self.top_down {
+                Some(_) => vec![0.0; b * steps * MAP_CELLS * MAP_CHANNELS],
+                None => Vec::new(),
+            },
             stop: vec![0.0; b * steps],
             progress: vec![0.0; b * steps],
             valid: vec![0.0; b * steps],
@@ -253,6 +270,15 @@ impl<'a> Lanes<'a> {
                 batch.stop[dst] = f32::from(c.stop[src]);
                 batch.progress[dst] = (src - p.from) as f32 / last;
                 batch.odometry[dst] = odometry(start, pose(src), (src - p.from) as u64);
+                if let Some(map) = p.map.as_mut()
+                    && (src - p.from).is_multiple_of(self.period)
+                {
+                    let per = MAP_CELLS * MAP_CHANNELS;
+                    let depth = &batch.depth_mm[dst * px..(dst + 1) * px];
+                    let rgb = &batch.rgb[dst * px * 3..(dst + 1) * px * 3];
+                    map.observe(pose(src), rgb, |i| f64::from(depth[i]) / 1000.0, h, w);
+                    map.egocentric(pose(src), &mut batch.map[dst * per..(dst + 1) * per]);
+                }
                 batch.valid[dst] = 1.0;
                 batch.expert[dst] = f32::from(c.expert[src]);
                 if src > p.from {
@@ -383,6 +409,8 @@ mod tests {
             lanes: 2,
             window: 2,
             rgb_maps: true,
+            top_down: None,
+            period: 1,
         };
         let mut lanes = Lanes::new(dir.path(), &[name], spec, &tokens, &mut keep);
         let mut seen = 0;
@@ -469,6 +497,8 @@ mod tests {
             lanes: 1,
             window: 2,
             rgb_maps: false,
+            top_down: None,
+            period: 1,
         };
         let mut lanes = Lanes::new(dir.path(), &[name], spec, &tokens, &mut keep)
             .mirrored(super::Mirror {
@@ -501,5 +531,63 @@ mod tests {
         assert_eq!(plain_batch.subgoal, [Left as u32, Forward as u32]);
         assert_eq!(plain_batch.action, [[0.5, 0.25]; 2]);
         assert!((plain_batch.odometry[1][1] - plain[1]).abs() < 1e-6);
+    }
+
+    #[test]
+    fn the_top_down_memory_takes_the_answered_frames_and_lasts_the_episode() {
+        use robovln_policy::model::top_down::{MAP_CELLS, MAP_CHANNELS, MapCamera, TopDownMap};
+        // One episode of 1 × 1 frames, each a hit 2 m ahead, driven 0.5 m a step along x.
+        let mut c = Chunk::new(1, 1);
+        let pose = |t: u8| [f32::from(t) * 0.5, 0.0, 0.0];
+        for t in 0..4u8 {
+            c.rgb.extend([t * 50; 3]);
+            c.depth_mm.push(2000);
+            c.subgoal.push(0);
+            c.action.push([0.5, 0.0]);
+            c.stop.push(0);
+            c.pose.push(pose(t));
+            c.expert.push(1);
+        }
+        c.episode_id = vec![10];
+        c.offset = vec![0, 4];
+        let dir = tempfile::tempdir().unwrap();
+        let name = demos::write_chunk(dir.path(), "train", 0, &c).unwrap();
+        let tokens: Tokens = [(10, vec![1])].into_iter().collect();
+        let mut keep = |_: &mut Vec<usize>| {};
+        let camera = MapCamera {
+            hfov_deg: 90.0,
+            height_m: 1.25,
+        };
+        let spec = LaneSpec {
+            lanes: 1,
+            window: 2,
+            rgb_maps: false,
+            top_down: Some(camera),
+            period: 2,
+        };
+        let mut lanes = Lanes::new(dir.path(), &[name], spec, &tokens, &mut keep);
+        let per = MAP_CELLS * MAP_CHANNELS;
+        // The reasoner at a period of 2 is sent the frames of steps 0 and 2 only.
+        let mut reasoner = TopDownMap::new(camera);
+        let mut every_step = TopDownMap::new(camera);
+        let mut want = vec![0.0; per];
+        let mut unwanted = vec![0.0; per];
+        for window in 0..2u8 {
+            let b = lanes.next_batch().unwrap().unwrap();
+            assert_eq!(b.map.len(), 2 * per);
+            let (answered, between) = (2 * window, 2 * window + 1);
+            for t in [answered, between] {
+                let p = pose(t).map(f64::from);
+                every_step.observe(p, &[t * 50; 3], |_| 2.0, 1, 1);
+            }
+            let p = pose(answered).map(f64::from);
+            reasoner.observe(p, &[answered * 50; 3], |_| 2.0, 1, 1);
+            reasoner.egocentric(p, &mut want);
+            every_step.egocentric(p, &mut unwanted);
+            assert_eq!(&b.map[..per], &want[..], "window {window}");
+            assert!(b.map[per..].iter().all(|&v| v == 0.0), "between answers");
+        }
+        assert_ne!(want, unwanted, "the frame between the answers is left out");
+        assert!(lanes.next_batch().unwrap().is_none());
     }
 }

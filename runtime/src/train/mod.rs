@@ -27,6 +27,7 @@ use robovln_policy::model::high_level::HighLevelDims;
 use robovln_policy::model::low_level::LowLevelDims;
 use robovln_policy::model::pretrained::minilm::{self, MiniLm};
 use robovln_policy::model::pretrained::mobilenet::{self, MobileNetV2};
+use robovln_policy::model::top_down::MapCamera;
 use robovln_policy::model::trainer::{AgentDims, Losses, TrainSettings, Trainer};
 use robovln_policy::rt::weights::TensorFile;
 use serde::{Deserialize, Serialize};
@@ -344,6 +345,10 @@ pub fn train(cfg: &Config, plan: &TrainPlan) -> Result<TrainLog, DatasetError> {
     }
     let window = t.tbptt_steps as usize;
     let rgb_maps = reads_cached_maps(cfg, &manifest, &plan.demos);
+    let top_down = match &dims {
+        AgentDims::Hcm(h) => h.high.top_down,
+        AgentDims::Flat(_) => None,
+    };
     let clock = MonotonicClock;
     let mut optimiser_steps = 0u64;
     while log.stopped.is_empty() {
@@ -366,6 +371,8 @@ pub fn train(cfg: &Config, plan: &TrainPlan) -> Result<TrainLog, DatasetError> {
             lanes: t.batch_episodes as usize,
             window,
             rgb_maps,
+            top_down,
+            period: cfg.agent.reasoner_period as usize,
         };
         // Its own stream, so that a run without mirroring draws the episode order it drew
         // before mirroring existed.
@@ -569,6 +576,13 @@ fn agent_dims(cfg: &Config, vocabulary: usize) -> Result<AgentDims, DatasetError
             kind.name()
         )));
     }
+    if cfg.agent.top_down_map && (kind.is_flat() || kind == AgentKind::HcmNovision) {
+        return Err(DatasetError::BadInput(format!(
+            "agent.top_down_map = true: a memory the HCM high level attends to beside the \
+             frames, which {} has not",
+            kind.name()
+        )));
+    }
     if cfg.agent.odometry && kind.is_flat() {
         return Err(DatasetError::BadInput(format!(
             "agent.odometry = true: an input of a hierarchical high level, which {} has not",
@@ -735,6 +749,10 @@ fn hcm_dims(cfg: &Config, vocabulary: usize) -> HcmDims {
             progress_head: a.progress_head,
             instruction_attention: a.instruction_attention,
             odometry: a.odometry,
+            top_down: a.top_down_map.then_some(MapCamera {
+                hfov_deg: cfg.sensor.hfov_deg,
+                height_m: cfg.robot.camera_height_m,
+            }),
         },
         low: LowLevelDims {
             rgb: a.rgb_feature_dim as usize,
