@@ -85,7 +85,7 @@ fn an_epoch_lowers_the_loss_exports_rt_weights_and_a_second_resumes() {
     assert_eq!(rt.spec().hidden, 256, "the small profile's LSTM");
 
     // Resumed at a lower learning rate, as a schedule would: both epochs record theirs, and
-    // the change is named, but the raised epoch limit is not.
+    // the change is warned of; the raised epoch limit is only noted.
     let lower = ["--set", "train.learning_rate=0.002"];
     let o = train(
         &out,
@@ -102,7 +102,14 @@ fn an_epoch_lowers_the_loss_exports_rt_weights_and_a_second_resumes() {
             && stderr.contains("train with train.learning_rate = 0.002"),
         "{stderr}"
     );
-    assert!(!stderr.contains("train.max_epochs ="), "{stderr}");
+    let raised = stderr.lines().filter(|l| l.contains("train.max_epochs"));
+    let raised: Vec<_> = raised.collect();
+    assert!(
+        raised.len() == 1
+            && raised[0].contains("INFO")
+            && raised[0].contains("ran to train.max_epochs = 1; it now runs to 2"),
+        "{stderr}"
+    );
     let second = log_of(&o);
     let epochs = second["epochs"].as_array().unwrap();
     assert_eq!(epochs.len(), 2);

@@ -462,6 +462,18 @@ fn warn_of_changes(log: &TrainLog, cfg: &Config, file: &Path) {
             last.epoch
         );
     }
+    // Raising the target is what a resume is for, so it is no warning; but a reader of the
+    // log should see where the run now stops.
+    let key = "train.max_epochs";
+    if let (Some(before), Some(after)) = (last.recipe.get(key), now.get(key))
+        && before != after
+    {
+        tracing::info!(
+            "{}: resumed after epoch {}, which ran to {key} = {before}; it now runs to {after}",
+            file.display(),
+            last.epoch
+        );
+    }
 }
 
 /// The log of a run that starts now, from `init` when given.
