@@ -105,8 +105,7 @@ impl TopDownMap {
                     continue;
                 }
                 let left = -d * (u as f64 + 0.5 - w as f64 / 2.0) / f;
-                let x = pose[0] + cos * d - sin * left;
-                let y = pose[1] + sin * d + cos * left;
+                let (x, y) = to_world(pose, (sin, cos), d, left);
                 let Some(i) = world_cell(origin, x, y) else {
                     continue;
                 };
@@ -138,9 +137,8 @@ impl TopDownMap {
                 let (mut free, mut obstacle, mut colour, mut visited) =
                     (0.0, 0.0, [0.0f32; 3], false);
                 for (a, l) in [(-1.0, -1.0), (-1.0, 1.0), (1.0, -1.0), (1.0, 1.0)] {
-                    let (fa, fl) = (ahead + a * quarter, left + l * quarter);
-                    let x = pose[0] + cos * fa - sin * fl;
-                    let y = pose[1] + sin * fa + cos * fl;
+                    let (x, y) =
+                        to_world(pose, (sin, cos), ahead + a * quarter, left + l * quarter);
                     let Some(i) = world_cell(origin, x, y) else {
                         continue;
                     };
@@ -166,6 +164,15 @@ impl TopDownMap {
             }
         }
     }
+}
+
+/// The world point `ahead` and `left` of the robot at `pose`, whose heading's sine and cosine
+/// are `(sin, cos)` (worked out once a frame or a read-out).
+fn to_world(pose: [f64; 3], (sin, cos): (f64, f64), ahead: f64, left: f64) -> (f64, f64) {
+    (
+        pose[0] + cos * ahead - sin * left,
+        pose[1] + sin * ahead + cos * left,
+    )
 }
 
 /// The memory cell holding world point `(x, y)`, if the memory reaches it.

@@ -535,7 +535,6 @@ mod tests {
 
     #[test]
     fn the_top_down_memory_takes_the_answered_frames_and_lasts_the_episode() {
-        use robovln_policy::model::top_down::{MAP_CELLS, MAP_CHANNELS, MapCamera, TopDownMap};
         // One episode of 1 × 1 frames, each a hit 2 m ahead, driven 0.5 m a step along x.
         let mut c = Chunk::new(1, 1);
         let pose = |t: u8| [f32::from(t) * 0.5, 0.0, 0.0];
