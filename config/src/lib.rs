@@ -80,7 +80,8 @@ impl Config {
         self.dataset.validate()?;
         self.agent.validate()?;
         self.controller.validate()?;
-        self.timing.validate(self.agent.reasoner_period)?;
+        // 0 leaves the period to the weights; the runtime checks again once it has read them.
+        self.timing.validate(self.agent.reasoner_period.max(1))?;
         self.ipc.validate()?;
         self.record.validate()?;
         self.train.validate()?;

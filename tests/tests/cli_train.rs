@@ -422,7 +422,8 @@ fn with_a_top_down_memory_it_drives_without_allocating_and_another_camera_exits_
 }
 
 #[test]
-fn trained_at_a_reasoner_period_it_drives_there_unwarned_and_is_warned_of_elsewhere() {
+fn trained_at_a_reasoner_period_it_drives_and_fine_tunes_there_by_default_and_is_warned_of_elsewhere()
+ {
     let tmp = tempfile::tempdir().unwrap();
     let w = tmp.path().join("w");
     let slower = ["--set", "agent.reasoner_period=5"];
@@ -437,16 +438,40 @@ fn trained_at_a_reasoner_period_it_drives_there_unwarned_and_is_warned_of_elsewh
     let warned = |o: &std::process::Output| {
         String::from_utf8_lossy(&o.stderr).contains("agent.reasoner_period")
     };
-    let at_5 = run_hcm(
-        &tmp.path().join("at5"),
-        &w,
-        &[&DRIVE_40_TICKS[..], &slower].concat(),
+    // Left at its default, the period follows the weights, and the run's config names it.
+    let run = tmp.path().join("default");
+    let by_default = run_hcm(&run, &w, &DRIVE_40_TICKS);
+    assert!(
+        !warned(&by_default),
+        "{}",
+        String::from_utf8_lossy(&by_default.stderr)
     );
-    assert!(!warned(&at_5), "{}", String::from_utf8_lossy(&at_5.stderr));
-    let m = log_of(&at_5);
+    let m = log_of(&by_default);
     assert_eq!(m["ticks"], 40, "{m}");
     assert_eq!(m["allocations_after_warmup"], 0, "{m}");
-    let at_1 = run_hcm(&tmp.path().join("at1"), &w, &DRIVE_40_TICKS);
+    let config = std::fs::read_to_string(run.join("config.toml")).unwrap();
+    assert!(config.contains("reasoner_period = 5"), "{config}");
+    // Fine-tuning from them keeps their period too.
+    let tuned = log_of(&train(
+        &tmp.path().join("tuned"),
+        &[
+            "--agent",
+            "hcm",
+            "--max-steps",
+            "2",
+            "--init",
+            w.to_str().unwrap(),
+        ],
+    ));
+    assert_eq!(
+        tuned["epochs"][0]["recipe"]["agent.reasoner_period"], 5,
+        "{tuned}"
+    );
+    let at_1 = run_hcm(
+        &tmp.path().join("at1"),
+        &w,
+        &[&DRIVE_40_TICKS[..], &["--set", "agent.reasoner_period=1"]].concat(),
+    );
     let err = String::from_utf8_lossy(&at_1.stderr).to_string();
     assert!(
         err.contains("agent.reasoner_period = 1")

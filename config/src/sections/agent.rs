@@ -20,7 +20,10 @@ pub struct AgentConfig {
     /// The reasoner answers once every this many control ticks, and the controller holds its
     /// answer between. `robovln train` steps a hierarchical agent's high level at this period
     /// too (`train.tbptt_steps` must be a multiple of it; flat agents train at 1 only), and the
-    /// weights record it: run at another, they drive worse (a warning says so) [ticks].
+    /// weights record it: run at another, they drive worse (a warning says so). 0 follows the
+    /// weights: a run takes the period `agent.weights_dir`'s high level records (1 where it
+    /// records none, and for the expert and random agents), and training takes `--init`'s, or
+    /// 1 [ticks].
     pub reasoner_period: u32,
     /// Instruction text encoder of the HCM agents: `learned` word embeddings over the
     /// dataset's vocabulary, or `minilm`, frozen all-MiniLM-L6-v2 (`robovln assets fetch`)
@@ -221,7 +224,7 @@ impl Default for AgentConfig {
             kind: AgentKind::Hcm,
             profile: Profile::Small,
             weights_dir: "assets/small".into(),
-            reasoner_period: 1,
+            reasoner_period: 0,
             text_encoder: TextEncoder::Learned,
             rgb_encoder: RgbEncoder::Cnn,
             rgb_input_px: 64,
@@ -256,7 +259,7 @@ impl Default for AgentConfig {
 
 impl AgentConfig {
     pub(crate) fn validate(&self) -> Rule {
-        within_int("agent.reasoner_period", self.reasoner_period, 1, 10_000)?;
+        within_int("agent.reasoner_period", self.reasoner_period, 0, 10_000)?;
         within_int("agent.rgb_input_px", self.rgb_input_px, 16, 1024)?;
         within_int("agent.depth_input_px", self.depth_input_px, 16, 1024)?;
         within_int(

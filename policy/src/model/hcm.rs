@@ -120,18 +120,7 @@ fn frozen_rgb_for<'a>(dims: &HighLevelDims, frozen: &'a Frozen) -> Result<Option
 pub const RGB_ENCODER_KEY: &str = "rgb_encoder";
 pub const RGB_ENCODER_CNN: &str = "cnn";
 pub const RGB_ENCODER_MOBILENET: &str = "mobilenet_v2";
-/// The metadata key of the period a high level was trained answering at (one tick in n, as
-/// `agent.reasoner_period`); files without it answered every tick.
-pub const REASONER_PERIOD_KEY: &str = "reasoner_period";
-
-/// The period [`REASONER_PERIOD_KEY`] records.
-pub fn trained_period(file: &TensorFile) -> Result<u32> {
-    if !file.metadata.contains_key(REASONER_PERIOD_KEY) {
-        return Ok(1);
-    }
-    file.meta::<u32>(REASONER_PERIOD_KEY)
-        .map_err(|e| candle_core::Error::Msg(e.to_string()))
-}
+pub use crate::rt::weights::REASONER_PERIOD_KEY;
 
 /// The metadata key of the side frozen MobileNetV2 took frames at.
 pub const RGB_INPUT_PX_KEY: &str = "rgb_input_px";

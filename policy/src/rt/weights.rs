@@ -89,6 +89,12 @@ pub enum WeightsError {
     },
 }
 
+/// The metadata key of the period a high level was trained answering at (one tick in n, as
+/// `agent.reasoner_period`); files without it answered every tick. It lives here, beside
+/// the reader, because the controller and the recorder resolve the run's period from it
+/// and do not link the model.
+pub const REASONER_PERIOD_KEY: &str = "reasoner_period";
+
 /// A tensor: its shape and its values, row-major.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Tensor {
@@ -279,6 +285,14 @@ impl TensorFile {
                 expected: "[rows, cols]".into(),
             }),
         }
+    }
+
+    /// The period [`REASONER_PERIOD_KEY`] records: 1 where it records none.
+    pub fn trained_period(&self) -> Result<u32, WeightsError> {
+        if !self.metadata.contains_key(REASONER_PERIOD_KEY) {
+            return Ok(1);
+        }
+        self.meta::<u32>(REASONER_PERIOD_KEY)
     }
 
     /// A metadata value parsed as `T`.

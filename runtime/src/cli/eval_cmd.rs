@@ -202,13 +202,13 @@ fn evaluate(args: EvalArgs) -> Result<(), CliError> {
     if args.in_process {
         overrides.push(Override::new("run.in_process", true, "--in-process"));
     }
-    let cfg = args.source.load(overrides)?;
+    let mut cfg = args.source.load(overrides)?;
     let splits = if args.splits.is_empty() {
         vec!["val_seen".to_owned(), "val_unseen".to_owned()]
     } else {
         args.splits.clone()
     };
-    super::run_cmd::runnable(&cfg)?;
+    super::run_cmd::runnable(&mut cfg)?;
     crate::signals::install();
     for split in &splits {
         let mut c = cfg.clone();

@@ -94,9 +94,11 @@ fn flags(role: &RoleArgs) -> Vec<Override> {
     f
 }
 
-/// Refuses what the roles cannot run before any of them starts, so a bad flag costs no
+/// Takes the reasoner's period from the weights where the config leaves it to them, then
+/// refuses what the roles cannot run before any of them starts, so a bad flag costs no
 /// start-up and exits 2.
-pub(super) fn runnable(cfg: &Config) -> Result<(), CliError> {
+pub(super) fn runnable(cfg: &mut Config) -> Result<(), CliError> {
+    crate::roles::period::follow_trained(cfg).map_err(|e| CliError::BadInput(e.to_string()))?;
     if cfg.agent.kind == AgentKind::Expert {
         return Ok(());
     }
@@ -135,6 +137,11 @@ pub fn run_role(name: &str, args: RoleCommandArgs) -> Result<(), CliError> {
     // Ctrl-C and SIGTERM stop the role at its next look-up, its outputs closed.
     crate::signals::install();
     let mut cfg = args.role.source.load(flags(&args.role))?;
+    // The simulator steps every tick whatever the reasoner's pace, and may run where the
+    // agent's weights are not.
+    if name != "sim" {
+        roles::period::follow_trained(&mut cfg).map_err(|e| role_error(name, e))?;
+    }
     let mut run_dir = run::run_dir(&cfg, args.run_dir);
     if let Some(out) = &args.out {
         if name != "record" {
@@ -186,8 +193,8 @@ pub fn run_supervised(args: RunArgs) -> Result<(), CliError> {
     if args.in_process {
         overrides.push(Override::new("run.in_process", true, "--in-process"));
     }
-    let cfg = args.role.source.load(overrides)?;
-    runnable(&cfg)?;
+    let mut cfg = args.role.source.load(overrides)?;
+    runnable(&mut cfg)?;
     crate::signals::install();
     run::ensure_dataset(&cfg)?;
     let run_dir = run::run_dir(&cfg, args.out);

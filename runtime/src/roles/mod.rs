@@ -8,6 +8,7 @@
 
 pub mod agreement;
 pub mod control;
+pub mod period;
 pub mod reason;
 pub mod record;
 pub mod sim;

@@ -241,8 +241,7 @@ fn load_learned(cfg: &Config) -> Result<HighLevel, RoleError> {
         )));
     }
     crate::train::check_encoders(cfg)?;
-    let trained =
-        robovln_policy::model::hcm::trained_period(&tensors).map_err(|e| bad(e.to_string()))?;
+    let trained = tensors.trained_period().map_err(|e| bad(e.to_string()))?;
     if cfg.agent.reasoner_period != trained {
         // A recurrent high level learns the pace of the frames it was shown; at another it
         // drives measurably worse (docs/results.md, "The high level at a lower rate").

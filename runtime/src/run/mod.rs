@@ -119,6 +119,11 @@ pub fn execute(
     run_dir: &Path,
     domain: String,
 ) -> Result<report::RunReport, RunError> {
+    // Every role, and the config.toml the run's processes read, keep the weights' pace.
+    let mut cfg = cfg.clone();
+    crate::roles::period::follow_trained(&mut cfg)
+        .map_err(|e| RunError::BadInput(e.to_string()))?;
+    let cfg = &cfg;
     std::fs::create_dir_all(run_dir)
         .map_err(|e| RunError::Runtime(format!("{}: cannot create: {e}", run_dir.display())))?;
     for stale in [

@@ -176,6 +176,14 @@ fn check_reasoner_period(cfg: &Config, dims: &AgentDims) -> Result<(), DatasetEr
 
 /// Trains as `plan` says, resuming from `plan.out` when a run there was cut short.
 pub fn train(cfg: &Config, plan: &TrainPlan) -> Result<TrainLog, DatasetError> {
+    // `agent.reasoner_period` = 0 trains at `--init`'s period, or at 1 from a seeded start.
+    let mut cfg = cfg.clone();
+    match &plan.init {
+        Some(dir) => crate::roles::period::follow_weights_in(&mut cfg, dir)
+            .map_err(|e| DatasetError::BadInput(format!("--init {}: {e}", dir.display())))?,
+        None => cfg.agent.reasoner_period = cfg.agent.reasoner_period.max(1),
+    }
+    let cfg = &cfg;
     // An agent that does not train is refused before any demonstration is read (the
     // vocabulary's size does not matter here), as is a period it cannot train at.
     check_reasoner_period(cfg, &agent_dims(cfg, 2)?)?;

@@ -57,6 +57,7 @@ mod tests {
         cfg.train.learning_rate = 0.0005;
         cfg.train.mirror_probability = 0.25;
         cfg.agent.dropout = 0.1;
+        cfg.agent.reasoner_period = 3;
         let r = of(&cfg);
         assert_eq!(r["train.learning_rate"], Value::from(0.0005));
         assert_eq!(r["train.mirror_probability"], Value::from(0.25));
@@ -65,7 +66,7 @@ mod tests {
             Value::from(cfg.train.batch_episodes)
         );
         assert_eq!(r["agent.dropout"], Value::from(0.1));
-        assert_eq!(r["agent.reasoner_period"], Value::from(1));
+        assert_eq!(r["agent.reasoner_period"], Value::from(3));
     }
 
     #[test]

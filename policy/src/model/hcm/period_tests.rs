@@ -3,7 +3,7 @@
 //! controller holding its answer) reproduces what trained.
 #![allow(clippy::unwrap_used)]
 
-use super::{Carried, HcmDims, HcmReasoner, REASONER_PERIOD_KEY, trained_period};
+use super::{Carried, HcmDims, HcmReasoner, REASONER_PERIOD_KEY};
 use crate::model::encoders::Frozen;
 use crate::model::high_level::HighLevelDims;
 use crate::model::trainer::tests::{DIMS, SETTINGS, batch, first_lane, frame, pose};
@@ -50,7 +50,7 @@ fn the_reasoner_answering_one_tick_in_the_period_decides_as_the_high_level_train
     let p = flat(&candle_nn::ops::softmax_last_dim(out.logits.as_ref().unwrap()).unwrap());
     let file = trainer.export_high_level("hcm", "test").unwrap();
     assert_eq!(file.metadata[REASONER_PERIOD_KEY], PERIOD.to_string());
-    assert_eq!(trained_period(&file).unwrap(), PERIOD as u32);
+    assert_eq!(file.trained_period().unwrap(), PERIOD as u32);
     let mut reasoner = HcmReasoner::from_file(&file, &Frozen::default()).unwrap();
     reasoner.start_episode(&lane.tokens).unwrap();
     for k in 0..lane.steps {
