@@ -1,12 +1,12 @@
 //! `robovln eval`: the paper-style table of an agent on whole splits, sharded and merged back
 //! to the same numbers as one run, or started past a split's first episodes; bad shards,
-//! skips past the split's end and mismatched merges exit 2.
+//! skips past the split's end, mismatched merges and a split the benchmark lacks exit 2.
 
 #![allow(clippy::unwrap_used)] // a test that cannot unwrap has failed
 
 use std::path::Path;
 
-use robovln_tests::{robovln, small_benchmark};
+use robovln_tests::{assert_refused, robovln, small_benchmark};
 use serde_json::Value;
 
 fn eval(out: &Path, extra: &[&str]) -> std::process::Output {
@@ -255,4 +255,37 @@ fn bad_shards_missing_weights_and_a_stop_rule_the_weights_cannot_follow_exit_2()
         err.contains("agent.stop_phase_progress") && err.contains("high_level.safetensors"),
         "{err}"
     );
+}
+
+#[test]
+fn a_split_the_benchmark_was_built_without_is_refused_and_the_benchmark_left_as_it_was() {
+    let tmp = tempfile::tempdir().unwrap();
+    let data = small_benchmark();
+    let train = data.join("train/train.json.gz");
+    let before = std::fs::read(&train).unwrap();
+    let o = robovln(&[
+        "eval",
+        "--agent",
+        "random",
+        "--data",
+        data.to_str().unwrap(),
+        "--split",
+        "test_homes",
+        "--episodes",
+        "1",
+        "--in-process",
+        "--out",
+        tmp.path().join("e").to_str().unwrap(),
+    ]);
+    assert_refused(
+        &o,
+        &[
+            "no test_homes split",
+            "robovln assets fetch",
+            "robovln dataset build",
+            data.to_str().unwrap(),
+        ],
+    );
+    assert!(!data.join("test_homes").exists());
+    assert_eq!(std::fs::read(&train).unwrap(), before);
 }

@@ -15,7 +15,7 @@ use robovln_config::Config;
 
 use crate::clock::{Clock, MonotonicClock};
 use crate::dataset::build::{BuildPlan, build, homes_in};
-use crate::dataset::{DatasetError, Split, split_file};
+use crate::dataset::{DatasetError, SPLITS, Split, split_file};
 use crate::roles::{self, RoleContext, RoleError};
 
 /// Why a run failed.
@@ -51,7 +51,7 @@ pub fn roles(cfg: &Config) -> Vec<&'static str> {
     r
 }
 
-/// Builds the default benchmark into `dataset.dir` when the split to run is not there yet.
+/// Builds the default benchmark into `dataset.dir` on first use, when no split is there yet.
 pub fn ensure_dataset(cfg: &Config) -> Result<(), RunError> {
     let split = Split::parse(&cfg.run.split).ok_or_else(|| {
         RunError::BadInput(format!(
@@ -61,6 +61,25 @@ pub fn ensure_dataset(cfg: &Config) -> Result<(), RunError> {
     })?;
     if split_file(&cfg.dataset.dir, split).exists() {
         return Ok(());
+    }
+    // A benchmark that is there but lacks the split is not rebuilt in place: a training run or
+    // another evaluation may be reading it, and a rebuild would change its episodes under them.
+    if SPLITS
+        .into_iter()
+        .any(|s| split_file(&cfg.dataset.dir, s).exists())
+    {
+        let fetch = if split == Split::TestHomes {
+            "fetch the homes with `robovln assets fetch`, then "
+        } else {
+            ""
+        };
+        return Err(RunError::BadInput(format!(
+            "the benchmark in {dir} has no {name} split (it was built without it), and is not \
+             rebuilt in place; {fetch}build it again with `robovln dataset build --out {dir}`, \
+             or point `dataset.dir` at another",
+            dir = cfg.dataset.dir.display(),
+            name = split.name(),
+        )));
     }
     let fetched = cfg
         .run
