@@ -31,6 +31,12 @@ fn demos_repeat_byte_for_byte_and_re_drive_the_ground_truth() {
     let manifest = demos::open(&a, small_benchmark()).unwrap();
     let names: Vec<&str> = manifest.splits.iter().map(|s| s.split.as_str()).collect();
     assert_eq!(names, ["train", "val_seen"]);
+    // What drew the frames is on record, as an evaluation records it.
+    let drawn = &manifest.renderers;
+    assert!(
+        drawn.len() == 1 && (drawn[0] == "cpu" || drawn[0].starts_with("wgpu: ")),
+        "{drawn:?}"
+    );
     for s in &manifest.splits {
         assert_eq!(s.episodes, 2);
         for chunk in &s.chunks {
@@ -176,6 +182,8 @@ fn a_recorded_run_adds_its_episodes_with_the_oracles_labels_and_no_low_level_tar
     let train = &m.splits[0];
     assert_eq!(train.episodes, 3, "two collected, one added");
     assert_eq!(m.aggregated.len(), 1);
+    // Drawn on this machine alike, the collection's renderer and the added episodes' are one.
+    assert_eq!(m.renderers.len(), 1, "{:?}", m.renderers);
     let added = &m.aggregated[0];
     assert_eq!(added.chunks, ["train-learner-0000.safetensors.zst"]);
     assert_eq!(train.chunks.last(), added.chunks.last());

@@ -133,13 +133,18 @@ fn report(m: &Manifest, out: &std::path::Path, json: bool) -> Result<(), CliErro
             c.encoder, c.channels, c.height, c.width, c.input_px
         ));
     }
+    // Demos collected before the renderer was recorded do not say what drew them.
+    let drawn = match m.renderers.is_empty() {
+        true => String::new(),
+        false => format!("; frames drawn by {}", m.renderers.join(" and ")),
+    };
     text.push_str(&format!(
-        "{}×{} RGB-D at {} Hz in {} (the expert's episodes collected in {:.1} s)\n",
+        "{}×{} RGB-D at {} Hz in {} (the expert's episodes collected in {:.1} s{drawn})\n",
         m.width,
         m.height,
         m.rate_hz,
         out.display(),
-        m.seconds
+        m.seconds,
     ));
     output::stdout(&text)
 }

@@ -9,7 +9,7 @@
 //! the (v, ω) and stop terms out on them. Frames are rendered again from the recorded poses,
 //! so a record needs no images.
 
-use std::collections::BTreeMap;
+use std::collections::{BTreeMap, BTreeSet};
 use std::path::{Path, PathBuf};
 
 use rayon::prelude::*;
@@ -150,20 +150,30 @@ pub fn collect_along(
         let steps: usize = driven.iter().map(|d| d.ticks.len()).sum();
         let bar = crate::progress::bar(driven.len() as u64, "episodes", "rendering");
         let groups: Vec<&[Driven]> = driven.chunks(EPISODES_PER_CHUNK).collect();
-        let written: Vec<Result<String, DatasetError>> = pool.install(|| {
+        type Written = (String, BTreeSet<String>);
+        let written: Vec<Result<Written, DatasetError>> = pool.install(|| {
             groups
                 .par_iter()
                 .enumerate()
                 .map(|(k, group)| {
-                    let mut chunk = render(cfg, &plan.data, &camera, &episodes, group)?;
+                    let (mut chunk, drawn_by) = render(cfg, &plan.data, &camera, &episodes, group)?;
                     chunk.cache_maps(encoder, &format!("chunk {}", index + k))?;
                     bar.inc(group.len() as u64);
-                    write_chunk(&plan.demos, PREFIX, index + k, &chunk)
+                    write_chunk(&plan.demos, PREFIX, index + k, &chunk).map(|n| (n, drawn_by))
                 })
                 .collect()
         });
         bar.finish_and_clear();
-        let chunks = written.into_iter().collect::<Result<Vec<_>, _>>()?;
+        let mut chunks = Vec::new();
+        let mut renderers: BTreeSet<String> = std::mem::take(&mut manifest.renderers)
+            .into_iter()
+            .collect();
+        for w in written {
+            let (name, drawn_by) = w?;
+            chunks.push(name);
+            renderers.extend(drawn_by);
+        }
+        manifest.renderers = renderers.into_iter().collect();
         index += chunks.len();
         let split = &mut manifest.splits[train_at];
         split.episodes += driven.len() as u64;
@@ -183,14 +193,15 @@ pub fn collect_along(
     Ok(manifest)
 }
 
-/// Renders `group`'s episodes along their recorded poses into one chunk.
+/// Renders `group`'s episodes along their recorded poses into one chunk, and says what drew
+/// its frames.
 fn render(
     cfg: &Config,
     data: &Path,
     camera: &Camera,
     episodes: &BTreeMap<u64, &Episode>,
     group: &[Driven],
-) -> Result<Chunk, DatasetError> {
+) -> Result<(Chunk, BTreeSet<String>), DatasetError> {
     let mut chunk = Chunk::new(camera.width as usize, camera.height as usize);
     let mut scenes = Scenes::new(cfg, data);
     let mut frames = Frames::new(camera);
@@ -214,7 +225,7 @@ fn render(
         chunk.episode_id.push(d.id);
         chunk.offset.push(chunk.steps() as u64);
     }
-    Ok(chunk)
+    Ok((chunk, scenes.renderers))
 }
 
 /// The episodes of a record's `/observation` and `/cmd` channels, in the order they ran, each

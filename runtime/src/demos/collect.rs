@@ -1,6 +1,7 @@
 //! `robovln collect`: drives the expert through every episode of the chosen splits, renders
 //! the observation at every step, and writes the demonstrations in chunks of whole episodes.
 
+use std::collections::BTreeSet;
 use std::path::{Path, PathBuf};
 
 use indicatif::ProgressBar;
@@ -36,14 +37,15 @@ pub struct CollectPlan {
     pub limit: Option<usize>,
 }
 
-/// Drives and renders `episodes` (of the split file `file`) into one chunk.
+/// Drives and renders `episodes` (of the split file `file`) into one chunk, and says what drew
+/// its frames.
 fn collect_chunk(
     cfg: &Config,
     data: &Path,
     file: &Path,
     episodes: &[Episode],
     bar: &ProgressBar,
-) -> Result<Chunk, DatasetError> {
+) -> Result<(Chunk, BTreeSet<String>), DatasetError> {
     let camera = Camera::from_config(cfg);
     let (w, h) = (camera.width as usize, camera.height as usize);
     let episode_spec = EpisodeSpec::from_config(cfg);
@@ -91,7 +93,7 @@ fn collect_chunk(
         chunk.offset.push(chunk.steps() as u64);
         bar.inc(1);
     }
-    Ok(chunk)
+    Ok((chunk, scenes.renderers))
 }
 
 /// Collects the demonstrations of `plan`, a chunk per thread at a time (`run.threads`), and
@@ -130,6 +132,7 @@ pub fn collect(
         .build()
         .map_err(|e| DatasetError::Runtime(format!("cannot start {threads} threads: {e}")))?;
     let mut splits = Vec::new();
+    let mut renderers = BTreeSet::new();
     for (split, l) in &loaded {
         bar.set_message(split.name());
         let take = plan.limit.map_or(l.episodes.episodes.len(), |n| {
@@ -140,15 +143,17 @@ pub fn collect(
         let groups: Vec<&[Episode]> = l.episodes.episodes[..take]
             .chunks(EPISODES_PER_CHUNK)
             .collect();
-        let written: Vec<Result<(String, u64), DatasetError>> = pool.install(|| {
+        type Written = (String, u64, BTreeSet<String>);
+        let written: Vec<Result<Written, DatasetError>> = pool.install(|| {
             groups
                 .par_iter()
                 .enumerate()
                 .map(|(index, group)| {
-                    let mut chunk = collect_chunk(cfg, &plan.data, &l.file, group, &bar)?;
+                    let (mut chunk, drawn_by) =
+                        collect_chunk(cfg, &plan.data, &l.file, group, &bar)?;
                     chunk.cache_maps(encoder, &format!("{} chunk {index}", split.name()))?;
                     let name = write_chunk(&plan.out, split.name(), index, &chunk)?;
-                    Ok((name, chunk.steps() as u64))
+                    Ok((name, chunk.steps() as u64, drawn_by))
                 })
                 .collect()
         });
@@ -159,9 +164,10 @@ pub fn collect(
             chunks: Vec::new(),
         };
         for w in written {
-            let (name, steps) = w?;
+            let (name, steps, drawn_by) = w?;
             demos.chunks.push(name);
             demos.steps += steps;
+            renderers.extend(drawn_by);
         }
         splits.push(demos);
     }
@@ -178,6 +184,7 @@ pub fn collect(
         aggregated: Vec::new(),
         rgb_features: encoder.map(|e| e.cached()),
         oracle_stop_radius_m: cfg.dataset.oracle_stop_radius_m,
+        renderers: renderers.into_iter().collect(),
     };
     super::write_manifest(&plan.out, &manifest)?;
     Ok(manifest)
@@ -189,6 +196,8 @@ pub(super) struct Scenes<'a> {
     cfg: &'a Config,
     data: &'a Path,
     loaded: Option<(String, World)>,
+    /// What drew each scene loaded so far.
+    pub(super) renderers: BTreeSet<String>,
 }
 
 impl<'a> Scenes<'a> {
@@ -197,6 +206,7 @@ impl<'a> Scenes<'a> {
             cfg,
             data,
             loaded: None,
+            renderers: BTreeSet::new(),
         }
     }
 
@@ -204,7 +214,9 @@ impl<'a> Scenes<'a> {
     pub(super) fn get(&mut self, id: &str) -> Result<&mut World, DatasetError> {
         if self.loaded.as_ref().is_none_or(|(held, _)| held != id) {
             drop(self.loaded.take());
-            self.loaded = Some((id.to_owned(), World::load(self.cfg, self.data, id)?));
+            let world = World::load(self.cfg, self.data, id)?;
+            self.renderers.insert(world.renderer.info().frames_from());
+            self.loaded = Some((id.to_owned(), world));
         }
         match self.loaded.as_mut() {
             Some((_, world)) => Ok(world),

@@ -67,6 +67,12 @@ pub struct Manifest {
     /// were labelled at the oracle's default.
     #[serde(default = "default_oracle_stop_radius")]
     pub oracle_stop_radius_m: f64,
+    /// What drew the frames, as `eval.json` names it (`cpu`, or the wgpu adapter), over the
+    /// collection and every `collect --along` since: two demos directories of one dataset and
+    /// config hold the same frames only when drawn alike. Empty in demos from before it was
+    /// recorded.
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub renderers: Vec<String>,
 }
 
 fn default_oracle_stop_radius() -> f64 {
