@@ -331,6 +331,52 @@ fn the_trained_agent_drives_without_allocating_in_the_loop() {
     assert!(m["episodes_per_minute"].as_f64().unwrap() > 0.0, "{m}");
     assert_eq!(m["training"]["epochs"], 1, "{m}");
     assert!(m["training"]["steps_per_second"].as_f64().unwrap() > 0.0);
+    // Taught on frames drawn by this machine's renderer, and run on them: no warning.
+    assert_eq!(m["training"]["demos_renderers"], m["renderers"], "{m}");
+    assert!(
+        !String::from_utf8_lossy(&o.stderr).contains("taught on frames"),
+        "{}",
+        String::from_utf8_lossy(&o.stderr)
+    );
+}
+
+#[test]
+fn weights_taught_on_another_renderers_frames_are_run_with_a_warning() {
+    let tmp = tempfile::tempdir().unwrap();
+    let weights = tmp.path().join("w");
+    std::fs::create_dir(&weights).unwrap();
+    for f in [
+        "high_level.safetensors",
+        "low_level.safetensors",
+        "train.json",
+    ] {
+        std::fs::copy(smoke_weights().join(f), weights.join(f)).unwrap();
+    }
+    let log = weights.join("train.json");
+    let mut t: Value = serde_json::from_str(&std::fs::read_to_string(&log).unwrap()).unwrap();
+    assert!(
+        !t["demos_renderers"].as_array().unwrap().is_empty(),
+        "train.json names what drew the demos: {t}"
+    );
+    t["demos_renderers"] = serde_json::json!(["wgpu: another adapter"]);
+    std::fs::write(&log, t.to_string()).unwrap();
+    let out = tmp.path().join("run");
+    let o = run_hcm(&out, &weights, &["--set", "eval.max_steps=20"]);
+    let m = log_of(&o);
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(
+        err.contains("taught on frames drawn by wgpu: another adapter")
+            && err.contains(&format!(
+                "this run's were drawn by {}",
+                m["renderers"][0].as_str().unwrap()
+            )),
+        "{err}"
+    );
+    let report = std::fs::read_to_string(out.join("report.md")).unwrap();
+    assert!(
+        report.contains("**Warning:** the weights were taught"),
+        "{report}"
+    );
 }
 
 #[test]

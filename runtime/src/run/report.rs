@@ -230,6 +230,10 @@ pub fn write(
         metrics["real_time_factor"].as_f64().unwrap_or(0.0),
         metrics["episodes_per_minute"].as_f64().unwrap_or(0.0)
     );
+    if let Some(why) = untaught_renderers(&metrics) {
+        tracing::warn!("{why}");
+        let _ = writeln!(md, "\n**Warning:** {why}.");
+    }
     if let Some(rate) = metrics["training"]["steps_per_second"].as_f64() {
         let _ = writeln!(
             md,
@@ -284,6 +288,36 @@ fn training(cfg: &Config) -> Value {
         "steps": steps,
         "steps_per_second": if seconds > 0.0 { steps / seconds } else { 0.0 },
         "best_val_seen_loss": log["best_val_seen_loss"],
+        "demos_renderers": log.get("demos_renderers").cloned().unwrap_or_else(|| json!([])),
+    })
+}
+
+/// What drew this run's frames that drew none of the frames its weights were taught on, as
+/// a warning; none when the training log names no renderer (demos older than the record).
+fn untaught_renderers(metrics: &Value) -> Option<String> {
+    let names = |v: &Value| -> Vec<String> {
+        v.as_array()
+            .into_iter()
+            .flatten()
+            .filter_map(|r| r.as_str().map(str::to_owned))
+            .collect()
+    };
+    let taught = names(&metrics["training"]["demos_renderers"]);
+    if taught.is_empty() {
+        return None;
+    }
+    let untaught: Vec<String> = names(&metrics["renderers"])
+        .into_iter()
+        .filter(|r| !taught.contains(r))
+        .collect();
+    (!untaught.is_empty()).then(|| {
+        format!(
+            "the weights were taught on frames drawn by {} ({}); this run's were drawn by {}, \
+             so its figures may differ from a run drawn as they were taught",
+            taught.join(" and "),
+            metrics["training"]["log"].as_str().unwrap_or("train.json"),
+            untaught.join(" and ")
+        )
     })
 }
 

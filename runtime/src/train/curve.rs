@@ -127,6 +127,7 @@ mod tests {
             agent: "hcm".into(),
             stage: "encoders, high level and low level".into(),
             dataset_sha256: String::new(),
+            demos_renderers: Vec::new(),
             seed: 0,
             epochs: vec![epoch(1, 1.6, 1.4), epoch(2, 1.3, 1.3), epoch(3, 1.2, 1.25)],
             best_epoch: Some(3),

@@ -129,6 +129,11 @@ pub struct TrainLog {
     pub agent: String,
     pub stage: String,
     pub dataset_sha256: String,
+    /// What drew the demonstrations' frames, as their manifest names it; empty for demos
+    /// that predate the record. A run drawn by another renderer drives these weights on
+    /// frames they were not taught on, and its report says so.
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub demos_renderers: Vec<String>,
     pub seed: u64,
     pub epochs: Vec<EpochLog>,
     pub best_epoch: Option<u32>,
@@ -321,7 +326,15 @@ pub fn train(cfg: &Config, plan: &TrainPlan) -> Result<TrainLog, DatasetError> {
         )));
     }
     let mut log = match earlier {
-        Some(log) => {
+        Some(mut log) => {
+            // Demos grown by `collect --along` since may name a renderer the earlier epochs
+            // did not see; the weights have now seen both.
+            let drawn: std::collections::BTreeSet<String> = log
+                .demos_renderers
+                .drain(..)
+                .chain(manifest.renderers.iter().cloned())
+                .collect();
+            log.demos_renderers = drawn.into_iter().collect();
             trainer
                 .load(&checkpoint)
                 .map_err(|e| DatasetError::BadInput(format!("{}: {e}", checkpoint.display())))?;
@@ -494,6 +507,7 @@ fn new_log(cfg: &Config, dims: &AgentDims, manifest: &Manifest, init: Option<Pat
         }
         .into(),
         dataset_sha256: manifest.dataset_sha256.clone(),
+        demos_renderers: manifest.renderers.clone(),
         seed: cfg.train.seed,
         epochs: Vec::new(),
         best_epoch: None,
