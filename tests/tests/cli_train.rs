@@ -135,7 +135,7 @@ fn agents_not_built_and_demos_of_another_dataset_exit_2() {
         assert_refused(&o, &["agent.kind", why]);
     }
     // Settings that do not fit the agent: (agent, settings, what the refusal names).
-    let misfits: [(&str, &[&str], &[&str]); 11] = [
+    let misfits: [(&str, &[&str], &[&str]); 12] = [
         // Its own previous sub-goal, for a high level that takes none.
         (
             "hcm",
@@ -174,6 +174,12 @@ fn agents_not_built_and_demos_of_another_dataset_exit_2() {
             "hcm_novision",
             &["agent.top_down_map=true"],
             &["agent.top_down_map", "hcm_novision"],
+        ),
+        // How well the words matched the frames, for a flat agent, which has no such words.
+        (
+            "pm",
+            &["agent.attention_match=true"],
+            &["agent.attention_match", "pm"],
         ),
         // A slower reasoner, for an agent with no high level to hold.
         (
@@ -434,10 +440,16 @@ fn a_reasoner_slower_than_training_is_warned_of_and_still_drives_without_allocat
 }
 
 #[test]
-fn with_a_top_down_memory_it_drives_without_allocating_and_another_camera_exits_2() {
+fn with_a_top_down_memory_and_the_match_it_drives_without_allocating_and_another_camera_exits_2() {
     let tmp = tempfile::tempdir().unwrap();
     let w = tmp.path().join("w");
-    let memory = ["--set", "agent.top_down_map=true"];
+    // The match rides along: each of the three contexts then carries it.
+    let memory = [
+        "--set",
+        "agent.top_down_map=true",
+        "--set",
+        "agent.attention_match=true",
+    ];
     let log = log_of(&train(
         &w,
         &[&["--agent", "hcm", "--max-steps", "2"][..], &memory].concat(),
@@ -451,6 +463,7 @@ fn with_a_top_down_memory_it_drives_without_allocating_and_another_camera_exits_
         recorded("top_down_camera_height_m").as_deref(),
         Some("1.25")
     );
+    assert_eq!(recorded("attention_match").as_deref(), Some("1"));
     let m = log_of(&run_hcm(&tmp.path().join("run"), &w, &DRIVE_40_TICKS));
     assert_eq!(m["ticks"], 40, "{m}");
     assert_eq!(m["allocations_after_warmup"], 0, "{m}");

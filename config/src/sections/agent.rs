@@ -112,6 +112,13 @@ pub struct AgentConfig {
     /// `robot.camera_height_m`, which the weights record and the reasoner then requires.
     /// The hierarchical agents but `hcm_novision` have it; the flat ones refuse it [bool].
     pub top_down_map: bool,
+    /// Each instruction token's cross-modal context in the HCM high level also carries how
+    /// well the token matched what it attended to, a value a head (the log of the mean of
+    /// e^score over the cells). The attention's softmax keeps which cell a word matches, not
+    /// how well, so without it the grey sofa in view and no sofa at all read much alike. The
+    /// hierarchical agents but `hcm_novision` have it; the flat ones refuse it. Weights
+    /// record whether they were trained with it [bool].
+    pub attention_match: bool,
     /// A high level with a progress head enters the stop phase, whatever its probability,
     /// once it estimates more than this share of the episode done; 1 never [share].
     pub stop_phase_progress: f64,
@@ -250,6 +257,7 @@ impl Default for AgentConfig {
             instruction_attention: false,
             odometry: false,
             top_down_map: false,
+            attention_match: false,
             stop_phase_progress: 1.0,
             feed_previous_command: false,
             oracle_subgoals: false,

@@ -101,6 +101,19 @@ impl CrossAttentionBlock {
         keys: &Tensor,
         dropout: &mut Dropout<'_>,
     ) -> Result<Tensor> {
+        Ok(self.forward_matched(queries, keys, dropout)?.0)
+    }
+
+    /// As [`CrossAttentionBlock::forward`], and how well each query matched the keys, head by
+    /// head, `[B·T, L, heads]`: the log of the mean over the keys of e^score. The softmax
+    /// keeps which key a query matches and not how well, and the LayerNorms keep no scale,
+    /// so the output alone reads a word whose thing is in view much as one whose is not.
+    pub fn forward_matched(
+        &self,
+        queries: &Tensor,
+        keys: &Tensor,
+        dropout: &mut Dropout<'_>,
+    ) -> Result<(Tensor, Tensor)> {
         let (b, l, d) = queries.dims3()?;
         let (n, g, _) = keys.dims3()?;
         let t = n / b.max(1);
@@ -118,6 +131,9 @@ impl CrossAttentionBlock {
         let k = split(self.key.forward(keys)?, g)?;
         let v = split(self.value.forward(keys)?, g)?;
         let scores = (q.matmul(&k.t()?)? / ((d / h) as f64).sqrt())?;
+        let matched = (scores.log_sum_exp(D::Minus1)? - (g as f64).ln())?
+            .transpose(1, 2)?
+            .contiguous()?;
         let weights = candle_nn::ops::softmax_last_dim(&scores)?;
         let context = weights
             .matmul(&v)?
@@ -128,7 +144,7 @@ impl CrossAttentionBlock {
         let x = self.norm_attention.forward(&(&queries + attended)?)?;
         let ff = self.ff_out.forward(&self.ff_in.forward(&x)?.relu()?)?;
         let ff = dropout.apply(&ff)?;
-        self.norm_ff.forward(&(x + ff)?)
+        Ok((self.norm_ff.forward(&(x + ff)?)?, matched))
     }
 }
 
@@ -190,6 +206,47 @@ mod tests {
                 "{mean} {var}"
             );
         }
+    }
+
+    #[test]
+    fn the_match_is_each_heads_log_mean_exp_score_and_leaves_the_output_as_it_was() {
+        let vm = VarMap::new();
+        let vb = VarBuilder::from_varmap(&vm, DType::F32, &Device::Cpu);
+        let block = CrossAttentionBlock::new(8, 2, 16, vb).unwrap();
+        let q = Tensor::randn(0f32, 1.0, (1, 3, 8), &Device::Cpu).unwrap();
+        let k = Tensor::randn(0f32, 1.0, (2, 4, 8), &Device::Cpu).unwrap();
+        let (y, matched) = block.forward_matched(&q, &k, &mut Dropout::off()).unwrap();
+        assert_eq!(matched.dims(), [2, 3, 2]);
+        let plain = block.forward(&q, &k, &mut Dropout::off()).unwrap();
+        assert_eq!(
+            y.flatten_all().unwrap().to_vec1::<f32>().unwrap(),
+            plain.flatten_all().unwrap().to_vec1::<f32>().unwrap()
+        );
+        // Worked by hand for query 0, head 0 of step 0: the scaled dot products of its
+        // projections with each key's, then ln(mean(e^s)).
+        let head = |x: &Tensor| x.narrow(D::Minus1, 0, 4).unwrap();
+        let qp = head(
+            &block
+                .query
+                .forward(&q)
+                .unwrap()
+                .get(0)
+                .unwrap()
+                .get(0)
+                .unwrap(),
+        );
+        let kp = head(&block.key.forward(&k.get(0).unwrap()).unwrap());
+        let s = (kp.matmul(&qp.unsqueeze(1).unwrap()).unwrap() / 2.0)
+            .unwrap()
+            .flatten_all()
+            .unwrap()
+            .to_vec1::<f32>()
+            .unwrap();
+        let want = (s.iter().map(|v| v.exp()).sum::<f32>() / 4.0).ln();
+        let got = matched.to_vec3::<f32>().unwrap()[0][0][0];
+        assert!((got - want).abs() < 1e-5, "{got} {want}");
+        // The other head reads the other half of the projections.
+        assert_ne!(matched.to_vec3::<f32>().unwrap()[0][0][1], got);
     }
 
     #[test]

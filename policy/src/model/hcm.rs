@@ -135,7 +135,7 @@ pub const TOP_DOWN_HFOV_KEY: &str = "top_down_hfov_deg";
 pub const TOP_DOWN_HEIGHT_KEY: &str = "top_down_camera_height_m";
 
 /// The metadata keys a high-level file records its sizes under.
-const META: [&str; 14] = [
+const META: [&str; 15] = [
     "vocabulary",
     "d_model",
     "heads",
@@ -150,6 +150,7 @@ const META: [&str; 14] = [
     "progress_head",
     "instruction_attention",
     "odometry",
+    "attention_match",
 ];
 
 /// Writes `dims` into a file's metadata.
@@ -169,6 +170,7 @@ pub fn write_high_metadata(file: &mut TensorFile, dims: &HighLevelDims) {
         usize::from(dims.progress_head),
         usize::from(dims.instruction_attention),
         usize::from(dims.odometry),
+        usize::from(dims.attention_match),
     ];
     for (k, v) in META.iter().zip(values) {
         file.metadata.insert((*k).to_owned(), v.to_string());
@@ -253,6 +255,7 @@ pub fn read_high_metadata(file: &TensorFile) -> Result<HighLevelDims> {
         progress_head: meta_flag(file, META[11], false)?,
         instruction_attention: meta_flag(file, META[12], false)?,
         odometry: meta_flag(file, META[13], false)?,
+        attention_match: meta_flag(file, META[14], false)?,
         top_down: top_down_camera(file)?,
         pretrained_rgb: named(
             file,

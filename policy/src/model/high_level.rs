@@ -14,6 +14,10 @@
 //! With `top_down`, the tokens also attend, with their own weights, to the cells of a
 //! top-down memory of what the robot has seen where ([`super::top_down`]), a third context.
 //!
+//! With `attention_match`, each token's context carries how well it matched what it attended
+//! to, a value a head ([`CrossAttentionBlock::forward_matched`]), so the LSTM can tell the
+//! grey sofa in view from none.
+//!
 //! Without vision (the `hcm_novision` ablation) the LSTM sees the pooled instruction and the
 //! previous sub-goal only. With early fusion (the `hcm_early_fusion` ablation) each grid cell's
 //! RGB and depth channels become one key, and one block attends to the fused grid.
@@ -77,6 +81,8 @@ pub struct HighLevelDims {
     /// The tokens attend to a top-down memory ([`super::top_down`]) of depth frames
     /// projected with this camera; `None` without one. Needs vision.
     pub top_down: Option<MapCamera>,
+    /// Each token's context carries how well it matched the grid, a value a head.
+    pub attention_match: bool,
 }
 
 /// What the high level is given at each of `B·T` steps, in sequence-major order.
@@ -180,10 +186,11 @@ impl HighLevel {
         let d = dims.d_model;
         let cells = GRID_SIDE * GRID_SIDE;
         let contexts = if dims.early_fusion { 1 } else { 2 } + usize::from(dims.top_down.is_some());
+        let context = d + if dims.attention_match { dims.heads } else { 0 };
         let inputs = match (dims.vision, dims.instruction_attention) {
             // The attended words beside the contexts.
-            (true, true) => (contexts + 1) * d + dims.rgb + dims.depth + dims.embedding,
-            (true, false) => contexts * d + dims.rgb + dims.depth + dims.embedding,
+            (true, true) => contexts * context + d + dims.rgb + dims.depth + dims.embedding,
+            (true, false) => contexts * context + dims.rgb + dims.depth + dims.embedding,
             (false, _) => d + dims.embedding,
         } + if dims.odometry { ODOMETRY } else { 0 };
         let rgb_channels = RgbEncoder::cell_channels(dims.pretrained_rgb);
@@ -471,11 +478,11 @@ impl HighLevel {
                 odometry,
             });
         }
-        let (_, l, d) = text.features.dims3()?;
+        let (_, l, _) = text.features.dims3()?;
         let contexts = self
             .token_contexts(text, frames, dropout)?
             .into_iter()
-            .map(|c| c.reshape((b, t, l, d)))
+            .map(|c| c.reshape((b, t, l, ())))
             .collect::<Result<_>>()?;
         let globals = Tensor::cat(&[&rgb.global, &depth.global], D::Minus1)?.reshape((b, t, ()))?;
         Ok(Seen::Tokens {
@@ -549,7 +556,8 @@ impl HighLevel {
     }
 
     /// Each cross-modal block's outputs, `[B·T, L, d]`: every token of the instruction
-    /// attending to each frame's grid, and to the top-down memory when there is one.
+    /// attending to each frame's grid, and to the top-down memory when there is one. With
+    /// `attention_match`, `[B·T, L, d + heads]`: each output and its match.
     fn token_contexts(
         &self,
         text: &Instruction,
@@ -557,6 +565,16 @@ impl HighLevel {
         dropout: &mut Dropout<'_>,
     ) -> Result<Vec<Tensor>> {
         let (rgb, depth) = (frames.rgb, frames.depth);
+        let attend = |block: &CrossAttentionBlock,
+                      keys: &Tensor,
+                      dropout: &mut Dropout<'_>|
+         -> Result<Tensor> {
+            if !self.dims.attention_match {
+                return block.forward(&text.features, keys, dropout);
+            }
+            let (context, matched) = block.forward_matched(&text.features, keys, dropout)?;
+            Tensor::cat(&[context, matched], D::Minus1)
+        };
         let keys = |grid: &Tensor, cells: &Linear| -> Result<Tensor> {
             // [N, C, S, S] → [N, S·S, C] → [N, S·S, d], each cell with its place's code.
             // Contiguous first: candle's batched matmul misreads a transposed batch past the
@@ -571,17 +589,13 @@ impl HighLevel {
                 rgb_block,
                 depth_block,
             } => {
-                let r = rgb_block.forward(&text.features, &keys(&rgb.grid, rgb_cells)?, dropout)?;
-                let d = depth_block.forward(
-                    &text.features,
-                    &keys(&depth.grid, depth_cells)?,
-                    dropout,
-                )?;
+                let r = attend(rgb_block, &keys(&rgb.grid, rgb_cells)?, dropout)?;
+                let d = attend(depth_block, &keys(&depth.grid, depth_cells)?, dropout)?;
                 vec![r, d]
             }
             Grids::Fused { cells, block } => {
                 let grid = Tensor::cat(&[&rgb.grid, &depth.grid], 1)?;
-                vec![block.forward(&text.features, &keys(&grid, cells)?, dropout)?]
+                vec![attend(block, &keys(&grid, cells)?, dropout)?]
             }
         };
         if let Some(m) = &self.map {
@@ -591,7 +605,7 @@ impl HighLevel {
                 )
             })?;
             let keys = m.cells.forward(map)?.broadcast_add(&m.code)?;
-            contexts.push(m.block.forward(&text.features, &keys, dropout)?);
+            contexts.push(attend(&m.block, &keys, dropout)?);
         }
         Ok(contexts)
     }
@@ -621,3 +635,6 @@ mod odometry_tests;
 
 #[cfg(test)]
 mod top_down_tests;
+
+#[cfg(test)]
+mod match_tests;

@@ -631,6 +631,7 @@ pub(crate) mod tests {
             instruction_attention: false,
             odometry: false,
             top_down: None,
+            attention_match: false,
         },
         low: LowLevelDims {
             rgb: 16,

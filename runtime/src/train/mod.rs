@@ -617,6 +617,13 @@ fn agent_dims(cfg: &Config, vocabulary: usize) -> Result<AgentDims, DatasetError
             kind.name()
         )));
     }
+    if cfg.agent.attention_match && (kind.is_flat() || kind == AgentKind::HcmNovision) {
+        return Err(DatasetError::BadInput(format!(
+            "agent.attention_match = true: how well the HCM high level's words matched the \
+             frames they attended to, which {} has not",
+            kind.name()
+        )));
+    }
     if cfg.agent.odometry && kind.is_flat() {
         return Err(DatasetError::BadInput(format!(
             "agent.odometry = true: an input of a hierarchical high level, which {} has not",
@@ -787,6 +794,7 @@ fn hcm_dims(cfg: &Config, vocabulary: usize) -> HcmDims {
                 hfov_deg: cfg.sensor.hfov_deg,
                 height_m: cfg.robot.camera_height_m,
             }),
+            attention_match: a.attention_match,
         },
         low: LowLevelDims {
             rgb: a.rgb_feature_dim as usize,
