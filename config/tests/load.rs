@@ -239,6 +239,10 @@ fn other_cross_field_rules() {
     let cases = [
         ("[robot]\ncamera_height_m = 2.0\n", "robot.camera_height_m"),
         ("[agent]\nheads = 3\n", "agent.heads"),
+        (
+            "[agent]\nensemble = [\"a\", \"b\", \"c\", \"d\", \"e\", \"f\", \"g\", \"h\", \"i\"]\n",
+            "agent.ensemble",
+        ),
         ("[sensor]\ndepth_min_m = 11.0\n", "sensor.depth_max_m"),
         ("[scene]\nrooms_min = 6\nrooms_max = 4\n", "scene.rooms_max"),
         ("[scene]\nnav_cell_m = 0.2\n", "scene.nav_cell_m"),

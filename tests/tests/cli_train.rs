@@ -440,6 +440,47 @@ fn a_reasoner_slower_than_training_is_warned_of_and_still_drives_without_allocat
 }
 
 #[test]
+fn an_ensemble_drives_as_its_high_levels_vote_and_misfit_members_exit_2() {
+    let tmp = tempfile::tempdir().unwrap();
+    let member = |dir: &Path| format!("agent.ensemble=[{:?}]", dir.display().to_string());
+    let alone = log_of(&run_hcm(
+        &tmp.path().join("alone"),
+        smoke_weights(),
+        &DRIVE_40_TICKS,
+    ));
+    // Its own copy voting with it changes no decision, and the loop still does not allocate.
+    let same = member(smoke_weights());
+    let voted = log_of(&run_hcm(
+        &tmp.path().join("voted"),
+        smoke_weights(),
+        &[&DRIVE_40_TICKS[..], &["--set", &same]].concat(),
+    ));
+    assert_eq!(voted["ticks"], 40, "{voted}");
+    assert_eq!(voted["allocations_after_warmup"], 0, "{voted}");
+    assert_eq!(voted["task"], alone["task"]);
+    let missing = tmp.path().join("none");
+    let o = run_hcm(
+        &tmp.path().join("missing"),
+        smoke_weights(),
+        &["--set", &member(&missing)],
+    );
+    assert_refused(
+        &o,
+        &[
+            &missing.join("high_level.safetensors").display().to_string(),
+            "(agent.ensemble)",
+        ],
+    );
+    let o = run_agent(
+        "expert",
+        &tmp.path().join("expert"),
+        smoke_weights(),
+        &["--set", &same],
+    );
+    assert_refused(&o, &["agent.ensemble", "the expert agent"]);
+}
+
+#[test]
 fn with_a_top_down_memory_and_the_match_it_drives_without_allocating_and_another_camera_exits_2() {
     let tmp = tempfile::tempdir().unwrap();
     let w = tmp.path().join("w");
@@ -536,6 +577,20 @@ fn trained_at_a_reasoner_period_it_drives_and_fine_tunes_there_by_default_and_is
         err.contains("agent.reasoner_period = 1")
             && err.contains("trained answering one tick in 5,"),
         "{err}"
+    );
+    // High levels of two periods cannot vote together.
+    let ensemble = format!("agent.ensemble=[{:?}]", w.display().to_string());
+    let o = run_hcm(
+        &tmp.path().join("ensemble"),
+        smoke_weights(),
+        &["--set", &ensemble],
+    );
+    assert_refused(
+        &o,
+        &[
+            "(agent.ensemble)",
+            "trained answering one tick in 5, and agent.weights_dir's high level one in 1",
+        ],
     );
 }
 

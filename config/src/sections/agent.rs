@@ -6,6 +6,9 @@ use serde::{Deserialize, Serialize};
 use crate::capacity::INSTRUCTION_MAX_TOKENS;
 use crate::validate::{Rule, ensure, within_int};
 
+/// The most further high levels `agent.ensemble` may name.
+pub const MAX_ENSEMBLE: usize = 8;
+
 /// The agent that drives: which one, its weights, its encoders and its sizes. The sizes of the
 /// default are the `small` profile; `configs/paper.toml` holds the paper's.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize, JsonSchema)]
@@ -17,6 +20,13 @@ pub struct AgentConfig {
     pub profile: Profile,
     /// Directory with the agent's safetensors weights [path].
     pub weights_dir: PathBuf,
+    /// Further HCM weights directories whose high levels vote with `agent.weights_dir`'s: each
+    /// sees every frame, and the sub-goal is chosen from the mean of all their probabilities
+    /// (an ensemble of draws). The low level, and the visual features it reads, stay
+    /// `agent.weights_dir`'s. Each must be trained at the same reasoner period and read the
+    /// instruction the same way; at most 8. Empty: `agent.weights_dir`'s high level alone.
+    /// Four draws voting drove level with one (docs/results.md) [paths].
+    pub ensemble: Vec<PathBuf>,
     /// The reasoner answers once every this many control ticks, and the controller holds its
     /// answer between. `robovln train` steps a hierarchical agent's high level at this period
     /// too (`train.tbptt_steps` must be a multiple of it; flat agents train at 1 only), and the
@@ -117,7 +127,8 @@ pub struct AgentConfig {
     /// e^score over the cells). The attention's softmax keeps which cell a word matches, not
     /// how well, so without it the grey sofa in view and no sofa at all read much alike. The
     /// hierarchical agents but `hcm_novision` have it; the flat ones refuse it. Weights
-    /// record whether they were trained with it [bool].
+    /// record whether they were trained with it. Tried over two draws of six epochs, it drove
+    /// worse (docs/results.md) [bool].
     pub attention_match: bool,
     /// A high level with a progress head enters the stop phase, whatever its probability,
     /// once it estimates more than this share of the episode done; 1 never [share].
@@ -231,6 +242,7 @@ impl Default for AgentConfig {
             kind: AgentKind::Hcm,
             profile: Profile::Small,
             weights_dir: "assets/small".into(),
+            ensemble: Vec::new(),
             reasoner_period: 0,
             text_encoder: TextEncoder::Learned,
             rgb_encoder: RgbEncoder::Cnn,
@@ -268,6 +280,12 @@ impl Default for AgentConfig {
 impl AgentConfig {
     pub(crate) fn validate(&self) -> Rule {
         within_int("agent.reasoner_period", self.reasoner_period, 0, 10_000)?;
+        ensure(
+            self.ensemble.len() <= MAX_ENSEMBLE,
+            "agent.ensemble",
+            self.ensemble.len(),
+            format_args!("names too many weights directories (at most {MAX_ENSEMBLE})"),
+        )?;
         within_int("agent.rgb_input_px", self.rgb_input_px, 16, 1024)?;
         within_int("agent.depth_input_px", self.depth_input_px, 16, 1024)?;
         within_int(

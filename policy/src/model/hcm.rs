@@ -153,6 +153,15 @@ const META: [&str; 15] = [
     "attention_match",
 ];
 
+/// The name weights record for the text encoder: MiniLM's, or learned word embeddings.
+fn text_encoder_name(pretrained: bool) -> &'static str {
+    if pretrained {
+        TEXT_ENCODER_MINILM
+    } else {
+        TEXT_ENCODER_LEARNED
+    }
+}
+
 /// Writes `dims` into a file's metadata.
 pub fn write_high_metadata(file: &mut TensorFile, dims: &HighLevelDims) {
     let values = [
@@ -181,12 +190,10 @@ pub fn write_high_metadata(file: &mut TensorFile, dims: &HighLevelDims) {
         RGB_ENCODER_CNN
     };
     file.metadata.insert(RGB_ENCODER_KEY.into(), rgb.into());
-    let text = if dims.pretrained_text {
-        TEXT_ENCODER_MINILM
-    } else {
-        TEXT_ENCODER_LEARNED
-    };
-    file.metadata.insert(TEXT_ENCODER_KEY.into(), text.into());
+    file.metadata.insert(
+        TEXT_ENCODER_KEY.into(),
+        text_encoder_name(dims.pretrained_text).into(),
+    );
     if let Some(camera) = dims.top_down {
         file.metadata
             .insert(TOP_DOWN_HFOV_KEY.into(), camera.hfov_deg.to_string());
@@ -314,6 +321,9 @@ pub struct HcmReasoner {
     /// The top-down memory of the episode so far, and the grid read from it, for a high
     /// level that attends to one.
     map: Option<(TopDownMap, Vec<f32>)>,
+    /// Further high levels that vote: each sees the same frames and the sub-goal chosen
+    /// before, and the sub-goal is chosen from the mean of all their probabilities.
+    voters: Vec<HcmReasoner>,
 }
 
 /// What the high level decides at one observation.
@@ -359,7 +369,31 @@ impl HcmReasoner {
             stop_phase_progress: 1.0,
             stop_phase_earliest_tick: 0,
             start_pose: None,
+            voters: Vec::new(),
         })
+    }
+
+    /// Adds a high level that votes with this one from now on (see [`Decision`]). It must read
+    /// the same instruction tokens: the same text encoder over the same vocabulary.
+    pub fn add_voter(&mut self, voter: HcmReasoner) -> Result<()> {
+        let (a, b) = (self.dims(), voter.dims());
+        if (a.pretrained_text, a.vocabulary) != (b.pretrained_text, b.vocabulary) {
+            return Err(candle_core::Error::Msg(format!(
+                "a voter must read the instruction as this high level does: it reads {} over \
+                 {} words, this one {} over {}",
+                text_encoder_name(b.pretrained_text),
+                b.vocabulary,
+                text_encoder_name(a.pretrained_text),
+                a.vocabulary
+            )));
+        }
+        self.voters.push(voter);
+        Ok(())
+    }
+
+    /// How many high levels vote, this one included.
+    pub fn voters(&self) -> usize {
+        1 + self.voters.len()
     }
 
     /// Enters the stop phase only at probability `p` or more; below, the likeliest move.
@@ -395,11 +429,15 @@ impl HcmReasoner {
         if let Some((map, _)) = &mut self.map {
             map.reset();
         }
+        for voter in &mut self.voters {
+            voter.start_episode(tokens)?;
+        }
         Ok(())
     }
 
     /// The decision for one `h × w` frame, at tick `tick` of the episode and pose `pose`
-    /// `[x, y, yaw]` [m, m, rad]: RGB bytes and depth in metres.
+    /// `[x, y, yaw]` [m, m, rad]: RGB bytes and depth in metres. With voters, the
+    /// probabilities are the mean of every high level's, and the features this one's.
     pub fn observe(
         &mut self,
         tick: u64,
@@ -409,23 +447,68 @@ impl HcmReasoner {
         h: usize,
         w: usize,
     ) -> Result<Decision> {
+        let frame = Frame {
+            tick,
+            pose,
+            rgb,
+            depth_m,
+            h,
+            w,
+        };
+        let (mut probabilities, progress, globals) = self.probabilities(&frame)?;
+        for voter in &mut self.voters {
+            voter.previous = self.previous;
+            let (p, _, _) = voter.probabilities(&frame)?;
+            for (sum, v) in probabilities.iter_mut().zip(p) {
+                *sum += v;
+            }
+        }
+        let n = self.voters() as f32;
+        for p in &mut probabilities {
+            *p /= n;
+        }
+        let early = tick < self.stop_phase_earliest_tick;
+        let subgoal = match progress {
+            _ if early => argmax(&probabilities[..crate::rt::low_level::STOP_PHASE]),
+            Some(done) if done > self.stop_phase_progress => crate::rt::low_level::STOP_PHASE,
+            _ => choose(&probabilities, self.stop_phase_probability),
+        };
+        self.previous = subgoal;
+        let [r, d] = globals;
+        let mut features = r.flatten_all()?.to_vec1::<f32>()?;
+        features.extend(d.flatten_all()?.to_vec1::<f32>()?);
+        Ok(Decision {
+            subgoal,
+            probabilities,
+            features,
+            progress,
+        })
+    }
+
+    /// This high level's own probabilities and progress for one frame, after the sub-goal
+    /// `self.previous`, with its global RGB and depth features.
+    fn probabilities(
+        &mut self,
+        f: &Frame<'_>,
+    ) -> Result<([f32; CHOICES], Option<f32>, [Tensor; 2])> {
         let Some(text) = &self.text else {
             return Err(candle_core::Error::Msg(
                 "observe before start_episode".into(),
             ));
         };
+        let (h, w) = (f.h, f.w);
         let r = self
             .encoder
             .rgb
-            .forward(&rgb_tensor(rgb, 1, h, w, &self.device)?)?;
+            .forward(&rgb_tensor(f.rgb, 1, h, w, &self.device)?)?;
         let d = self
             .encoder
             .depth
-            .forward(&depth_tensor(depth_m, 1, h, w, &self.device)?)?;
-        let start = *self.start_pose.get_or_insert(pose);
+            .forward(&depth_tensor(f.depth_m, 1, h, w, &self.device)?)?;
+        let start = *self.start_pose.get_or_insert(f.pose);
         let odometry = match self.high.dims().odometry {
             true => Some(Tensor::from_slice(
-                &odometry(start, pose, tick),
+                &odometry(start, f.pose, f.tick),
                 (1, 1, ODOMETRY),
                 &self.device,
             )?),
@@ -433,8 +516,8 @@ impl HcmReasoner {
         };
         let map = match &mut self.map {
             Some((map, grid)) => {
-                map.observe(pose, rgb, |i| f64::from(depth_m[i]), h, w);
-                map.egocentric(pose, grid);
+                map.observe(f.pose, f.rgb, |i| f64::from(f.depth_m[i]), h, w);
+                map.egocentric(f.pose, grid);
                 Some(Tensor::from_slice(
                     grid,
                     (1, MAP_CELLS, MAP_CHANNELS),
@@ -452,23 +535,18 @@ impl HcmReasoner {
         let (logits, progress) = self
             .high
             .step(&mut self.state, text, &frames, self.previous)?;
-        let probabilities = softmax4(&logits);
-        let early = tick < self.stop_phase_earliest_tick;
-        let subgoal = match progress {
-            _ if early => argmax(&probabilities[..crate::rt::low_level::STOP_PHASE]),
-            Some(done) if done > self.stop_phase_progress => crate::rt::low_level::STOP_PHASE,
-            _ => choose(&probabilities, self.stop_phase_probability),
-        };
-        self.previous = subgoal;
-        let mut features = r.global.flatten_all()?.to_vec1::<f32>()?;
-        features.extend(d.global.flatten_all()?.to_vec1::<f32>()?);
-        Ok(Decision {
-            subgoal,
-            probabilities,
-            features,
-            progress,
-        })
+        Ok((softmax4(&logits), progress, [r.global, d.global]))
     }
+}
+
+/// One observation as the reasoner reads it.
+struct Frame<'a> {
+    tick: u64,
+    pose: [f64; 3],
+    rgb: &'a [u8],
+    depth_m: &'a [f32],
+    h: usize,
+    w: usize,
 }
 
 /// The sub-goal to follow: the likeliest, unless that is the stop phase at a probability
@@ -778,6 +856,9 @@ mod reasoner_tests;
 
 #[cfg(test)]
 mod period_tests;
+
+#[cfg(test)]
+mod ensemble_tests;
 
 #[cfg(test)]
 mod tests {

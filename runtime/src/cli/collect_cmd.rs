@@ -134,9 +134,10 @@ fn report(m: &Manifest, out: &std::path::Path, json: bool) -> Result<(), CliErro
         ));
     }
     // Demos collected before the renderer was recorded do not say what drew them.
-    let drawn = match m.renderers.is_empty() {
-        true => String::new(),
-        false => format!("; frames drawn by {}", m.renderers.join(" and ")),
+    let drawn = if m.renderers.is_empty() {
+        String::new()
+    } else {
+        format!("; frames drawn by {}", m.renderers.join(" and "))
     };
     text.push_str(&format!(
         "{}×{} RGB-D at {} Hz in {} (the expert's episodes collected in {:.1} s{drawn})\n",

@@ -165,15 +165,14 @@ pub fn collect_along(
         });
         bar.finish_and_clear();
         let mut chunks = Vec::new();
-        let mut renderers: BTreeSet<String> = std::mem::take(&mut manifest.renderers)
-            .into_iter()
-            .collect();
+        let mut drawn = Vec::new();
         for w in written {
             let (name, drawn_by) = w?;
             chunks.push(name);
-            renderers.extend(drawn_by);
+            drawn.extend(drawn_by);
         }
-        manifest.renderers = renderers.into_iter().collect();
+        manifest.renderers =
+            super::renderers_of_both(std::mem::take(&mut manifest.renderers), drawn);
         index += chunks.len();
         let split = &mut manifest.splits[train_at];
         split.episodes += driven.len() as u64;

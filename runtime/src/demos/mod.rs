@@ -75,6 +75,16 @@ pub struct Manifest {
     pub renderers: Vec<String>,
 }
 
+/// The renderers of `drawn` and of `more`, each once, in order: what drew frames gathered
+/// from both.
+pub fn renderers_of_both(
+    drawn: Vec<String>,
+    more: impl IntoIterator<Item = String>,
+) -> Vec<String> {
+    let both: std::collections::BTreeSet<String> = drawn.into_iter().chain(more).collect();
+    both.into_iter().collect()
+}
+
 fn default_oracle_stop_radius() -> f64 {
     robovln_sim::oracle::OracleSpec::default().goal_radius_m
 }

@@ -89,7 +89,17 @@ fn subgoal(o: &Observation, label: usize, probabilities: [f32; 4]) -> SubGoal {
 
 impl HighLevel {
     fn load(cfg: &Config) -> Result<Self, RoleError> {
-        match cfg.agent.kind {
+        let kind = cfg.agent.kind;
+        if !cfg.agent.ensemble.is_empty() && (kind == AgentKind::Expert || kind.is_flat()) {
+            return Err(RoleError::BadInput(format!(
+                "agent.ensemble names {} weights directories, and the {} agent has no HCM high \
+                 level for them to vote with; only hcm, hcm_novision and hcm_early_fusion take \
+                 an ensemble",
+                cfg.agent.ensemble.len(),
+                kind.name()
+            )));
+        }
+        match kind {
             AgentKind::Expert => Ok(Self::Oracle),
             AgentKind::Random => Ok(Self::Random(Box::new(RandomAgent {
                 seed: cfg.run.seed,
@@ -219,7 +229,6 @@ fn frame(o: &Observation) -> (&[u8], &[f32], usize, usize) {
 #[cfg(feature = "model")]
 fn load_learned(cfg: &Config) -> Result<HighLevel, RoleError> {
     use robovln_policy::model::flat::FlatReasoner;
-    use robovln_policy::model::hcm::HcmReasoner;
     let file = cfg.agent.weights_dir.join(super::HIGH_LEVEL_FILE);
     let bad = |why: String| RoleError::BadInput(format!("{}: {why}", file.display()));
     let kind = cfg.agent.kind.name();
@@ -257,8 +266,67 @@ fn load_learned(cfg: &Config) -> Result<HighLevel, RoleError> {
         let flat = FlatReasoner::from_file(&tensors).map_err(|e| bad(e.to_string()))?;
         return Ok(HighLevel::Flat(Box::new(flat)));
     }
-    let frozen = frozen_for(cfg, &tensors, &bad)?;
-    let mut reasoner = HcmReasoner::from_file(&tensors, &frozen).map_err(|e| bad(e.to_string()))?;
+    let (mut reasoner, frozen) = hcm_reasoner(cfg, &tensors, &bad)?;
+    for dir in &cfg.agent.ensemble {
+        let voter = voter(cfg, dir, trained)?;
+        reasoner.add_voter(voter).map_err(|e| {
+            RoleError::BadInput(format!(
+                "{} (agent.ensemble): {e}",
+                dir.join(super::HIGH_LEVEL_FILE).display()
+            ))
+        })?;
+    }
+    Ok(HighLevel::Hcm {
+        reasoner: Box::new(reasoner),
+        oracle: cfg.agent.oracle_subgoals,
+        wordpiece: frozen
+            .text
+            .map(|m| (m, cfg.agent.max_instruction_tokens as usize)),
+    })
+}
+
+/// The high level in `dir`, one of `agent.ensemble`, checked as `agent.weights_dir`'s is and
+/// against the period `period` that one was trained at.
+#[cfg(feature = "model")]
+fn voter(
+    cfg: &Config,
+    dir: &std::path::Path,
+    period: u32,
+) -> Result<robovln_policy::model::hcm::HcmReasoner, RoleError> {
+    let file = dir.join(super::HIGH_LEVEL_FILE);
+    let bad =
+        |why: String| RoleError::BadInput(format!("{} (agent.ensemble): {why}", file.display()));
+    let tensors = robovln_policy::rt::weights::TensorFile::read(&file)
+        .map_err(|e| RoleError::BadInput(format!("{e} (agent.ensemble)")))?;
+    if let Some(why) = super::weights_mismatch(&tensors, cfg) {
+        return Err(bad(why));
+    }
+    let trained = tensors.trained_period().map_err(|e| bad(e.to_string()))?;
+    if trained != period {
+        return Err(bad(format!(
+            "trained answering one tick in {trained}, and agent.weights_dir's high level one in \
+             {period}; the voters must answer together"
+        )));
+    }
+    hcm_reasoner(cfg, &tensors, &bad).map(|(r, _)| r)
+}
+
+/// The HCM high level of `tensors` with its encoders, set up and checked against `cfg`.
+#[cfg(feature = "model")]
+fn hcm_reasoner(
+    cfg: &Config,
+    tensors: &robovln_policy::rt::weights::TensorFile,
+    bad: &dyn Fn(String) -> RoleError,
+) -> Result<
+    (
+        robovln_policy::model::hcm::HcmReasoner,
+        robovln_policy::model::encoders::Frozen,
+    ),
+    RoleError,
+> {
+    use robovln_policy::model::hcm::HcmReasoner;
+    let frozen = frozen_for(cfg, tensors, bad)?;
+    let mut reasoner = HcmReasoner::from_file(tensors, &frozen).map_err(|e| bad(e.to_string()))?;
     reasoner.set_stop_phase_probability(cfg.agent.stop_phase_probability as f32);
     reasoner.set_stop_phase_progress(cfg.agent.stop_phase_progress as f32);
     reasoner.set_stop_phase_earliest_tick(u64::from(cfg.agent.earliest_stop_tick));
@@ -294,11 +362,7 @@ fn load_learned(cfg: &Config) -> Result<HighLevel, RoleError> {
             msg::MAX_FEATURES
         )));
     }
-    Ok(HighLevel::Hcm {
-        reasoner: Box::new(reasoner),
-        oracle: a.oracle_subgoals,
-        wordpiece: frozen.text.map(|m| (m, a.max_instruction_tokens as usize)),
-    })
+    Ok((reasoner, frozen))
 }
 
 /// The frozen encoders the weights' high level reads, MobileNetV2 at the side it was trained

@@ -295,13 +295,7 @@ fn training(cfg: &Config) -> Value {
 /// What drew this run's frames that drew none of the frames its weights were taught on, as
 /// a warning; none when the training log names no renderer (demos older than the record).
 fn untaught_renderers(metrics: &Value) -> Option<String> {
-    let names = |v: &Value| -> Vec<String> {
-        v.as_array()
-            .into_iter()
-            .flatten()
-            .filter_map(|r| r.as_str().map(str::to_owned))
-            .collect()
-    };
+    let names = |v: &Value| serde_json::from_value::<Vec<String>>(v.clone()).unwrap_or_default();
     let taught = names(&metrics["training"]["demos_renderers"]);
     if taught.is_empty() {
         return None;

@@ -329,12 +329,10 @@ pub fn train(cfg: &Config, plan: &TrainPlan) -> Result<TrainLog, DatasetError> {
         Some(mut log) => {
             // Demos grown by `collect --along` since may name a renderer the earlier epochs
             // did not see; the weights have now seen both.
-            let drawn: std::collections::BTreeSet<String> = log
-                .demos_renderers
-                .drain(..)
-                .chain(manifest.renderers.iter().cloned())
-                .collect();
-            log.demos_renderers = drawn.into_iter().collect();
+            log.demos_renderers = crate::demos::renderers_of_both(
+                std::mem::take(&mut log.demos_renderers),
+                manifest.renderers.iter().cloned(),
+            );
             trainer
                 .load(&checkpoint)
                 .map_err(|e| DatasetError::BadInput(format!("{}: {e}", checkpoint.display())))?;
