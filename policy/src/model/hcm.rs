@@ -437,7 +437,8 @@ impl HcmReasoner {
 
     /// The decision for one `h × w` frame, at tick `tick` of the episode and pose `pose`
     /// `[x, y, yaw]` [m, m, rad]: RGB bytes and depth in metres. With voters, the
-    /// probabilities are the mean of every high level's, and the features this one's.
+    /// probabilities are the mean of every high level's; the features and the progress are
+    /// this one's.
     pub fn observe(
         &mut self,
         tick: u64,
