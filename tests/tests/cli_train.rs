@@ -439,17 +439,21 @@ fn a_reasoner_slower_than_training_is_warned_of_and_still_drives_without_allocat
     assert_eq!(m["allocations_after_warmup"], 0, "{m}");
 }
 
+/// The setting that has the high level in `dir` vote with the run's own.
+fn ensemble_of(dir: &Path) -> String {
+    format!("agent.ensemble=[{:?}]", dir.display().to_string())
+}
+
 #[test]
 fn an_ensemble_drives_as_its_high_levels_vote_and_misfit_members_exit_2() {
     let tmp = tempfile::tempdir().unwrap();
-    let member = |dir: &Path| format!("agent.ensemble=[{:?}]", dir.display().to_string());
     let alone = log_of(&run_hcm(
         &tmp.path().join("alone"),
         smoke_weights(),
         &DRIVE_40_TICKS,
     ));
     // Its own copy voting with it changes no decision, and the loop still does not allocate.
-    let same = member(smoke_weights());
+    let same = ensemble_of(smoke_weights());
     let voted = log_of(&run_hcm(
         &tmp.path().join("voted"),
         smoke_weights(),
@@ -462,7 +466,7 @@ fn an_ensemble_drives_as_its_high_levels_vote_and_misfit_members_exit_2() {
     let o = run_hcm(
         &tmp.path().join("missing"),
         smoke_weights(),
-        &["--set", &member(&missing)],
+        &["--set", &ensemble_of(&missing)],
     );
     assert_refused(
         &o,
@@ -579,7 +583,7 @@ fn trained_at_a_reasoner_period_it_drives_and_fine_tunes_there_by_default_and_is
         "{err}"
     );
     // High levels of two periods cannot vote together.
-    let ensemble = format!("agent.ensemble=[{:?}]", w.display().to_string());
+    let ensemble = ensemble_of(&w);
     let o = run_hcm(
         &tmp.path().join("ensemble"),
         smoke_weights(),
