@@ -5,7 +5,7 @@
 mod common;
 
 use robovln_policy::rt::low_level::{InputError, LowLevelPolicy};
-use robovln_policy::rt::weights::{TensorFile, WeightsError};
+use robovln_policy::rt::weights::{Storage, TensorFile, WeightsError};
 use safetensors::{Dtype, tensor::TensorView};
 
 fn run(policy: &LowLevelPolicy, steps: usize) -> Vec<[f32; 3]> {
@@ -60,6 +60,80 @@ fn inputs_of_the_wrong_width_are_refused_without_computing() {
         .step(&mut state, &[0.0; 20], &[0.0; 10], 5, [0.0; 2])
         .unwrap_err();
     assert_eq!(e.input, "subgoal");
+}
+
+#[test]
+fn weights_stored_in_f16_load_as_their_rounded_values_at_half_the_size() {
+    let dir = tempfile::tempdir().unwrap();
+    let mut file = common::policy_file(20, 10, 6, 16, 2);
+    file.metadata.insert("note".into(), "kept".into());
+    let (f32_path, f16_path) = (dir.path().join("f32"), dir.path().join("f16"));
+    file.write(&f32_path).unwrap();
+    file.write_as(&f16_path, Storage::F16).unwrap();
+    let size = |p: &std::path::Path| std::fs::metadata(p).unwrap().len() as f64;
+    let ratio = size(&f16_path) / size(&f32_path);
+    assert!((0.5..0.55).contains(&ratio), "f16 / f32 size {ratio}");
+
+    // Each value read back is the nearest f16 to the original, widened, and the metadata
+    // and shapes are as written.
+    let back = TensorFile::read(&f16_path).unwrap();
+    assert_eq!(back.metadata, file.metadata);
+    let mut rounded = 0;
+    for (name, t) in &file.tensors {
+        let b = &back.tensors[name];
+        assert_eq!(b.shape, t.shape, "{name}");
+        for (x, y) in t.values.iter().zip(&b.values) {
+            assert_eq!(*y, half::f16::from_f32(*x).to_f32(), "{name}: {x}");
+            rounded += usize::from(x != y);
+        }
+    }
+    assert!(
+        rounded > 0,
+        "the random weights should not all be f16 already"
+    );
+
+    // The policy loaded from the f16 file is the policy of the rounded values, exactly.
+    let mut pre_rounded = file.clone();
+    for t in pre_rounded.tensors.values_mut() {
+        for v in &mut t.values {
+            *v = half::f16::from_f32(*v).to_f32();
+        }
+    }
+    let from_f16 = LowLevelPolicy::load(&f16_path).unwrap();
+    let from_rounded = LowLevelPolicy::from_tensors(&pre_rounded).unwrap();
+    assert_eq!(run(&from_f16, 20), run(&from_rounded, 20));
+    let exact = LowLevelPolicy::load(&f32_path).unwrap();
+    assert_ne!(run(&from_f16, 20), run(&exact, 20));
+}
+
+#[test]
+fn bf16_tensors_are_widened_and_values_past_f16_are_refused_by_name() {
+    let dir = tempfile::tempdir().unwrap();
+    let path = dir.path().join("bf16.safetensors");
+    let values = [1.5_f32, -2.0e5, 0.0];
+    let bytes: Vec<u8> = values
+        .iter()
+        .flat_map(|v| half::bf16::from_f32(*v).to_le_bytes())
+        .collect();
+    let view = TensorView::new(Dtype::BF16, vec![3], &bytes).unwrap();
+    std::fs::write(
+        &path,
+        safetensors::serialize([("scale", view)], None).unwrap(),
+    )
+    .unwrap();
+    let file = TensorFile::read(&path).unwrap();
+    let read = &file.tensors["scale"].values;
+    for (r, v) in read.iter().zip(values) {
+        assert_eq!(*r, half::bf16::from_f32(v).to_f32());
+    }
+    // -2e5 is within bf16's range and past f16's.
+    let out = dir.path().join("f16.safetensors");
+    let msg = file.write_as(&out, Storage::F16).unwrap_err().to_string();
+    assert!(
+        msg.contains("f16.safetensors: tensor scale:")
+            && msg.contains("at flat index 1 is past f16's range"),
+        "{msg}"
+    );
 }
 
 fn load_err(file: &TensorFile) -> String {
@@ -120,7 +194,10 @@ fn bad_weights_name_the_tensor() {
     )
     .unwrap();
     let msg = LowLevelPolicy::load(&path).unwrap_err().to_string();
-    assert!(msg.contains("stop_head.bias is F64, expected F32"), "{msg}");
+    assert!(
+        msg.contains("stop_head.bias is F64, expected F32, F16 or BF16"),
+        "{msg}"
+    );
 
     // A truncated file.
     let whole = dir.path().join("whole.safetensors");

@@ -131,3 +131,130 @@ fn the_default_agent_drives_with_the_shipped_weights() {
     );
     assert!(String::from_utf8_lossy(&r.stderr).contains("replayed"));
 }
+
+/// The sub-goals the shipped agent sent over one short episode, with `high_level` as its high
+/// level, by tick.
+fn subgoals_with(high_level: &std::path::Path, out: &std::path::Path) -> Vec<(u64, u64)> {
+    let weights = out.join("weights");
+    std::fs::create_dir_all(&weights).unwrap();
+    for f in std::fs::read_dir(shipped()).unwrap() {
+        let f = f.unwrap().path();
+        std::fs::copy(&f, weights.join(f.file_name().unwrap())).unwrap();
+    }
+    std::fs::copy(high_level, weights.join("high_level.safetensors")).unwrap();
+    let o = robovln(&[
+        "run",
+        "--split",
+        "val_seen",
+        "--episodes",
+        "1",
+        "--out",
+        out.join("run").to_str().unwrap(),
+        "--set",
+        &format!("dataset.dir={}", small_benchmark().display()),
+        "--set",
+        &format!("agent.weights_dir={}", weights.display()),
+        "--set",
+        "eval.max_steps=90",
+        "--set",
+        "timing.strict_alloc=true",
+        "--json",
+    ]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let m: Value = serde_json::from_slice(&o.stdout).unwrap();
+    assert_eq!(m["allocations_after_warmup"], 0);
+    let channels = robovln_runtime::replay::read_channels(&out.join("run/run.mcap")).unwrap();
+    channels["/subgoal"]
+        .iter()
+        .map(|g| (g["tick"].as_u64().unwrap(), g["subgoal"].as_u64().unwrap()))
+        .collect()
+}
+
+#[test]
+fn the_shipped_high_level_stored_in_f16_is_half_the_size_and_drives_as_in_f32() {
+    let tmp = tempfile::tempdir().unwrap();
+    let f32_file = shipped().join("high_level.safetensors");
+    let f16_file = tmp.path().join("high_level_f16.safetensors");
+    let o = robovln(&[
+        "policy",
+        "store",
+        f32_file.to_str().unwrap(),
+        "--dtype",
+        "f16",
+        "--out",
+        f16_file.to_str().unwrap(),
+    ]);
+    let out = String::from_utf8_lossy(&o.stdout);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    // Rounding to the nearest f16 moves a value by at most half a step, 2^-11 of its size.
+    let largest = robovln_policy::rt::weights::TensorFile::read(&f32_file)
+        .unwrap()
+        .tensors
+        .values()
+        .flat_map(|t| t.values.iter().map(|v| v.abs()))
+        .fold(0.0_f32, f32::max);
+    let error: f32 = out
+        .split("largest rounding error ")
+        .nth(1)
+        .and_then(|r| r.split([',', '\n']).next())
+        .unwrap_or_else(|| panic!("{out}"))
+        .parse()
+        .unwrap();
+    assert!(
+        error > 0.0 && error <= largest / 2048.0 * 1.001,
+        "{out} (largest weight {largest})"
+    );
+    let size = |p: &std::path::Path| std::fs::metadata(p).unwrap().len() as f64;
+    let ratio = size(&f16_file) / size(&f32_file);
+    assert!((0.49..0.51).contains(&ratio), "{ratio}: {out}");
+
+    // Rounded, the high level decides as it did on (nearly) every tick of an episode.
+    let exact = subgoals_with(&f32_file, &tmp.path().join("f32"));
+    let rounded = subgoals_with(&f16_file, &tmp.path().join("f16"));
+    assert_eq!(exact.len(), rounded.len());
+    assert!(exact.len() >= 10, "{exact:?}");
+    let differ = exact.iter().zip(&rounded).filter(|(a, b)| a != b).count();
+    assert!(
+        differ * 10 <= exact.len(),
+        "{differ} of {} differ",
+        exact.len()
+    );
+}
+
+#[test]
+fn policy_store_names_a_missing_file_and_a_value_past_f16() {
+    let tmp = tempfile::tempdir().unwrap();
+    let out = tmp.path().join("out.safetensors");
+    let missing = tmp.path().join("nothing.safetensors");
+    let o = robovln(&[
+        "policy",
+        "store",
+        missing.to_str().unwrap(),
+        "--dtype",
+        "f16",
+        "--out",
+        out.to_str().unwrap(),
+    ]);
+    robovln_tests::assert_refused(&o, &["nothing.safetensors", "cannot read"]);
+
+    let big = tmp.path().join("big.safetensors");
+    let mut file = robovln_policy::rt::weights::TensorFile::default();
+    file.insert("head.weight", &[2], vec![0.5, 7.0e4]);
+    file.write(&big).unwrap();
+    let o = robovln(&[
+        "policy",
+        "store",
+        big.to_str().unwrap(),
+        "--dtype",
+        "f16",
+        "--out",
+        out.to_str().unwrap(),
+    ]);
+    robovln_tests::assert_refused(&o, &["tensor head.weight", "70000 at flat index 1"]);
+    assert!(!out.exists(), "nothing is left where the copy would go");
+    assert_eq!(
+        std::fs::read_dir(tmp.path()).unwrap().count(),
+        1,
+        "no partial file"
+    );
+}

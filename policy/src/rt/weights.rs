@@ -1,5 +1,5 @@
 //! Weights as safetensors files with PyTorch state-dict names: read with every tensor's dtype,
-//! shape and values checked, and written in the same format.
+//! shape and values checked, and written in the same format, in f32 or, at half the size, f16.
 
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
@@ -35,8 +35,8 @@ pub enum WeightsError {
         /// The tensor.
         name: String,
     },
-    /// A tensor is not f32.
-    #[error("{}: tensor {name} is {dtype}, expected F32", path.display())]
+    /// A tensor is not a float type the reader widens to f32.
+    #[error("{}: tensor {name} is {dtype}, expected F32, F16 or BF16", path.display())]
     Dtype {
         /// The file.
         path: PathBuf,
@@ -95,6 +95,27 @@ pub enum WeightsError {
 /// and do not link the model.
 pub const REASONER_PERIOD_KEY: &str = "reasoner_period";
 
+/// How [`TensorFile::write_as`] stores the float tensors. Readers widen f16 (and bf16) to f32
+/// exactly, so a file stored in f16 loads wherever an f32 one does and computes in f32; only
+/// its values are rounded, once, when it is written.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub enum Storage {
+    /// 4 bytes a value, as training writes.
+    #[default]
+    F32,
+    /// 2 bytes a value: about three significant digits, magnitudes up to 65504.
+    F16,
+}
+
+impl Storage {
+    fn dtype(self) -> Dtype {
+        match self {
+            Self::F32 => Dtype::F32,
+            Self::F16 => Dtype::F16,
+        }
+    }
+}
+
 /// A tensor: its shape and its values, row-major.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Tensor {
@@ -119,7 +140,7 @@ pub struct TensorFile {
 }
 
 impl TensorFile {
-    /// Reads every tensor; all must be f32 and finite.
+    /// Reads every tensor; all must be f32 (or f16 or bf16, widened) and finite.
     pub fn read(path: &Path) -> Result<Self, WeightsError> {
         let bytes = std::fs::read(path).map_err(|source| WeightsError::Io {
             path: path.into(),
@@ -139,7 +160,7 @@ impl TensorFile {
         Self::parse(path, &bytes, true)
     }
 
-    /// Parses bytes; every tensor must be f32 (or I64 with `integers`) and finite.
+    /// Parses bytes; every tensor must be f32, f16 or bf16 (or I64 with `integers`) and finite.
     pub fn parse(path: &Path, bytes: &[u8], integers: bool) -> Result<Self, WeightsError> {
         let format = |e: safetensors::SafeTensorError| WeightsError::Format {
             path: path.into(),
@@ -159,18 +180,28 @@ impl TensorFile {
                 ints.insert(name, (view.shape().to_vec(), values));
                 continue;
             }
-            if view.dtype() != Dtype::F32 {
-                return Err(WeightsError::Dtype {
-                    path: path.into(),
-                    name,
-                    dtype: format!("{:?}", view.dtype()),
-                });
-            }
-            let values: Vec<f32> = view
-                .data()
-                .chunks_exact(4)
-                .map(|b| f32::from_le_bytes([b[0], b[1], b[2], b[3]]))
-                .collect();
+            let data = view.data();
+            let values: Vec<f32> = match view.dtype() {
+                Dtype::F32 => data
+                    .chunks_exact(4)
+                    .map(|b| f32::from_le_bytes([b[0], b[1], b[2], b[3]]))
+                    .collect(),
+                Dtype::F16 => data
+                    .chunks_exact(2)
+                    .map(|b| half::f16::from_le_bytes([b[0], b[1]]).to_f32())
+                    .collect(),
+                Dtype::BF16 => data
+                    .chunks_exact(2)
+                    .map(|b| half::bf16::from_le_bytes([b[0], b[1]]).to_f32())
+                    .collect(),
+                other => {
+                    return Err(WeightsError::Dtype {
+                        path: path.into(),
+                        name,
+                        dtype: format!("{other:?}"),
+                    });
+                }
+            };
             if let Some(index) = values.iter().position(|v| !v.is_finite()) {
                 return Err(WeightsError::NonFinite {
                     path: path.into(),
@@ -200,19 +231,25 @@ impl TensorFile {
         })
     }
 
-    /// Writes the tensors and metadata as one safetensors file.
+    /// Writes the tensors and metadata as one safetensors file, in f32.
     pub fn write(&self, path: &Path) -> Result<(), WeightsError> {
+        self.write_as(path, Storage::F32)
+    }
+
+    /// Writes the tensors and metadata as one safetensors file, the float tensors stored as
+    /// `storage` says. A value that `storage` cannot hold is refused, naming its tensor.
+    pub fn write_as(&self, path: &Path, storage: Storage) -> Result<(), WeightsError> {
         let bytes: Vec<(String, Vec<u8>, Vec<usize>)> = self
             .tensors
             .iter()
             .map(|(n, t)| {
-                (
-                    n.clone(),
-                    t.values.iter().flat_map(|v| v.to_le_bytes()).collect(),
-                    t.shape.clone(),
-                )
+                let data = match storage {
+                    Storage::F32 => t.values.iter().flat_map(|v| v.to_le_bytes()).collect(),
+                    Storage::F16 => half_bytes(path, n, &t.values)?,
+                };
+                Ok((n.clone(), data, t.shape.clone()))
             })
-            .collect();
+            .collect::<Result<_, WeightsError>>()?;
         let int_bytes: Vec<(String, Vec<u8>, Vec<usize>)> = self
             .integers
             .iter()
@@ -226,7 +263,7 @@ impl TensorFile {
             .collect();
         let typed = bytes
             .iter()
-            .map(|t| (Dtype::F32, t))
+            .map(|t| (storage.dtype(), t))
             .chain(int_bytes.iter().map(|t| (Dtype::I64, t)));
         let views: Vec<(String, TensorView<'_>)> = typed
             .map(|(dtype, (n, b, s))| {
@@ -322,4 +359,25 @@ impl TensorFile {
             },
         );
     }
+}
+
+/// `values` as little-endian f16, each rounded to the nearest; one past f16's range is
+/// refused rather than stored as infinity.
+fn half_bytes(path: &Path, name: &str, values: &[f32]) -> Result<Vec<u8>, WeightsError> {
+    let mut out = Vec::with_capacity(values.len() * 2);
+    for (index, &v) in values.iter().enumerate() {
+        let h = half::f16::from_f32(v);
+        if v.is_finite() && !h.is_finite() {
+            return Err(WeightsError::Value {
+                path: path.into(),
+                name: name.into(),
+                message: format!(
+                    "{v} at flat index {index} is past f16's range (±{}); store it as f32",
+                    half::f16::MAX
+                ),
+            });
+        }
+        out.extend(h.to_le_bytes());
+    }
+    Ok(out)
 }

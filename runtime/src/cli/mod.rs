@@ -91,7 +91,7 @@ enum Command {
     /// by both rules, SPL, nDTW, TL, NE) per split, shardable over machines (`--shard I/N`,
     /// then `eval merge`).
     Eval(eval_cmd::EvalCommand),
-    /// Check policy weights against a reference sequence.
+    /// Check policy weights against a reference sequence, or store them in f16 or f32.
     #[command(subcommand)]
     Policy(policy_cmd::PolicyCommand),
     /// Measure on this machine: the world's step, the renderers, the policy.
