@@ -232,15 +232,8 @@ fn load_learned(cfg: &Config) -> Result<HighLevel, RoleError> {
     let file = cfg.agent.weights_dir.join(super::HIGH_LEVEL_FILE);
     let bad = |why: String| RoleError::BadInput(format!("{}: {why}", file.display()));
     let kind = cfg.agent.kind.name();
-    // The read error names the file already.
-    let tensors = robovln_policy::rt::weights::TensorFile::read(&file).map_err(|e| {
-        RoleError::BadInput(format!(
-            "{e} (train one with `robovln train --agent {kind}`)"
-        ))
-    })?;
-    if let Some(why) = super::weights_mismatch(&tensors, cfg) {
-        return Err(bad(why));
-    }
+    let hint = format!("(train one with `robovln train --agent {kind}`)");
+    let (tensors, trained) = read_high_level(cfg, &file, &hint, &bad)?;
     let px = robovln_policy::model::encoders::FRAME_PX as u32;
     if (cfg.sensor.width, cfg.sensor.height) != (px, px) {
         return Err(bad(format!(
@@ -250,7 +243,6 @@ fn load_learned(cfg: &Config) -> Result<HighLevel, RoleError> {
         )));
     }
     crate::train::check_encoders(cfg)?;
-    let trained = tensors.trained_period().map_err(|e| bad(e.to_string()))?;
     if cfg.agent.reasoner_period != trained {
         // A recurrent high level learns the pace of the frames it was shown; at another it
         // drives measurably worse (docs/results.md, "The high level at a lower rate").
@@ -296,12 +288,7 @@ fn voter(
     let file = dir.join(super::HIGH_LEVEL_FILE);
     let bad =
         |why: String| RoleError::BadInput(format!("{} (agent.ensemble): {why}", file.display()));
-    let tensors = robovln_policy::rt::weights::TensorFile::read(&file)
-        .map_err(|e| RoleError::BadInput(format!("{e} (agent.ensemble)")))?;
-    if let Some(why) = super::weights_mismatch(&tensors, cfg) {
-        return Err(bad(why));
-    }
-    let trained = tensors.trained_period().map_err(|e| bad(e.to_string()))?;
+    let (tensors, trained) = read_high_level(cfg, &file, "(agent.ensemble)", &bad)?;
     if trained != period {
         return Err(bad(format!(
             "trained answering one tick in {trained}, and agent.weights_dir's high level one in \
@@ -309,6 +296,25 @@ fn voter(
         )));
     }
     hcm_reasoner(cfg, &tensors, &bad).map(|(r, _)| r)
+}
+
+/// The tensors of the high-level `file`, checked to be of the agent and profile `cfg` runs,
+/// and the period they were trained answering at. `hint` follows a read error, which names
+/// the file already.
+#[cfg(feature = "model")]
+fn read_high_level(
+    cfg: &Config,
+    file: &std::path::Path,
+    hint: &str,
+    bad: &dyn Fn(String) -> RoleError,
+) -> Result<(robovln_policy::rt::weights::TensorFile, u32), RoleError> {
+    let tensors = robovln_policy::rt::weights::TensorFile::read(file)
+        .map_err(|e| RoleError::BadInput(format!("{e} {hint}")))?;
+    if let Some(why) = super::weights_mismatch(&tensors, cfg) {
+        return Err(bad(why));
+    }
+    let trained = tensors.trained_period().map_err(|e| bad(e.to_string()))?;
+    Ok((tensors, trained))
 }
 
 /// The HCM high level of `tensors` with its encoders, set up and checked against `cfg`.
