@@ -170,43 +170,57 @@ fn subgoals_with(high_level: &std::path::Path, out: &std::path::Path) -> Vec<(u6
         .collect()
 }
 
-#[test]
-fn the_shipped_high_level_stored_in_f16_is_half_the_size_and_drives_as_in_f32() {
-    let tmp = tempfile::tempdir().unwrap();
-    let f32_file = shipped().join("high_level.safetensors");
-    let f16_file = tmp.path().join("high_level_f16.safetensors");
+/// `robovln policy store FROM --dtype DTYPE --out TO`, which must succeed: the largest
+/// rounding error it reports.
+fn store(from: &std::path::Path, dtype: &str, to: &std::path::Path) -> f32 {
     let o = robovln(&[
         "policy",
         "store",
-        f32_file.to_str().unwrap(),
+        from.to_str().unwrap(),
         "--dtype",
-        "f16",
+        dtype,
         "--out",
-        f16_file.to_str().unwrap(),
+        to.to_str().unwrap(),
     ]);
     let out = String::from_utf8_lossy(&o.stdout);
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
-    // Rounding to the nearest f16 moves a value by at most half a step, 2^-11 of its size.
-    let largest = robovln_policy::rt::weights::TensorFile::read(&f32_file)
-        .unwrap()
-        .tensors
-        .values()
-        .flat_map(|t| t.values.iter().map(|v| v.abs()))
-        .fold(0.0_f32, f32::max);
-    let error: f32 = out
-        .split("largest rounding error ")
+    out.split("largest rounding error ")
         .nth(1)
         .and_then(|r| r.split([',', '\n']).next())
         .unwrap_or_else(|| panic!("{out}"))
         .parse()
-        .unwrap();
+        .unwrap()
+}
+
+#[test]
+fn the_shipped_high_level_stored_in_f16_is_half_the_size_and_drives_as_in_f32() {
+    let tmp = tempfile::tempdir().unwrap();
+    // From the shipped file in whatever precision it is stored, f32 widens exactly.
+    let f32_file = tmp.path().join("high_level_f32.safetensors");
+    assert_eq!(
+        store(&shipped().join("high_level.safetensors"), "f32", &f32_file),
+        0.0
+    );
+    let f16_file = tmp.path().join("high_level_f16.safetensors");
+    let error = store(&f32_file, "f16", &f16_file);
+    // Rounding to the nearest f16 moves a value by at most half a step, 2^-11 of its size.
+    let read = |p: &std::path::Path| robovln_policy::rt::weights::TensorFile::read(p).unwrap();
+    let largest = read(&f32_file)
+        .tensors
+        .values()
+        .flat_map(|t| t.values.iter().map(|v| v.abs()))
+        .fold(0.0_f32, f32::max);
     assert!(
-        error > 0.0 && error <= largest / 2048.0 * 1.001,
-        "{out} (largest weight {largest})"
+        error <= largest / 2048.0 * 1.001,
+        "{error} (largest weight {largest})"
     );
     let size = |p: &std::path::Path| std::fs::metadata(p).unwrap().len() as f64;
     let ratio = size(&f16_file) / size(&f32_file);
-    assert!((0.49..0.51).contains(&ratio), "{ratio}: {out}");
+    assert!((0.49..0.51).contains(&ratio), "{ratio}");
+    // ... and back to f32 with nothing lost.
+    let back = tmp.path().join("back.safetensors");
+    assert_eq!(store(&f16_file, "f32", &back), 0.0);
+    assert_eq!(read(&back).tensors, read(&f16_file).tensors);
 
     // Rounded, the high level decides as it did on (nearly) every tick of an episode.
     let exact = subgoals_with(&f32_file, &tmp.path().join("f32"));
