@@ -170,10 +170,9 @@ fn subgoals_with(high_level: &std::path::Path, out: &std::path::Path) -> Vec<(u6
         .collect()
 }
 
-/// `robovln policy store FROM --dtype DTYPE --out TO`, which must succeed: the largest
-/// rounding error it reports.
-fn store(from: &std::path::Path, dtype: &str, to: &std::path::Path) -> f32 {
-    let o = robovln(&[
+/// `robovln policy store FROM --dtype DTYPE --out TO`.
+fn policy_store(from: &std::path::Path, dtype: &str, to: &std::path::Path) -> std::process::Output {
+    robovln(&[
         "policy",
         "store",
         from.to_str().unwrap(),
@@ -181,7 +180,12 @@ fn store(from: &std::path::Path, dtype: &str, to: &std::path::Path) -> f32 {
         dtype,
         "--out",
         to.to_str().unwrap(),
-    ]);
+    ])
+}
+
+/// `policy store`, which must succeed: the largest rounding error it reports.
+fn store(from: &std::path::Path, dtype: &str, to: &std::path::Path) -> f32 {
+    let o = policy_store(from, dtype, to);
     let out = String::from_utf8_lossy(&o.stdout);
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
     out.split("largest rounding error ")
@@ -240,30 +244,14 @@ fn policy_store_names_a_missing_file_and_a_value_past_f16() {
     let tmp = tempfile::tempdir().unwrap();
     let out = tmp.path().join("out.safetensors");
     let missing = tmp.path().join("nothing.safetensors");
-    let o = robovln(&[
-        "policy",
-        "store",
-        missing.to_str().unwrap(),
-        "--dtype",
-        "f16",
-        "--out",
-        out.to_str().unwrap(),
-    ]);
+    let o = policy_store(&missing, "f16", &out);
     robovln_tests::assert_refused(&o, &["nothing.safetensors", "cannot read"]);
 
     let big = tmp.path().join("big.safetensors");
     let mut file = robovln_policy::rt::weights::TensorFile::default();
     file.insert("head.weight", &[2], vec![0.5, 7.0e4]);
     file.write(&big).unwrap();
-    let o = robovln(&[
-        "policy",
-        "store",
-        big.to_str().unwrap(),
-        "--dtype",
-        "f16",
-        "--out",
-        out.to_str().unwrap(),
-    ]);
+    let o = policy_store(&big, "f16", &out);
     robovln_tests::assert_refused(&o, &["tensor head.weight", "70000 at flat index 1"]);
     assert!(!out.exists(), "nothing is left where the copy would go");
     assert_eq!(
