@@ -38,34 +38,9 @@ fn the_shipped_weights_are_small_and_record_the_default_agent() {
 #[test]
 fn the_default_agent_drives_with_the_shipped_weights() {
     let tmp = tempfile::tempdir().unwrap();
-    let data = format!("dataset.dir={}", small_benchmark().display());
     // A copy, so that the replay below can be given another low level.
-    let copy = tmp.path().join("weights");
-    std::fs::create_dir(&copy).unwrap();
-    for f in std::fs::read_dir(shipped()).unwrap() {
-        let f = f.unwrap().path();
-        std::fs::copy(&f, copy.join(f.file_name().unwrap())).unwrap();
-    }
-    let weights = format!("agent.weights_dir={}", copy.display());
-    let o = robovln(&[
-        "run",
-        "--split",
-        "val_seen",
-        "--episodes",
-        "1",
-        "--out",
-        tmp.path().join("run").to_str().unwrap(),
-        "--set",
-        &data,
-        "--set",
-        &weights,
-        "--set",
-        "eval.max_steps=60",
-        "--set",
-        "timing.strict_alloc=true",
-        "--json",
-    ]);
-    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let copy = copy_of_shipped(tmp.path());
+    let o = run_one_episode(&copy, 60, &tmp.path().join("run"));
     let m: Value = serde_json::from_slice(&o.stdout).unwrap();
     assert_eq!(m["agent"], "hcm", "hcm is the default agent");
     assert_eq!(m["processes"], "three processes");
@@ -132,16 +107,24 @@ fn the_default_agent_drives_with_the_shipped_weights() {
     assert!(String::from_utf8_lossy(&r.stderr).contains("replayed"));
 }
 
-/// The sub-goals the shipped agent sent over one short episode, with `high_level` as its high
-/// level, by tick.
-fn subgoals_with(high_level: &std::path::Path, out: &std::path::Path) -> Vec<(u64, u64)> {
-    let weights = out.join("weights");
-    std::fs::create_dir_all(&weights).unwrap();
+/// A copy of the shipped weights directory, as `DIR/weights`.
+fn copy_of_shipped(dir: &std::path::Path) -> PathBuf {
+    let copy = dir.join("weights");
+    std::fs::create_dir_all(&copy).unwrap();
     for f in std::fs::read_dir(shipped()).unwrap() {
         let f = f.unwrap().path();
-        std::fs::copy(&f, weights.join(f.file_name().unwrap())).unwrap();
+        std::fs::copy(&f, copy.join(f.file_name().unwrap())).unwrap();
     }
-    std::fs::copy(high_level, weights.join("high_level.safetensors")).unwrap();
+    copy
+}
+
+/// The default agent with the weights in `weights`, over the first val_seen episode cut at
+/// `max_steps`, with `timing.strict_alloc` on, recorded under `out`: the run's output, which must succeed.
+fn run_one_episode(
+    weights: &std::path::Path,
+    max_steps: u32,
+    out: &std::path::Path,
+) -> std::process::Output {
     let o = robovln(&[
         "run",
         "--split",
@@ -149,18 +132,27 @@ fn subgoals_with(high_level: &std::path::Path, out: &std::path::Path) -> Vec<(u6
         "--episodes",
         "1",
         "--out",
-        out.join("run").to_str().unwrap(),
+        out.to_str().unwrap(),
         "--set",
         &format!("dataset.dir={}", small_benchmark().display()),
         "--set",
         &format!("agent.weights_dir={}", weights.display()),
         "--set",
-        "eval.max_steps=90",
+        &format!("eval.max_steps={max_steps}"),
         "--set",
         "timing.strict_alloc=true",
         "--json",
     ]);
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    o
+}
+
+/// The sub-goals the shipped agent sent over one short episode, with `high_level` as its high
+/// level, by tick.
+fn subgoals_with(high_level: &std::path::Path, out: &std::path::Path) -> Vec<(u64, u64)> {
+    let weights = copy_of_shipped(out);
+    std::fs::copy(high_level, weights.join("high_level.safetensors")).unwrap();
+    let o = run_one_episode(&weights, 90, &out.join("run"));
     let m: Value = serde_json::from_slice(&o.stdout).unwrap();
     assert_eq!(m["allocations_after_warmup"], 0);
     let channels = robovln_runtime::replay::read_channels(&out.join("run/run.mcap")).unwrap();
