@@ -119,6 +119,11 @@ fn an_epoch_lowers_the_loss_exports_rt_weights_and_a_second_resumes() {
     );
     let rate = |e: &Value| e["recipe"]["train.learning_rate"].as_f64().unwrap();
     assert_eq!((rate(&epochs[0]), rate(&epochs[1])), (0.003, 0.002));
+    assert_eq!(
+        epochs[1]["recipe"]["train.demos_dir"].as_str(),
+        demos().to_str(),
+        "the recipe names the demonstrations --demos gave"
+    );
     // Trained on the same episode again, the model fits it better.
     let loss = |e: &Value| e["train_loss"].as_f64().unwrap();
     assert!(loss(&epochs[1]) < loss(&epochs[0]), "{epochs:?}");

@@ -45,12 +45,16 @@ pub fn run(args: TrainArgs) -> Result<(), CliError> {
     if let Some(a) = &args.agent {
         overrides.push(Override::new("agent.kind", a.as_str(), "--agent"));
     }
-    let cfg = args.source.load(overrides)?;
+    let mut cfg = args.source.load(overrides)?;
+    // Set in the config, so that train.json's recipe records the demonstrations read.
+    if let Some(demos) = args.demos {
+        cfg.train.demos_dir = demos;
+    }
     // Deterministic for a seed on one thread (train.threads = 1).
     super::candle_threads(cfg.train.threads);
     let plan = TrainPlan {
         data: args.data.unwrap_or_else(|| cfg.dataset.dir.clone()),
-        demos: args.demos.unwrap_or_else(|| cfg.train.demos_dir.clone()),
+        demos: cfg.train.demos_dir.clone(),
         out: args.out,
         max_steps: args.max_steps,
         init: args.init,
