@@ -119,7 +119,8 @@ fn copy_of_shipped(dir: &std::path::Path) -> PathBuf {
 }
 
 /// The default agent with the weights in `weights`, over the first val_seen episode cut at
-/// `max_steps`, with `timing.strict_alloc` on, recorded under `out`: the run's output, which must succeed.
+/// `max_steps`, with `timing.strict_alloc` on, recorded under `out`: the run's output, which
+/// must succeed.
 fn run_one_episode(
     weights: &std::path::Path,
     max_steps: u32,
