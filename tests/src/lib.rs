@@ -85,6 +85,18 @@ pub fn assert_replays_bit_for_bit(record: &Path, commands: u64) {
     );
 }
 
+/// Copies the files of the flat directory `from` into `to`, which is made if missing: a
+/// weights or demonstrations directory a test may then change without touching the original.
+pub fn copy_files(from: &Path, to: &Path) {
+    std::fs::create_dir_all(to).unwrap_or_else(|e| panic!("{}: {e}", to.display()));
+    let entries = std::fs::read_dir(from).unwrap_or_else(|e| panic!("{}: {e}", from.display()));
+    for f in entries {
+        let f = f.expect("a directory entry").path();
+        let name = f.file_name().expect("a file name");
+        std::fs::copy(&f, to.join(name)).unwrap_or_else(|e| panic!("{}: {e}", f.display()));
+    }
+}
+
 /// The repository's default `run.assets_dir`, where `scripts/test` fetches the optional assets
 /// before the tests run. Tests run in their crate's directory, so commands that read assets
 /// are given it with `--set run.assets_dir=…`.

@@ -11,7 +11,8 @@ use std::sync::OnceLock;
 use robovln_policy::rt::low_level::LowLevelPolicy;
 use robovln_policy::rt::weights::TensorFile;
 use robovln_tests::{
-    assert_refused, assert_replays_bit_for_bit, assets_dir, collect_demos, robovln, small_benchmark,
+    assert_refused, assert_replays_bit_for_bit, assets_dir, collect_demos, copy_files, robovln,
+    small_benchmark,
 };
 use serde_json::Value;
 
@@ -853,11 +854,7 @@ fn mobilenet_feature_maps_cached_at_collection_train_as_the_frames_they_were_com
     // is refused.
     log_of(&train_on(&cached, &tmp.path().join("c"), &args));
     let broken = tmp.path().join("broken");
-    std::fs::create_dir(&broken).unwrap();
-    for f in std::fs::read_dir(demos()).unwrap() {
-        let f = f.unwrap().path();
-        std::fs::copy(&f, broken.join(f.file_name().unwrap())).unwrap();
-    }
+    copy_files(demos(), &broken);
     let mut promised = plain.clone();
     promised.rgb_features = Some(c);
     robovln_runtime::demos::write_manifest(&broken, &promised).unwrap();

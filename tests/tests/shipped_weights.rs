@@ -7,7 +7,7 @@
 
 use std::path::PathBuf;
 
-use robovln_tests::{assert_replays_bit_for_bit, robovln, small_benchmark};
+use robovln_tests::{assert_replays_bit_for_bit, copy_files, robovln, small_benchmark};
 use serde_json::Value;
 
 fn shipped() -> PathBuf {
@@ -110,11 +110,7 @@ fn the_default_agent_drives_with_the_shipped_weights() {
 /// A copy of the shipped weights directory, as `DIR/weights`.
 fn copy_of_shipped(dir: &std::path::Path) -> PathBuf {
     let copy = dir.join("weights");
-    std::fs::create_dir_all(&copy).unwrap();
-    for f in std::fs::read_dir(shipped()).unwrap() {
-        let f = f.unwrap().path();
-        std::fs::copy(&f, copy.join(f.file_name().unwrap())).unwrap();
-    }
+    copy_files(&shipped(), &copy);
     copy
 }
 
