@@ -141,7 +141,7 @@ fn agents_not_built_and_demos_of_another_dataset_exit_2() {
         assert_refused(&o, &["agent.kind", why]);
     }
     // Settings that do not fit the agent: (agent, settings, what the refusal names).
-    let misfits: [(&str, &[&str], &[&str]); 12] = [
+    let misfits: [(&str, &[&str], &[&str]); 13] = [
         // Its own previous sub-goal, for a high level that takes none.
         (
             "hcm",
@@ -180,6 +180,12 @@ fn agents_not_built_and_demos_of_another_dataset_exit_2() {
             "hcm_novision",
             &["agent.top_down_map=true"],
             &["agent.top_down_map", "hcm_novision"],
+        ),
+        // The floor's colour in a memory that is not kept.
+        (
+            "hcm",
+            &["agent.top_down_floor_colour=true"],
+            &["agent.top_down_floor_colour", "agent.top_down_map = true"],
         ),
         // How well the words matched the frames, for a flat agent, which has no such words.
         (
@@ -494,12 +500,15 @@ fn an_ensemble_drives_as_its_high_levels_vote_and_misfit_members_exit_2() {
 fn with_a_top_down_memory_and_the_match_it_drives_without_allocating_and_another_camera_exits_2() {
     let tmp = tempfile::tempdir().unwrap();
     let w = tmp.path().join("w");
-    // The match rides along: each of the three contexts then carries it.
+    // The match and the floor's colour ride along: each of the three contexts then carries
+    // the match, and each memory cell the colour.
     let memory = [
         "--set",
         "agent.top_down_map=true",
         "--set",
         "agent.attention_match=true",
+        "--set",
+        "agent.top_down_floor_colour=true",
     ];
     let log = log_of(&train(
         &w,
@@ -515,6 +524,8 @@ fn with_a_top_down_memory_and_the_match_it_drives_without_allocating_and_another
         Some("1.25")
     );
     assert_eq!(recorded("attention_match").as_deref(), Some("1"));
+    assert_eq!(recorded("top_down_floor_colour").as_deref(), Some("1"));
+    assert_eq!(high.tensors["high.map_cells.weight"].shape[1], 9);
     let m = log_of(&run_hcm(&tmp.path().join("run"), &w, &DRIVE_40_TICKS));
     assert_eq!(m["ticks"], 40, "{m}");
     assert_eq!(m["allocations_after_warmup"], 0, "{m}");

@@ -123,6 +123,12 @@ pub struct AgentConfig {
     /// `robot.camera_height_m`, which the weights record and the reasoner then requires.
     /// The hierarchical agents but `hcm_novision` have it; the flat ones refuse it [bool].
     pub top_down_map: bool,
+    /// The top-down memory (`agent.top_down_map`) also keeps the floor's mean colour in each
+    /// cell. Rooms of different kinds have floors of different colours (tiles in the
+    /// kitchen and bathroom, wood in the living rooms), so the memory then shows which room
+    /// lies through a doorway it saw and which one the robot stands in. Weights record it;
+    /// it needs `agent.top_down_map` [bool].
+    pub top_down_floor_colour: bool,
     /// Each instruction token's cross-modal context in the HCM high level also carries how
     /// well the token matched what it attended to, a value a head (the log of the mean of
     /// e^score over the cells). The attention's softmax keeps which cell a word matches, not
@@ -270,6 +276,7 @@ impl Default for AgentConfig {
             instruction_attention: false,
             odometry: false,
             top_down_map: false,
+            top_down_floor_colour: false,
             attention_match: false,
             stop_phase_progress: 1.0,
             feed_previous_command: false,

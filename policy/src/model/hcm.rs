@@ -16,7 +16,7 @@ use super::encoders::{Encoded, Frozen, FrozenRgb, VisualEncoder};
 use super::high_level::{CHOICES, Frames, HighLevel, HighLevelDims, Instruction};
 use super::low_level::{CandleLowLevel, CandleState, LowLevelDims};
 use super::odometry::{ODOMETRY, odometry};
-use super::top_down::{MAP_CELLS, MAP_CHANNELS, MapCamera, TopDownMap};
+use super::top_down::{MAP_CELLS, MapSpec, TopDownMap};
 use crate::rt::low_level::NO_SUBGOAL;
 use crate::rt::weights::TensorFile;
 
@@ -133,6 +133,9 @@ pub const TEXT_ENCODER_MINILM: &str = "minilm";
 /// ([`HighLevelDims::top_down`]); files without them have no memory.
 pub const TOP_DOWN_HFOV_KEY: &str = "top_down_hfov_deg";
 pub const TOP_DOWN_HEIGHT_KEY: &str = "top_down_camera_height_m";
+/// The metadata key saying a top-down memory keeps the floor's colour
+/// ([`MapSpec::floor_colour`]); files without it keep none.
+pub const TOP_DOWN_FLOOR_KEY: &str = "top_down_floor_colour";
 
 /// The metadata keys a high-level file records its sizes under.
 const META: [&str; 15] = [
@@ -194,16 +197,19 @@ pub fn write_high_metadata(file: &mut TensorFile, dims: &HighLevelDims) {
         TEXT_ENCODER_KEY.into(),
         text_encoder_name(dims.pretrained_text).into(),
     );
-    if let Some(camera) = dims.top_down {
+    if let Some(spec) = dims.top_down {
         file.metadata
-            .insert(TOP_DOWN_HFOV_KEY.into(), camera.hfov_deg.to_string());
+            .insert(TOP_DOWN_HFOV_KEY.into(), spec.hfov_deg.to_string());
         file.metadata
-            .insert(TOP_DOWN_HEIGHT_KEY.into(), camera.height_m.to_string());
+            .insert(TOP_DOWN_HEIGHT_KEY.into(), spec.height_m.to_string());
+        if spec.floor_colour {
+            file.metadata.insert(TOP_DOWN_FLOOR_KEY.into(), "1".into());
+        }
     }
 }
 
-/// The camera [`write_high_metadata`] recorded for a top-down memory, if it did.
-fn top_down_camera(file: &TensorFile) -> Result<Option<MapCamera>> {
+/// The memory [`write_high_metadata`] recorded, if it did.
+fn top_down_spec(file: &TensorFile) -> Result<Option<MapSpec>> {
     if !file.metadata.contains_key(TOP_DOWN_HFOV_KEY) {
         return Ok(None);
     }
@@ -211,9 +217,10 @@ fn top_down_camera(file: &TensorFile) -> Result<Option<MapCamera>> {
         file.meta::<f64>(k)
             .map_err(|e| candle_core::Error::Msg(e.to_string()))
     };
-    Ok(Some(MapCamera {
+    Ok(Some(MapSpec {
         hfov_deg: get(TOP_DOWN_HFOV_KEY)?,
         height_m: get(TOP_DOWN_HEIGHT_KEY)?,
+        floor_colour: meta_flag(file, TOP_DOWN_FLOOR_KEY, false)?,
     }))
 }
 
@@ -263,7 +270,7 @@ pub fn read_high_metadata(file: &TensorFile) -> Result<HighLevelDims> {
         instruction_attention: meta_flag(file, META[12], false)?,
         odometry: meta_flag(file, META[13], false)?,
         attention_match: meta_flag(file, META[14], false)?,
-        top_down: top_down_camera(file)?,
+        top_down: top_down_spec(file)?,
         pretrained_rgb: named(
             file,
             RGB_ENCODER_KEY,
@@ -354,9 +361,12 @@ impl HcmReasoner {
         )?;
         let high = HighLevel::new(dims, frozen.text.as_ref(), vb.pp("high"))?;
         let state = high.zero_state(1)?;
-        let map = dims
-            .top_down
-            .map(|camera| (TopDownMap::new(camera), vec![0.0; MAP_CELLS * MAP_CHANNELS]));
+        let map = dims.top_down.map(|spec| {
+            (
+                TopDownMap::new(spec),
+                vec![0.0; MAP_CELLS * spec.channels()],
+            )
+        });
         Ok(Self {
             map,
             encoder,
@@ -521,7 +531,7 @@ impl HcmReasoner {
                 map.egocentric(f.pose, grid);
                 Some(Tensor::from_slice(
                     grid,
-                    (1, MAP_CELLS, MAP_CHANNELS),
+                    (1, MAP_CELLS, grid.len() / MAP_CELLS),
                     &self.device,
                 )?)
             }
@@ -661,7 +671,7 @@ pub struct WindowInputs<'a> {
     /// `[B, T, ODOMETRY]` the robot's motion since its episode's start
     /// ([`super::odometry`]), which a high level with odometry reads.
     pub odometry: Option<&'a Tensor>,
-    /// `[B·T, MAP_CELLS, MAP_CHANNELS]` the top-down memory around the robot
+    /// `[B·T, MAP_CELLS, MapSpec::channels]` the top-down memory around the robot
     /// ([`super::top_down`]), which a high level with one reads.
     pub map: Option<&'a Tensor>,
     /// Feed the high level its own previous choice, picked with this stop-phase threshold,

@@ -33,7 +33,7 @@ use super::encoders::{Encoded, GRID_CHANNELS, GRID_SIDE, RgbEncoder};
 use super::hcm::choices_of;
 use super::odometry::ODOMETRY;
 use super::pretrained::minilm::{self, MiniLm};
-use super::top_down::{MAP_CELLS, MAP_CHANNELS, MapCamera};
+use super::top_down::{MAP_CELLS, MapSpec};
 use crate::rt::low_level::{NO_SUBGOAL, SUBGOALS};
 
 /// The four sub-goals the high level chooses among: forward, left, right, stop phase.
@@ -80,7 +80,7 @@ pub struct HighLevelDims {
     pub odometry: bool,
     /// The tokens attend to a top-down memory ([`super::top_down`]) of depth frames
     /// projected with this camera; `None` without one. Needs vision.
-    pub top_down: Option<MapCamera>,
+    pub top_down: Option<MapSpec>,
     /// Each token's context carries how well it matched the grid, a value a head.
     pub attention_match: bool,
 }
@@ -93,7 +93,7 @@ pub struct Frames<'a> {
     /// `[B, T, ODOMETRY]` or `[B·T, ODOMETRY]`, which a high level with
     /// [`HighLevelDims::odometry`] requires and any other ignores.
     pub odometry: Option<&'a Tensor>,
-    /// `[B·T, MAP_CELLS, MAP_CHANNELS]` the top-down memory around the robot, which a high
+    /// `[B·T, MAP_CELLS, MapSpec::channels]` the top-down memory around the robot, which a high
     /// level with [`HighLevelDims::top_down`] requires and any other ignores.
     pub map: Option<&'a Tensor>,
 }
@@ -239,8 +239,8 @@ impl HighLevel {
                 .transpose()?,
             map: match (dims.top_down, dims.vision) {
                 (None, _) => None,
-                (Some(_), true) => Some(MapAttention {
-                    cells: linear(MAP_CHANNELS, d, vb.pp("map_cells"))?,
+                (Some(spec), true) => Some(MapAttention {
+                    cells: linear(spec.channels(), d, vb.pp("map_cells"))?,
                     code: vb.get((MAP_CELLS, d), "map_code")?,
                     block: block("map_attention")?,
                 }),

@@ -6,6 +6,10 @@
 //!
 //! A frame shows 90° of the scene; the memory keeps the doorway passed a moment ago and the
 //! grey sofa glimpsed before a turn, which the LSTM's state alone holds poorly.
+//!
+//! With [`MapSpec::floor_colour`] the floor hits' colour is kept too: rooms of different
+//! kinds have floors of different colours, so the memory shows which room lies through the
+//! doorway it saw, and which one the robot stands in.
 
 /// Cells a side of the grid read out around the robot.
 pub const MAP_SIDE: usize = 12;
@@ -13,8 +17,11 @@ pub const MAP_SIDE: usize = 12;
 pub const MAP_CELLS: usize = MAP_SIDE * MAP_SIDE;
 /// Side of a read-out cell [m]: the grid spans 6 m, a room and its doors.
 pub const MAP_CELL_M: f64 = 0.5;
-/// Values a read-out cell: seen, obstacle share, the obstacles' mean R, G, B, visited.
+/// Values a read-out cell: seen, obstacle share, the obstacles' mean R, G, B, visited; then,
+/// with [`MapSpec::floor_colour`], the floor's mean R, G, B ([`MapSpec::channels`]).
 pub const MAP_CHANNELS: usize = 6;
+/// The floor's mean R, G, B after [`MAP_CHANNELS`], with [`MapSpec::floor_colour`].
+const FLOOR_CHANNELS: usize = 3;
 
 /// Side of a memory cell [m]; each read-out cell samples 2 × 2 of them.
 const WORLD_CELL_M: f64 = 0.25;
@@ -31,39 +38,57 @@ const SAMPLES_A_SIDE: usize = 32;
 /// Hits that make a read-out cell read as fully seen, as 1 − e^(−hits / this).
 const SEEN_HITS: f32 = 4.0;
 
-/// The camera geometry the depth frames are projected with; weights record it.
+/// What a memory keeps, and the camera geometry its depth frames are projected with;
+/// weights record it.
 #[derive(Debug, Clone, Copy, PartialEq)]
-pub struct MapCamera {
+pub struct MapSpec {
     /// Horizontal field of view [°].
     pub hfov_deg: f64,
     /// Optical centre above the floor [m].
     pub height_m: f64,
+    /// The floor's colour is kept and read out, after the [`MAP_CHANNELS`] values.
+    pub floor_colour: bool,
+}
+
+impl MapSpec {
+    /// Values a read-out cell.
+    pub fn channels(&self) -> usize {
+        MAP_CHANNELS + if self.floor_colour { FLOOR_CHANNELS } else { 0 }
+    }
 }
 
 /// One episode's memory.
 #[derive(Debug, Clone)]
 pub struct TopDownMap {
-    camera: MapCamera,
+    spec: MapSpec,
     /// The world position of the memory's centre cell: the episode's first pose.
     origin: Option<[f64; 2]>,
     free: Vec<f32>,
     obstacle: Vec<f32>,
     /// Sums of the obstacle hits' R, G, B [0, 255].
     colour: Vec<[f32; 3]>,
+    /// Sums of the floor hits' R, G, B [0, 255]; empty without [`MapSpec::floor_colour`].
+    floor: Vec<[f32; 3]>,
     visited: Vec<bool>,
 }
 
 impl TopDownMap {
-    pub fn new(camera: MapCamera) -> Self {
+    pub fn new(spec: MapSpec) -> Self {
         let n = WORLD_SIDE * WORLD_SIDE;
         Self {
-            camera,
+            spec,
             origin: None,
             free: vec![0.0; n],
             obstacle: vec![0.0; n],
             colour: vec![[0.0; 3]; n],
+            floor: vec![[0.0; 3]; if spec.floor_colour { n } else { 0 }],
             visited: vec![false; n],
         }
+    }
+
+    /// What the memory keeps.
+    pub fn spec(&self) -> MapSpec {
+        self.spec
     }
 
     /// Forgets everything, for a new episode.
@@ -72,6 +97,7 @@ impl TopDownMap {
         self.free.fill(0.0);
         self.obstacle.fill(0.0);
         self.colour.fill([0.0; 3]);
+        self.floor.fill([0.0; 3]);
         self.visited.fill(false);
     }
 
@@ -89,7 +115,7 @@ impl TopDownMap {
         if let Some(i) = world_cell(origin, pose[0], pose[1]) {
             self.visited[i] = true;
         }
-        let f = w as f64 / 2.0 / (self.camera.hfov_deg.to_radians() / 2.0).tan();
+        let f = w as f64 / 2.0 / (self.spec.hfov_deg.to_radians() / 2.0).tan();
         let (sin, cos) = pose[2].sin_cos();
         let (du, dv) = (w.div_ceil(SAMPLES_A_SIDE), h.div_ceil(SAMPLES_A_SIDE));
         for v in (0..h).step_by(dv.max(1)) {
@@ -100,7 +126,7 @@ impl TopDownMap {
                 if !(d > 0.0 && d <= RANGE_M) {
                     continue;
                 }
-                let height = self.camera.height_m - d * down;
+                let height = self.spec.height_m - d * down;
                 if height > TOP_M {
                     continue;
                 }
@@ -109,20 +135,22 @@ impl TopDownMap {
                 let Some(i) = world_cell(origin, x, y) else {
                     continue;
                 };
-                if height < FLOOR_BAND_M {
+                let sums = if height < FLOOR_BAND_M {
                     self.free[i] += 1.0;
+                    self.floor.get_mut(i)
                 } else {
                     self.obstacle[i] += 1.0;
-                    for (sum, &c) in self.colour[i].iter_mut().zip(&rgb[px * 3..px * 3 + 3]) {
-                        *sum += f32::from(c);
-                    }
+                    Some(&mut self.colour[i])
+                };
+                for (sum, &c) in sums.into_iter().flatten().zip(&rgb[px * 3..px * 3 + 3]) {
+                    *sum += f32::from(c);
                 }
             }
         }
     }
 
     /// The grid around the robot at `pose`, turned to its heading, into `out`
-    /// (`MAP_CELLS · MAP_CHANNELS`, cell-major): row 0 the farthest ahead, column 0 the
+    /// (`MAP_CELLS · MapSpec::channels`, cell-major): row 0 the farthest ahead, column 0 the
     /// farthest left. Unseen cells and cells past the memory read as zeros.
     pub fn egocentric(&self, pose: [f64; 3], out: &mut [f32]) {
         out.fill(0.0);
@@ -134,8 +162,8 @@ impl TopDownMap {
             for col in 0..MAP_SIDE {
                 let ahead = (half - row as f64 - 0.5) * MAP_CELL_M;
                 let left = (half - col as f64 - 0.5) * MAP_CELL_M;
-                let (mut free, mut obstacle, mut colour, mut visited) =
-                    (0.0, 0.0, [0.0f32; 3], false);
+                let (mut free, mut obstacle, mut colour, mut floor, mut visited) =
+                    (0.0, 0.0, [0.0f32; 3], [0.0f32; 3], false);
                 for (a, l) in [(-1.0, -1.0), (-1.0, 1.0), (1.0, -1.0), (1.0, 1.0)] {
                     let (x, y) =
                         to_world(pose, (sin, cos), ahead + a * quarter, left + l * quarter);
@@ -147,9 +175,16 @@ impl TopDownMap {
                     for (sum, c) in colour.iter_mut().zip(self.colour[i]) {
                         *sum += c;
                     }
+                    for (sum, c) in floor
+                        .iter_mut()
+                        .zip(self.floor.get(i).into_iter().flatten())
+                    {
+                        *sum += c;
+                    }
                     visited |= self.visited[i];
                 }
-                let cell = &mut out[(row * MAP_SIDE + col) * MAP_CHANNELS..][..MAP_CHANNELS];
+                let channels = self.spec.channels();
+                let cell = &mut out[(row * MAP_SIDE + col) * channels..][..channels];
                 let hits = free + obstacle;
                 cell[0] = 1.0 - (-hits / SEEN_HITS).exp();
                 if hits > 0.0 {
@@ -161,6 +196,11 @@ impl TopDownMap {
                     }
                 }
                 cell[5] = f32::from(u8::from(visited));
+                if self.spec.floor_colour && free > 0.0 {
+                    for (value, sum) in cell[MAP_CHANNELS..].iter_mut().zip(floor) {
+                        *value = sum / free / 255.0;
+                    }
+                }
             }
         }
     }

@@ -24,7 +24,7 @@ use super::hcm::{
 };
 use super::high_level::PROGRESS_HEAD;
 use super::odometry::ODOMETRY;
-use super::top_down::{MAP_CELLS, MAP_CHANNELS};
+use super::top_down::MAP_CELLS;
 use crate::feature_maps::FeatureMaps;
 use crate::rt::weights::TensorFile;
 
@@ -55,7 +55,8 @@ pub struct Batch {
     pub previous_action: Vec<[f32; 2]>,
     /// `[B·T]` the robot's motion since its episode's start ([`super::odometry`]).
     pub odometry: Vec<[f32; ODOMETRY]>,
-    /// `[B·T·MAP_CELLS·MAP_CHANNELS]` the top-down memory around the robot
+    /// `[B·T·MAP_CELLS·C]` the top-down memory around the robot, `C` its
+    /// [`super::top_down::MapSpec::channels`],
     /// ([`super::top_down`]) at each step the high level answers (zeros between), for a high
     /// level that reads one; empty otherwise.
     pub map: Vec<f32>,
@@ -304,7 +305,7 @@ impl Trainer {
             0 => None,
             _ => Some(Tensor::from_slice(
                 &batch.map,
-                (n, MAP_CELLS, MAP_CHANNELS),
+                (n, MAP_CELLS, batch.map.len() / (n * MAP_CELLS)),
                 d,
             )?),
         };
@@ -661,6 +662,7 @@ pub(crate) mod tests {
     pub(crate) fn first_lane(mut data: Batch) -> Batch {
         let t = data.steps;
         let px = data.height * data.width;
+        let map_channels = data.map.len() / (data.lanes * t * MAP_CELLS).max(1);
         data.lanes = 1;
         data.rgb.truncate(t * px * 3);
         data.depth_mm.truncate(t * px);
@@ -672,7 +674,7 @@ pub(crate) mod tests {
             v.truncate(t);
         }
         data.odometry.truncate(t);
-        data.map.truncate(t * MAP_CELLS * MAP_CHANNELS);
+        data.map.truncate(t * MAP_CELLS * map_channels);
         for v in [
             &mut data.stop,
             &mut data.progress,

@@ -10,7 +10,7 @@ use std::rc::Rc;
 use robovln_policy::feature_maps::FeatureMaps;
 use robovln_policy::model::odometry::odometry;
 use robovln_policy::model::pretrained::minilm::MiniLm;
-use robovln_policy::model::top_down::{MAP_CELLS, MAP_CHANNELS, MapCamera, TopDownMap};
+use robovln_policy::model::top_down::{MAP_CELLS, MapSpec, TopDownMap};
 use robovln_policy::model::trainer::Batch;
 use robovln_policy::rt::low_level::NO_SUBGOAL;
 
@@ -45,7 +45,7 @@ pub struct LaneSpec {
     /// Batches carry the top-down memory ([`robovln_policy::model::top_down`]) built with
     /// this camera from the frames of the steps the high level answers, one in `period`, as
     /// the reasoner builds it from the frames it is sent.
-    pub top_down: Option<MapCamera>,
+    pub top_down: Option<MapSpec>,
     pub period: usize,
 }
 
@@ -57,7 +57,7 @@ pub struct Lanes<'a> {
     lanes: Vec<Option<Playing>>,
     window: usize,
     rgb_maps: bool,
-    top_down: Option<MapCamera>,
+    top_down: Option<MapSpec>,
     period: usize,
     tokens: &'a Tokens,
     shuffle: &'a mut dyn FnMut(&mut Vec<usize>),
@@ -205,7 +205,7 @@ impl<'a> Lanes<'a> {
             previous_action: vec![[0.0; 2]; b * steps],
             odometry: vec![odometry([0.0; 3], [0.0; 3], 0); b * steps],
             map: match self.top_down {
-                Some(_) => vec![0.0; b * steps * MAP_CELLS * MAP_CHANNELS],
+                Some(spec) => vec![0.0; b * steps * MAP_CELLS * spec.channels()],
                 None => Vec::new(),
             },
             stop: vec![0.0; b * steps],
@@ -273,7 +273,7 @@ impl<'a> Lanes<'a> {
                 if let Some(map) = p.map.as_mut()
                     && (src - p.from).is_multiple_of(self.period)
                 {
-                    let per = MAP_CELLS * MAP_CHANNELS;
+                    let per = MAP_CELLS * map.spec().channels();
                     let depth = &batch.depth_mm[dst * px..(dst + 1) * px];
                     let rgb = &batch.rgb[dst * px * 3..(dst + 1) * px * 3];
                     map.observe(pose(src), rgb, |i| f64::from(depth[i]) / 1000.0, h, w);
@@ -553,9 +553,10 @@ mod tests {
         let name = demos::write_chunk(dir.path(), "train", 0, &c).unwrap();
         let tokens: Tokens = [(10, vec![1])].into_iter().collect();
         let mut keep = |_: &mut Vec<usize>| {};
-        let camera = MapCamera {
+        let camera = MapSpec {
             hfov_deg: 90.0,
             height_m: 1.25,
+            floor_colour: false,
         };
         let spec = LaneSpec {
             lanes: 1,
@@ -565,7 +566,7 @@ mod tests {
             period: 2,
         };
         let mut lanes = Lanes::new(dir.path(), &[name], spec, &tokens, &mut keep);
-        let per = MAP_CELLS * MAP_CHANNELS;
+        let per = MAP_CELLS * camera.channels();
         // The reasoner at a period of 2 is sent the frames of steps 0 and 2 only.
         let mut reasoner = TopDownMap::new(camera);
         let mut every_step = TopDownMap::new(camera);

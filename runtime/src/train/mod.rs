@@ -27,7 +27,7 @@ use robovln_policy::model::high_level::HighLevelDims;
 use robovln_policy::model::low_level::LowLevelDims;
 use robovln_policy::model::pretrained::minilm::{self, MiniLm};
 use robovln_policy::model::pretrained::mobilenet::{self, MobileNetV2};
-use robovln_policy::model::top_down::MapCamera;
+use robovln_policy::model::top_down::MapSpec;
 use robovln_policy::model::trainer::{AgentDims, Losses, TrainSettings, Trainer};
 use robovln_policy::rt::weights::TensorFile;
 use serde::{Deserialize, Serialize};
@@ -615,6 +615,13 @@ fn agent_dims(cfg: &Config, vocabulary: usize) -> Result<AgentDims, DatasetError
             kind.name()
         )));
     }
+    if cfg.agent.top_down_floor_colour && !cfg.agent.top_down_map {
+        return Err(DatasetError::BadInput(
+            "agent.top_down_floor_colour = true: the floor's colour in the top-down memory, \
+             which needs agent.top_down_map = true"
+                .into(),
+        ));
+    }
     if cfg.agent.attention_match && (kind.is_flat() || kind == AgentKind::HcmNovision) {
         return Err(DatasetError::BadInput(format!(
             "agent.attention_match = true: how well the HCM high level's words matched the \
@@ -788,9 +795,10 @@ fn hcm_dims(cfg: &Config, vocabulary: usize) -> HcmDims {
             progress_head: a.progress_head,
             instruction_attention: a.instruction_attention,
             odometry: a.odometry,
-            top_down: a.top_down_map.then_some(MapCamera {
+            top_down: a.top_down_map.then_some(MapSpec {
                 hfov_deg: cfg.sensor.hfov_deg,
                 height_m: cfg.robot.camera_height_m,
+                floor_colour: a.top_down_floor_colour,
             }),
             attention_match: a.attention_match,
         },

@@ -4,7 +4,7 @@
 use crate::model::encoders::Frozen;
 use crate::model::hcm::{HcmDims, HcmReasoner, choose};
 use crate::model::high_level::HighLevelDims;
-use crate::model::top_down::MapCamera;
+use crate::model::top_down::MapSpec;
 use crate::model::trainer::Trainer;
 use crate::model::trainer::tests::{DIMS, SETTINGS, batch, drive, first_lane};
 use crate::rt::weights::TensorFile;
@@ -13,9 +13,10 @@ use crate::rt::weights::TensorFile;
 const REMEMBERING: HcmDims = HcmDims {
     high: HighLevelDims {
         odometry: true,
-        top_down: Some(MapCamera {
+        top_down: Some(MapSpec {
             hfov_deg: 90.0,
             height_m: 1.25,
+            floor_colour: false,
         }),
         ..DIMS.high
     },

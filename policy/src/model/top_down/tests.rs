@@ -1,10 +1,12 @@
 use super::*;
 
 const SIDE: usize = 64;
-const CAMERA: MapCamera = MapCamera {
+const CAMERA: MapSpec = MapSpec {
     hfov_deg: 90.0,
     height_m: 1.25,
+    floor_colour: false,
 };
+const FLOOR_RGB: [u8; 3] = [90, 60, 30];
 /// The wall's distance ahead of the first pose [m], clear of a memory cell's edge.
 const WALL_M: f64 = 2.1;
 const WALL_RGB: [u8; 3] = [200, 0, 0];
@@ -26,7 +28,7 @@ fn wall_frame() -> (Vec<u8>, Vec<f64>) {
             let px = v * SIDE + u;
             if floor < WALL_M {
                 depth[px] = floor;
-                rgb[px * 3..px * 3 + 3].copy_from_slice(&[90, 90, 90]);
+                rgb[px * 3..px * 3 + 3].copy_from_slice(&FLOOR_RGB);
             } else {
                 depth[px] = WALL_M;
                 rgb[px * 3..px * 3 + 3].copy_from_slice(&WALL_RGB);
@@ -41,8 +43,12 @@ fn cell(grid: &[f32], row: usize, col: usize) -> &[f32] {
 }
 
 fn seen_map() -> TopDownMap {
+    seen_map_of(CAMERA)
+}
+
+fn seen_map_of(spec: MapSpec) -> TopDownMap {
     let (rgb, depth) = wall_frame();
-    let mut map = TopDownMap::new(CAMERA);
+    let mut map = TopDownMap::new(spec);
     map.observe([0.0, 0.0, 0.0], &rgb, |i| depth[i], SIDE, SIDE);
     map
 }
@@ -113,4 +119,42 @@ fn reset_forgets_the_episode() {
     let seen: f32 = grid.chunks(MAP_CHANNELS).map(|c| c[0]).sum();
     assert_eq!(seen, 0.0);
     assert_eq!(cell(&grid, 5, 5)[5], 1.0, "only the robot's own cell");
+}
+
+#[test]
+fn with_the_floor_colour_the_floor_reads_its_colour_and_the_rest_reads_as_before() {
+    let spec = MapSpec {
+        floor_colour: true,
+        ..CAMERA
+    };
+    assert_eq!((CAMERA.channels(), spec.channels()), (6, 9));
+    let mut plain = vec![0.0; MAP_CELLS * MAP_CHANNELS];
+    seen_map().egocentric([0.0, 0.0, 0.0], &mut plain);
+    let mut coloured = vec![0.0; MAP_CELLS * spec.channels()];
+    let mut map = seen_map_of(spec);
+    map.egocentric([0.0, 0.0, 0.0], &mut coloured);
+    for (old, new) in plain
+        .chunks(MAP_CHANNELS)
+        .zip(coloured.chunks(spec.channels()))
+    {
+        assert_eq!(
+            old,
+            &new[..MAP_CHANNELS],
+            "the first six values are unchanged"
+        );
+    }
+    // Row 3 is floor only: its mean colour is the floor's.
+    let floor = &coloured[(3 * MAP_SIDE + 5) * 9..][..9];
+    for (value, want) in floor[6..].iter().zip(FLOOR_RGB) {
+        assert!((value - f32::from(want) / 255.0).abs() < 1e-5, "{floor:?}");
+    }
+    // Behind the robot, unseen: no colour; after a reset, none anywhere.
+    assert!(
+        coloured[(9 * MAP_SIDE + 5) * 9..][..9]
+            .iter()
+            .all(|&v| v == 0.0)
+    );
+    map.reset();
+    map.egocentric([0.0, 0.0, 0.0], &mut coloured);
+    assert!(coloured.chunks(9).all(|c| c[6..] == [0.0; 3]));
 }
