@@ -125,7 +125,7 @@ pub struct AgentConfig {
     pub top_down_map: bool,
     /// The top-down memory (`agent.top_down_map`) also keeps the floor's mean colour in each
     /// cell. Rooms of different kinds have floors of different colours (tiles in the
-    /// kitchen and bathroom, wood in the living rooms), so the memory then shows which room
+    /// kitchen and bathroom, wood in the bedrooms and living rooms), so the memory shows which room
     /// lies through a doorway it saw and which one the robot stands in. Weights record it;
     /// it needs `agent.top_down_map` [bool].
     pub top_down_floor_colour: bool,

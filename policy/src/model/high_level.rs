@@ -78,8 +78,9 @@ pub struct HighLevelDims {
     pub instruction_attention: bool,
     /// The robot's motion since the episode's start ([`super::odometry`]) is an input.
     pub odometry: bool,
-    /// The tokens attend to a top-down memory ([`super::top_down`]) of depth frames
-    /// projected with this camera; `None` without one. Needs vision.
+    /// The tokens attend to a top-down memory ([`super::top_down`]) of depth frames,
+    /// projected with this spec's camera and keeping what it says; `None` without one.
+    /// Needs vision.
     pub top_down: Option<MapSpec>,
     /// Each token's context carries how well it matched the grid, a value a head.
     pub attention_match: bool,
