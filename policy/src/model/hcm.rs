@@ -531,7 +531,7 @@ impl HcmReasoner {
                 map.egocentric(f.pose, grid);
                 Some(Tensor::from_slice(
                     grid,
-                    (1, MAP_CELLS, grid.len() / MAP_CELLS),
+                    (1, MAP_CELLS, map.spec().channels()),
                     &self.device,
                 )?)
             }

@@ -158,6 +158,7 @@ impl TopDownMap {
         let (sin, cos) = pose[2].sin_cos();
         let half = MAP_SIDE as f64 / 2.0;
         let quarter = MAP_CELL_M / 4.0;
+        let channels = self.spec.channels();
         for row in 0..MAP_SIDE {
             for col in 0..MAP_SIDE {
                 let ahead = (half - row as f64 - 0.5) * MAP_CELL_M;
@@ -183,7 +184,6 @@ impl TopDownMap {
                     }
                     visited |= self.visited[i];
                 }
-                let channels = self.spec.channels();
                 let cell = &mut out[(row * MAP_SIDE + col) * channels..][..channels];
                 let hits = free + obstacle;
                 cell[0] = 1.0 - (-hits / SEEN_HITS).exp();

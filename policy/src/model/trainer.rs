@@ -301,13 +301,14 @@ impl Trainer {
             (b, t, ODOMETRY),
             d,
         )?;
-        let map = match batch.map.len() {
-            0 => None,
-            _ => Some(Tensor::from_slice(
-                &batch.map,
-                (n, MAP_CELLS, batch.map.len() / (n * MAP_CELLS)),
-                d,
-            )?),
+        // Shaped by the model's own memory, so a batch built for another one fails here.
+        let map = match &self.dims {
+            AgentDims::Hcm(h) if !batch.map.is_empty() => h
+                .high
+                .top_down
+                .map(|spec| Tensor::from_slice(&batch.map, (n, MAP_CELLS, spec.channels()), d))
+                .transpose()?,
+            _ => None,
         };
         let keep: Vec<f32> = batch.starts.iter().map(|&s| f32::from(!s)).collect();
         let keep = Tensor::from_vec(keep, (b, 1), d)?;
