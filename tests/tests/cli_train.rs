@@ -141,7 +141,7 @@ fn agents_not_built_and_demos_of_another_dataset_exit_2() {
         assert_refused(&o, &["agent.kind", why]);
     }
     // Settings that do not fit the agent: (agent, settings, what the refusal names).
-    let misfits: [(&str, &[&str], &[&str]); 13] = [
+    let misfits: [(&str, &[&str], &[&str]); 14] = [
         // Its own previous sub-goal, for a high level that takes none.
         (
             "hcm",
@@ -168,6 +168,12 @@ fn agents_not_built_and_demos_of_another_dataset_exit_2() {
             "seq2seq",
             &["agent.progress_head=true"],
             &["agent.progress_head", "seq2seq"],
+        ),
+        // A look-ahead head, for a flat agent.
+        (
+            "cma",
+            &["agent.lookahead_head=true"],
+            &["agent.lookahead_head", "cma"],
         ),
         // Odometry, an input of the hierarchical high level, for a flat agent.
         (
@@ -500,8 +506,8 @@ fn an_ensemble_drives_as_its_high_levels_vote_and_misfit_members_exit_2() {
 fn with_a_top_down_memory_and_the_match_it_drives_without_allocating_and_another_camera_exits_2() {
     let tmp = tempfile::tempdir().unwrap();
     let w = tmp.path().join("w");
-    // The match and the floor's colour ride along: each of the three contexts then carries
-    // the match, and each memory cell the colour.
+    // The match, the floor's colour and the look-ahead head ride along: each of the three
+    // contexts then carries the match, and each memory cell the colour.
     let memory = [
         "--set",
         "agent.top_down_map=true",
@@ -509,6 +515,8 @@ fn with_a_top_down_memory_and_the_match_it_drives_without_allocating_and_another
         "agent.attention_match=true",
         "--set",
         "agent.top_down_floor_colour=true",
+        "--set",
+        "agent.lookahead_head=true",
     ];
     let log = log_of(&train(
         &w,
@@ -526,6 +534,8 @@ fn with_a_top_down_memory_and_the_match_it_drives_without_allocating_and_another
     assert_eq!(recorded("attention_match").as_deref(), Some("1"));
     assert_eq!(recorded("top_down_floor_colour").as_deref(), Some("1"));
     assert_eq!(high.tensors["high.map_cells.weight"].shape[1], 9);
+    assert_eq!(recorded("lookahead_head").as_deref(), Some("1"));
+    assert_eq!(high.tensors["high.lookahead.weight"].shape[0], 4);
     let m = log_of(&run_hcm(&tmp.path().join("run"), &w, &DRIVE_40_TICKS));
     assert_eq!(m["ticks"], 40, "{m}");
     assert_eq!(m["allocations_after_warmup"], 0, "{m}");

@@ -103,6 +103,13 @@ pub struct AgentConfig {
     /// Monitor's auxiliary task, trained with `train.progress_loss_weight`; weights record
     /// whether they have the head [bool].
     pub progress_head: bool,
+    /// The HCM high level also learns where the expert will be 1 s and 3 s later, in the
+    /// robot's frame, trained with `train.lookahead_loss_weight`. The sub-goal labels say
+    /// only which way to turn now and flip between left and right as the heading wavers;
+    /// where the route goes a few metres on says which door it takes. Training only: the
+    /// reasoner does not read the head. The hierarchical agents but `hcm_flat` have it;
+    /// weights record whether they have the head [bool].
+    pub lookahead_head: bool,
     /// The HCM high level's LSTM state, from the step before, attends over the instruction's
     /// tokens, and the cross-modal contexts are pooled with those weights, the attended words
     /// fed beside them; off, they are a plain mean over the tokens, which keeps no word's
@@ -273,6 +280,7 @@ impl Default for AgentConfig {
             earliest_stop_tick: 0,
             feed_previous_subgoal: false,
             progress_head: false,
+            lookahead_head: false,
             instruction_attention: false,
             odometry: false,
             top_down_map: false,

@@ -39,6 +39,10 @@ pub struct TrainConfig {
     pub subgoal_weights: [f64; 4],
     /// Weight of the Progress Monitor's auxiliary progress loss [weight].
     pub progress_loss_weight: f64,
+    /// Weight of the look-ahead loss of a high level with `agent.lookahead_head`: the mean
+    /// squared error of where it puts the expert 1 s and 3 s later, each over its scale
+    /// (1 m and 3 m) [weight].
+    pub lookahead_loss_weight: f64,
     /// Chunks of demonstrations (16 episodes each) an epoch trains on, taken in turn from
     /// shuffled passes over the train split; 0 is one whole pass. Shorter epochs validate,
     /// checkpoint and export more often [chunks].
@@ -89,6 +93,7 @@ impl Default for TrainConfig {
             stop_positive_weight: 20.0,
             subgoal_weights: [1.0; 4],
             progress_loss_weight: 0.5,
+            lookahead_loss_weight: 1.0,
             epoch_chunks: 0,
             val_chunks: 0,
             threads: 1,
@@ -119,6 +124,7 @@ impl TrainConfig {
             positive("train.subgoal_weights", w)?;
         }
         non_negative("train.progress_loss_weight", self.progress_loss_weight)?;
+        non_negative("train.lookahead_loss_weight", self.lookahead_loss_weight)?;
         ensure(
             (0.0..=1.0).contains(&self.mirror_probability),
             "train.mirror_probability",

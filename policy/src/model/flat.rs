@@ -335,6 +335,7 @@ impl Flat {
                 action: out.narrow(2, 0, 2)?.tanh()?,
                 stop: out.narrow(2, 2, 1)?,
                 progress,
+                lookahead: None,
             },
             Carried {
                 high: None,

@@ -138,7 +138,7 @@ pub const TOP_DOWN_HEIGHT_KEY: &str = "top_down_camera_height_m";
 pub const TOP_DOWN_FLOOR_KEY: &str = "top_down_floor_colour";
 
 /// The metadata keys a high-level file records its sizes under.
-const META: [&str; 15] = [
+const META: [&str; 16] = [
     "vocabulary",
     "d_model",
     "heads",
@@ -154,6 +154,7 @@ const META: [&str; 15] = [
     "instruction_attention",
     "odometry",
     "attention_match",
+    "lookahead_head",
 ];
 
 /// The name weights record for the text encoder: MiniLM's, or learned word embeddings.
@@ -183,6 +184,7 @@ pub fn write_high_metadata(file: &mut TensorFile, dims: &HighLevelDims) {
         usize::from(dims.instruction_attention),
         usize::from(dims.odometry),
         usize::from(dims.attention_match),
+        usize::from(dims.lookahead_head),
     ];
     for (k, v) in META.iter().zip(values) {
         file.metadata.insert((*k).to_owned(), v.to_string());
@@ -270,6 +272,7 @@ pub fn read_high_metadata(file: &TensorFile) -> Result<HighLevelDims> {
         instruction_attention: meta_flag(file, META[12], false)?,
         odometry: meta_flag(file, META[13], false)?,
         attention_match: meta_flag(file, META[14], false)?,
+        lookahead_head: meta_flag(file, META[15], false)?,
         top_down: top_down_spec(file)?,
         pretrained_rgb: named(
             file,
@@ -642,14 +645,16 @@ impl Carried {
 }
 
 /// What a window gives: sub-goal logits `[B, T, 4]` (agents with a sub-goal), normalised
-/// (v, ω) `[B, T, 2]`, stop logits `[B, T, 1]`, and the share of the episode done `[B, T, 1]`
-/// (the Progress Monitor, and an HCM high level with a progress head).
+/// (v, ω) `[B, T, 2]`, stop logits `[B, T, 1]`, the share of the episode done `[B, T, 1]`
+/// (the Progress Monitor, and an HCM high level with a progress head), and where the expert
+/// will be `[B, T, LOOKAHEAD]` (an HCM high level with a look-ahead head).
 #[derive(Debug)]
 pub struct WindowOutputs {
     pub logits: Option<Tensor>,
     pub action: Tensor,
     pub stop: Tensor,
     pub progress: Option<Tensor>,
+    pub lookahead: Option<Tensor>,
 }
 
 /// Teacher-forced inputs of one window: what [`Hcm::forward_window`] reads.
@@ -814,6 +819,7 @@ impl Hcm {
             hold(Tensor::cat(&[&rgb.global, &depth.global], 1)?.reshape((b, th, ()))?)?;
         let logits = hold(self.high.logits(&hidden)?)?;
         let progress = self.high.progress(&hidden)?.map(hold).transpose()?;
+        let lookahead = self.high.lookahead(&hidden)?.map(hold).transpose()?;
         let own = x
             .low_level_own
             .map(|threshold| own_choices(&logits, threshold))
@@ -834,6 +840,7 @@ impl Hcm {
                 action,
                 stop,
                 progress,
+                lookahead,
             },
             Carried {
                 high: Some(high_last),

@@ -31,6 +31,7 @@ use candle_nn::{Embedding, Linear, Module, VarBuilder, embedding, linear};
 use super::attention::{CrossAttentionBlock, Dropout, masked_mean, position_code};
 use super::encoders::{Encoded, GRID_CHANNELS, GRID_SIDE, RgbEncoder};
 use super::hcm::choices_of;
+use super::lookahead::LOOKAHEAD;
 use super::odometry::ODOMETRY;
 use super::pretrained::minilm::{self, MiniLm};
 use super::top_down::{MAP_CELLS, MapSpec};
@@ -41,6 +42,9 @@ pub const CHOICES: usize = 4;
 
 /// The name under `high.` of the progress head's parameters.
 pub const PROGRESS_HEAD: &str = "progress";
+
+/// The name under `high.` of the look-ahead head's parameters.
+pub const LOOKAHEAD_HEAD: &str = "lookahead";
 
 /// The sizes of a high level.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -74,6 +78,9 @@ pub struct HighLevelDims {
     /// A head on the LSTM estimates the share of the episode done (the Progress Monitor's
     /// auxiliary task), which the reasoner may lean on to enter the stop phase.
     pub progress_head: bool,
+    /// A head on the LSTM estimates where the expert will be a little later
+    /// ([`super::lookahead`]), an auxiliary task only: driving does not read it.
+    pub lookahead_head: bool,
     /// The contexts are pooled over the tokens by the LSTM state's attention, not averaged.
     pub instruction_attention: bool,
     /// The robot's motion since the episode's start ([`super::odometry`]) is an input.
@@ -118,6 +125,7 @@ pub struct HighLevel {
     lstm: LSTM,
     head: Linear,
     progress: Option<Linear>,
+    lookahead: Option<Linear>,
     /// The LSTM state's query over the tokens, with `instruction_attention`.
     query: Option<Linear>,
     /// The tokens' attention to the top-down memory, with `top_down`.
@@ -233,6 +241,10 @@ impl HighLevel {
             progress: dims
                 .progress_head
                 .then(|| linear(dims.hidden, 1, vb.pp(PROGRESS_HEAD)))
+                .transpose()?,
+            lookahead: dims
+                .lookahead_head
+                .then(|| linear(dims.hidden, LOOKAHEAD, vb.pp(LOOKAHEAD_HEAD)))
                 .transpose()?,
             query: dims
                 .instruction_attention
@@ -395,6 +407,12 @@ impl HighLevel {
             .as_ref()
             .map(|p| candle_nn::ops::sigmoid(&p.forward(h)?))
             .transpose()
+    }
+
+    /// Where LSTM outputs `[…, hidden]` put the expert a little later, `[…, LOOKAHEAD]` in
+    /// [`super::lookahead`]'s units; `None` without a look-ahead head.
+    pub fn lookahead(&self, h: &Tensor) -> Result<Option<Tensor>> {
+        self.lookahead.as_ref().map(|l| l.forward(h)).transpose()
     }
 
     /// One step at batch 1 (inference): logits `[4]`, and the share of the episode done when
@@ -627,6 +645,9 @@ pub(crate) fn attention_weights(query: &Tensor, keys: &Tensor, mask: &Tensor) ->
 
 #[cfg(test)]
 mod progress_tests;
+
+#[cfg(test)]
+mod lookahead_tests;
 
 #[cfg(test)]
 mod attention_tests;

@@ -8,6 +8,7 @@ pub mod encoders;
 pub mod flat;
 pub mod hcm;
 pub mod high_level;
+pub mod lookahead;
 pub mod low_level;
 pub mod odometry;
 pub mod pretrained;

@@ -18,8 +18,7 @@ pub const TICK_SCALE: f64 = 500.0;
 /// The features of pose `pose` `[x, y, yaw]` at tick `tick` of an episode that began at
 /// `start` [m, m, rad].
 pub fn odometry(start: [f64; 3], pose: [f64; 3], tick: u64) -> [f32; ODOMETRY] {
-    let frame = |p: [f64; 3]| Isometry2::new(Vector2::new(p[0], p[1]), p[2]);
-    let moved = frame(start).inverse() * frame(pose);
+    let moved = relative(start, pose);
     let turned = moved.rotation.angle();
     [
         (moved.translation.x / DISPLACEMENT_SCALE_M) as f32,
@@ -28,6 +27,12 @@ pub fn odometry(start: [f64; 3], pose: [f64; 3], tick: u64) -> [f32; ODOMETRY] {
         turned.cos() as f32,
         (tick as f64 / TICK_SCALE) as f32,
     ]
+}
+
+/// Pose `to` `[x, y, yaw]` in the frame of pose `from` (x forward, y to the left).
+pub fn relative(from: [f64; 3], to: [f64; 3]) -> Isometry2<f64> {
+    let frame = |p: [f64; 3]| Isometry2::new(Vector2::new(p[0], p[1]), p[2]);
+    frame(from).inverse() * frame(to)
 }
 
 #[cfg(test)]

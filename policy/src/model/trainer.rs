@@ -23,6 +23,7 @@ use super::hcm::{
     is_answered, is_reasoner_parameter, rgb_tensor, write_high_metadata,
 };
 use super::high_level::PROGRESS_HEAD;
+use super::lookahead::LOOKAHEAD;
 use super::odometry::ODOMETRY;
 use super::top_down::MAP_CELLS;
 use crate::feature_maps::FeatureMaps;
@@ -64,10 +65,13 @@ pub struct Batch {
     pub stop: Vec<f32>,
     /// `[B·T]` the share of its episode done at the step, 0 at the first and 1 at the last.
     pub progress: Vec<f32>,
+    /// `[B·T]` where the expert is a little later ([`super::lookahead`]), a target for a
+    /// high level with a look-ahead head.
+    pub lookahead: Vec<[f32; LOOKAHEAD]>,
     /// `[B·T]` 1 on a real step, 0 on padding.
     pub valid: Vec<f32>,
-    /// `[B·T]` 1 on a real step the expert drove, whose (v, ω), stop and progress are
-    /// targets; 0 where a learned agent drove (only its sub-goal is a target) and on padding.
+    /// `[B·T]` 1 on a real step the expert drove, whose (v, ω), stop, progress and look-ahead
+    /// are targets; 0 where a learned agent drove (only its sub-goal is a target) and on padding.
     pub expert: Vec<f32>,
     /// `[B]` the lane starts an episode here: its carried state is zeroed.
     pub starts: Vec<bool>,
@@ -87,6 +91,8 @@ pub struct TrainSettings {
     pub subgoal_weights: [f64; 4],
     /// Weight of the Progress Monitor's progress term.
     pub progress_loss_weight: f64,
+    /// Weight of the look-ahead term (a high level with a look-ahead head).
+    pub lookahead_loss_weight: f64,
     /// Dropout in the high level's cross-modal blocks.
     pub dropout: f32,
     /// An HCM high level that takes its previous sub-goal is fed its own previous choice,
@@ -110,6 +116,7 @@ pub struct Losses {
     pub action: f32,
     pub stop: f32,
     pub progress: f32,
+    pub lookahead: f32,
     pub total: f32,
 }
 
@@ -403,16 +410,33 @@ impl Trainer {
                 let target = Tensor::from_slice(&batch.progress, (b, t, 1), d)?;
                 expert.mean(&(p - target)?.sqr()?)?
             }
+            None => zero.clone(),
+        };
+        // MSE on where the expert will be, averaged over the values.
+        let lookahead_loss = match &out.lookahead {
+            Some(l) => {
+                if batch.lookahead.len() != b * t {
+                    return Err(candle_core::Error::Msg(
+                        "a high level with a look-ahead head was given no look-ahead targets"
+                            .into(),
+                    ));
+                }
+                let flat: Vec<f32> = batch.lookahead.iter().flatten().copied().collect();
+                let target = Tensor::from_vec(flat, (b, t, LOOKAHEAD), d)?;
+                (expert.mean(&(l - target)?.sqr()?)? / LOOKAHEAD as f64)?
+            }
             None => zero,
         };
-        let total = (((&subgoal_loss + &action_loss)?
+        let total = ((((&subgoal_loss + &action_loss)?
             + stop_loss.affine(self.settings.stop_loss_weight, 0.0)?)?
-            + progress_loss.affine(self.settings.progress_loss_weight, 0.0)?)?;
+            + progress_loss.affine(self.settings.progress_loss_weight, 0.0)?)?
+            + lookahead_loss.affine(self.settings.lookahead_loss_weight, 0.0)?)?;
         let losses = Losses {
             subgoal: subgoal_loss.to_scalar::<f32>()?,
             action: action_loss.to_scalar::<f32>()?,
             stop: stop_loss.to_scalar::<f32>()?,
             progress: progress_loss.to_scalar::<f32>()?,
+            lookahead: lookahead_loss.to_scalar::<f32>()?,
             total: total.to_scalar::<f32>()?,
         };
         Ok((total, losses))
@@ -630,6 +654,7 @@ pub(crate) mod tests {
             pretrained_rgb: false,
             pretrained_text: false,
             progress_head: false,
+            lookahead_head: false,
             instruction_attention: false,
             odometry: false,
             top_down: None,
@@ -653,6 +678,7 @@ pub(crate) mod tests {
         stop_positive_weight: 1.0,
         subgoal_weights: [1.0; 4],
         progress_loss_weight: 0.5,
+        lookahead_loss_weight: 1.0,
         dropout: 0.1,
         own_previous_subgoal: None,
         low_level_own_subgoal: None,
@@ -675,6 +701,7 @@ pub(crate) mod tests {
             v.truncate(t);
         }
         data.odometry.truncate(t);
+        data.lookahead.truncate(t);
         data.map.truncate(t * MAP_CELLS * map_channels);
         for v in [
             &mut data.stop,
@@ -826,6 +853,9 @@ pub(crate) mod tests {
             stop: (0..b * t).map(|i| f32::from(i % t == t - 1)).collect(),
             progress: (0..b * t)
                 .map(|i| (i % t) as f32 / (t - 1) as f32)
+                .collect(),
+            lookahead: (0..b * t)
+                .map(|i| crate::model::lookahead::lookahead_along(i % t, t - 1, pose))
                 .collect(),
             expert: valid.clone(),
             valid,

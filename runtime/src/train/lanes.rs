@@ -8,6 +8,7 @@ use std::path::Path;
 use std::rc::Rc;
 
 use robovln_policy::feature_maps::FeatureMaps;
+use robovln_policy::model::lookahead::{LOOKAHEAD, lookahead_along};
 use robovln_policy::model::odometry::odometry;
 use robovln_policy::model::pretrained::minilm::MiniLm;
 use robovln_policy::model::top_down::{MAP_CELLS, MapSpec, TopDownMap};
@@ -210,6 +211,7 @@ impl<'a> Lanes<'a> {
             },
             stop: vec![0.0; b * steps],
             progress: vec![0.0; b * steps],
+            lookahead: vec![[0.0; LOOKAHEAD]; b * steps],
             valid: vec![0.0; b * steps],
             expert: vec![0.0; b * steps],
             starts,
@@ -269,6 +271,7 @@ impl<'a> Lanes<'a> {
                 batch.action[dst] = action(src);
                 batch.stop[dst] = f32::from(c.stop[src]);
                 batch.progress[dst] = (src - p.from) as f32 / last;
+                batch.lookahead[dst] = lookahead_along(src, p.to - 1, pose);
                 batch.odometry[dst] = odometry(start, pose(src), (src - p.from) as u64);
                 if let Some(map) = p.map.as_mut()
                     && (src - p.from).is_multiple_of(self.period)

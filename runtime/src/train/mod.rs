@@ -88,6 +88,9 @@ pub struct LossParts {
     /// The Progress Monitor's progress term; 0 for the other agents.
     #[serde(default)]
     pub progress: f64,
+    /// The look-ahead term; 0 without a look-ahead head.
+    #[serde(default)]
+    pub lookahead: f64,
 }
 
 /// Sums of losses weighted by the steps they cover.
@@ -105,6 +108,7 @@ impl LossSum {
         self.parts.action += f64::from(l.action) * steps;
         self.parts.stop += f64::from(l.stop) * steps;
         self.parts.progress += f64::from(l.progress) * steps;
+        self.parts.lookahead += f64::from(l.lookahead) * steps;
         self.steps += steps;
     }
 
@@ -118,6 +122,7 @@ impl LossSum {
                 action: p.action / n,
                 stop: p.stop / n,
                 progress: p.progress / n,
+                lookahead: p.lookahead / n,
             },
         )
     }
@@ -243,6 +248,7 @@ pub fn train(cfg: &Config, plan: &TrainPlan) -> Result<TrainLog, DatasetError> {
         stop_positive_weight: t.stop_positive_weight,
         subgoal_weights: t.subgoal_weights,
         progress_loss_weight: t.progress_loss_weight,
+        lookahead_loss_weight: t.lookahead_loss_weight,
         dropout: cfg.agent.dropout as f32,
         own_previous_subgoal: t
             .own_previous_subgoal
@@ -442,12 +448,13 @@ pub fn train(cfg: &Config, plan: &TrainPlan) -> Result<TrainLog, DatasetError> {
         };
         tracing::info!(
             "epoch {epoch}: train loss {:.4}, val_seen loss {val:.4} (sub-goal {:.4}, action \
-             {:.4}, stop {:.4}, progress {:.4}), {:.0} steps/s",
+             {:.4}, stop {:.4}, progress {:.4}, look-ahead {:.4}), {:.0} steps/s",
             entry.train_loss,
             val_parts.subgoal,
             val_parts.action,
             val_parts.stop,
             val_parts.progress,
+            val_parts.lookahead,
             entry.steps_per_second
         );
         log.epochs.push(entry);
@@ -598,6 +605,12 @@ fn agent_dims(cfg: &Config, vocabulary: usize) -> Result<AgentDims, DatasetError
         return Err(DatasetError::BadInput(format!(
             "agent.progress_head = true: a head on a hierarchical high level, which {} has not \
              (pm has its own)",
+            kind.name()
+        )));
+    }
+    if cfg.agent.lookahead_head && kind.is_flat() {
+        return Err(DatasetError::BadInput(format!(
+            "agent.lookahead_head = true: a head on a hierarchical high level, which {} has not",
             kind.name()
         )));
     }
@@ -793,6 +806,7 @@ fn hcm_dims(cfg: &Config, vocabulary: usize) -> HcmDims {
             pretrained_rgb: a.rgb_encoder == RgbEncoder::MobilenetV2,
             pretrained_text: a.text_encoder == TextEncoder::Minilm,
             progress_head: a.progress_head,
+            lookahead_head: a.lookahead_head,
             instruction_attention: a.instruction_attention,
             odometry: a.odometry,
             top_down: a.top_down_map.then_some(MapSpec {
