@@ -108,7 +108,8 @@ pub struct AgentConfig {
     /// only which way to turn now and flip between left and right as the heading wavers;
     /// where the route goes a few metres on says which door it takes. Training only: the
     /// reasoner does not read the head. The hierarchical agents but `hcm_flat` have it;
-    /// weights record whether they have the head [bool].
+    /// weights record whether they have the head. Tried over two draws of seven epochs, it
+    /// drove worse (docs/results.md) [bool].
     pub lookahead_head: bool,
     /// The HCM high level's LSTM state, from the step before, attends over the instruction's
     /// tokens, and the cross-modal contexts are pooled with those weights, the attended words
