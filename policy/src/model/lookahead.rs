@@ -17,7 +17,7 @@ pub const LOOKAHEAD: usize = 2 * LOOKAHEAD_TICKS.len();
 
 /// The targets at pose `now` `[x, y, yaw]`, given `later[i]`, the expert's pose
 /// `LOOKAHEAD_TICKS[i]` ticks on (its last pose where the episode ends sooner) [m, m, rad].
-pub fn lookahead(now: [f64; 3], later: [[f64; 3]; 2]) -> [f32; LOOKAHEAD] {
+pub fn lookahead(now: [f64; 3], later: [[f64; 3]; LOOKAHEAD_TICKS.len()]) -> [f32; LOOKAHEAD] {
     let mut out = [0.0; LOOKAHEAD];
     for (i, (pose, scale)) in later.iter().zip(LOOKAHEAD_SCALE_M).enumerate() {
         let moved = relative(now, *pose).translation;
