@@ -259,6 +259,10 @@ fn other_cross_field_rules() {
         ("[run]\nname = \"../escape\"\n", "run.name"),
         ("[record]\nfile = \"sub/run.mcap\"\n", "record.file"),
         ("[train]\nlearning_rate = 0.0\n", "train.learning_rate"),
+        (
+            "[train]\nmax_epochs = 4\ndecay_epochs = 5\n",
+            "train.decay_epochs",
+        ),
         ("[eval]\nmax_steps = 0\n", "eval.max_steps"),
         (
             "[controller]\ncarrot_step = 1.5\n",

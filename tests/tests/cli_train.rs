@@ -131,6 +131,38 @@ fn an_epoch_lowers_the_loss_exports_rt_weights_and_a_second_resumes() {
 }
 
 #[test]
+fn a_decay_over_the_run_lowers_each_epoch_s_learning_rate_and_none_holds_it() {
+    let tmp = tempfile::tempdir().unwrap();
+    let rates = |name: &str, decay: &str| -> Vec<f64> {
+        let log = log_of(&train(
+            &tmp.path().join(name),
+            &[
+                "--agent",
+                "hcm",
+                "--set",
+                "train.max_epochs=2",
+                "--set",
+                decay,
+            ],
+        ));
+        let epochs = log["epochs"].as_array().unwrap();
+        epochs
+            .iter()
+            .map(|e| e["final_learning_rate"].as_f64().unwrap())
+            .collect()
+    };
+    // The test recipe's rate is 0.003 (see `train`).
+    assert_eq!(rates("held", "train.decay_epochs=0"), [0.003, 0.003]);
+    // Falling in a line over both epochs: the first ends at half the rate or above, the
+    // second below half and below the first.
+    let fallen = rates("fallen", "train.decay_epochs=2");
+    assert!(
+        fallen[0] >= 0.0015 && fallen[0] <= 0.003 && fallen[1] <= 0.0015 && fallen[1] < fallen[0],
+        "{fallen:?}"
+    );
+}
+
+#[test]
 fn agents_not_built_and_demos_of_another_dataset_exit_2() {
     let tmp = tempfile::tempdir().unwrap();
     for (agent, why) in [

@@ -76,6 +76,13 @@ pub struct TrainConfig {
     /// the agent sees twice the layouts and cannot favour one turn. Validation is never
     /// mirrored; 0 plays every episode as it was collected [probability].
     pub mirror_probability: f64,
+    /// Over the last this many epochs up to `max_epochs`, the learning rate falls step by
+    /// step in a straight line from `learning_rate` to 0; before them it holds. 0 holds it to
+    /// the end. A constant rate's noise keeps the weights circling a minimum that a falling one
+    /// lets them settle into; `--init` with `decay_epochs = max_epochs` anneals trained
+    /// weights. The fall is planned over `max_epochs`, so a resume that raises it moves the
+    /// fall [epochs].
+    pub decay_epochs: u32,
 }
 
 impl Default for TrainConfig {
@@ -101,6 +108,7 @@ impl Default for TrainConfig {
             low_level_own_subgoal: false,
             trainable: Vec::new(),
             mirror_probability: 0.0,
+            decay_epochs: 0,
         }
     }
 }
@@ -130,6 +138,15 @@ impl TrainConfig {
             "train.mirror_probability",
             self.mirror_probability,
             "must be within [0, 1]",
+        )?;
+        ensure(
+            self.decay_epochs <= self.max_epochs,
+            "train.decay_epochs",
+            self.decay_epochs,
+            format!(
+                "must not exceed train.max_epochs ({}), the epochs it falls over",
+                self.max_epochs
+            ),
         )?;
         within_int("train.threads", self.threads, 1, 1024)
     }

@@ -449,6 +449,12 @@ impl Trainer {
         Ok(parts)
     }
 
+    /// The optimiser's learning rate from the next step on, for a schedule over the run;
+    /// `settings.learning_rate` until this is called.
+    pub fn set_learning_rate(&mut self, rate: f64) {
+        self.optimiser.set_learning_rate(rate);
+    }
+
     /// The losses of `batch` without learning from it (and without dropout).
     pub fn evaluate(
         &mut self,
@@ -876,6 +882,23 @@ pub(crate) mod tests {
         assert!(losses[14].total < 0.8 * losses[0].total, "{losses:?}");
         assert!(losses[14].subgoal < losses[0].subgoal, "{losses:?}");
         assert_eq!(losses, run(), "the same seed trains the same way");
+    }
+
+    #[test]
+    fn a_step_at_a_learning_rate_of_zero_learns_nothing() {
+        let data = batch(1);
+        let mut trainer = Trainer::new(DIMS, 7, SETTINGS).unwrap();
+        let before = trainer.evaluate(&data, &mut Carried::default()).unwrap();
+        trainer.set_learning_rate(0.0);
+        trainer.step(&data, &mut Carried::default()).unwrap();
+        assert_eq!(
+            trainer.evaluate(&data, &mut Carried::default()).unwrap(),
+            before
+        );
+        trainer.set_learning_rate(SETTINGS.learning_rate);
+        trainer.step(&data, &mut Carried::default()).unwrap();
+        let after = trainer.evaluate(&data, &mut Carried::default()).unwrap();
+        assert!(after.total < before.total, "{before:?} then {after:?}");
     }
 
     #[test]

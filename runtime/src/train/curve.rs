@@ -121,6 +121,7 @@ mod tests {
             val_seen_parts: Default::default(),
             steps: 100,
             steps_per_second: 10.0,
+            final_learning_rate: None,
             recipe: Default::default(),
         };
         TrainLog {

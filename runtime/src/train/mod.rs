@@ -12,6 +12,7 @@ pub mod frame_maps;
 mod lanes;
 mod mirror;
 mod recipe;
+mod schedule;
 
 use std::path::{Path, PathBuf};
 use std::sync::Arc;
@@ -74,6 +75,10 @@ pub struct EpochLog {
     /// Demonstration steps trained on, and their rate.
     pub steps: u64,
     pub steps_per_second: f64,
+    /// The learning rate of its last optimiser step (`train.decay_epochs`); none in logs
+    /// older than it.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub final_learning_rate: Option<f64>,
     /// The settings it was trained under (dotted keys); empty in logs older than it.
     #[serde(default, skip_serializing_if = "recipe::Recipe::is_empty")]
     pub recipe: recipe::Recipe,
@@ -413,7 +418,13 @@ pub fn train(cfg: &Config, plan: &TrainPlan) -> Result<TrainLog, DatasetError> {
         }
         let mut sum = LossSum::default();
         let mut carried = Carried::default();
+        let epoch_steps = (train_split.steps as f64 * share).max(1.0);
+        let mut rate = t.learning_rate;
         while let Some(batch) = stream.next_batch()? {
+            let done = sum.steps / epoch_steps;
+            rate =
+                schedule::learning_rate(t.learning_rate, t.max_epochs, t.decay_epochs, epoch, done);
+            trainer.set_learning_rate(rate);
             let steps = batch.valid.iter().sum::<f32>();
             sum.add(
                 &trainer.step(&batch, &mut carried).map_err(fail)?,
@@ -444,11 +455,13 @@ pub fn train(cfg: &Config, plan: &TrainPlan) -> Result<TrainLog, DatasetError> {
             val_seen_parts: val_parts,
             steps,
             steps_per_second: steps as f64 / seconds.max(1e-9),
+            final_learning_rate: Some(rate),
             recipe: recipe::of(cfg),
         };
         tracing::info!(
             "epoch {epoch}: train loss {:.4}, val_seen loss {val:.4} (sub-goal {:.4}, action \
-             {:.4}, stop {:.4}, progress {:.4}, look-ahead {:.4}), {:.0} steps/s",
+             {:.4}, stop {:.4}, progress {:.4}, look-ahead {:.4}), {:.0} steps/s, learning \
+             rate {rate:.3e} at its end",
             entry.train_loss,
             val_parts.subgoal,
             val_parts.action,
