@@ -390,11 +390,10 @@ pub fn train(cfg: &Config, plan: &TrainPlan) -> Result<TrainLog, DatasetError> {
         let began = clock.now_ns();
         let order = epoch_chunks(&train_split.chunks, t.epoch_chunks as usize, t.seed, epoch);
         let share = order.len() as f64 / train_split.chunks.len().max(1) as f64;
-        let bar = crate::progress::bar(
-            (train_split.steps as f64 * share) as u64,
-            "steps",
-            &format!("epoch {epoch}"),
-        );
+        // The epoch's demonstration steps, estimated from the split's: the chunks' own counts
+        // are not in the manifest.
+        let epoch_steps = train_split.steps as f64 * share;
+        let bar = crate::progress::bar(epoch_steps as u64, "steps", &format!("epoch {epoch}"));
         let mut rng = ChaCha8Rng::seed_from_u64(t.seed ^ u64::from(epoch).wrapping_mul(0x9e37));
         let mut shuffle = |v: &mut Vec<usize>| v.shuffle(&mut rng);
         let spec = LaneSpec {
@@ -418,10 +417,9 @@ pub fn train(cfg: &Config, plan: &TrainPlan) -> Result<TrainLog, DatasetError> {
         }
         let mut sum = LossSum::default();
         let mut carried = Carried::default();
-        let epoch_steps = (train_split.steps as f64 * share).max(1.0);
         let mut rate = t.learning_rate;
         while let Some(batch) = stream.next_batch()? {
-            let done = sum.steps / epoch_steps;
+            let done = sum.steps / epoch_steps.max(1.0);
             rate =
                 schedule::learning_rate(t.learning_rate, t.max_epochs, t.decay_epochs, epoch, done);
             trainer.set_learning_rate(rate);
