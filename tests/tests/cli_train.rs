@@ -1,7 +1,7 @@
 //! `robovln train`: a few steps on collected demonstrations make the loss fall, export weights
-//! the runtime's `rt` low level loads, and a run cut short resumes; `robovln run --agent hcm`
-//! drives with the exported weights, as do the flat agents and the ablations; bad
-//! input exits 2.
+//! the runtime's `rt` low level loads, and a run cut short resumes where it stopped; `robovln
+//! run --agent hcm` drives with the exported weights, as do the flat agents and the
+//! ablations; bad input exits 2.
 
 #![allow(clippy::unwrap_used)] // a test that cannot unwrap has failed
 
@@ -128,6 +128,65 @@ fn an_epoch_lowers_the_loss_exports_rt_weights_and_a_second_resumes() {
     // Trained on the same episode again, the model fits it better.
     let loss = |e: &Value| e["train_loss"].as_f64().unwrap();
     assert!(loss(&epochs[1]) < loss(&epochs[0]), "{epochs:?}");
+}
+
+#[test]
+fn a_run_cut_short_and_resumed_ends_where_one_run_through_does() {
+    let tmp = tempfile::tempdir().unwrap();
+    let dir = |name: &str| tmp.path().join(name);
+    let epochs = |n: &str| ["--agent".to_owned(), "hcm".into(), "--set".into(), n.into()];
+    let two = epochs("train.max_epochs=2");
+    let two: Vec<&str> = two.iter().map(String::as_str).collect();
+    let one = epochs("train.max_epochs=1");
+    let one: Vec<&str> = one.iter().map(String::as_str).collect();
+    let through = log_of(&train(&dir("through"), &two));
+    log_of(&train(&dir("cut"), &one));
+    // The same first epoch, its checkpoint stripped to the parameters alone, as checkpoints
+    // were written before they kept the rest.
+    copy_files(&dir("cut"), &dir("stripped"));
+    let checkpoint = |d: &str| dir(d).join("checkpoint.safetensors");
+    let mut bare = TensorFile::read(&checkpoint("stripped")).unwrap();
+    bare.tensors.retain(|name, _| !name.starts_with("adamw."));
+    bare.metadata.clear();
+    bare.write(&checkpoint("stripped")).unwrap();
+
+    let o = train(&dir("cut"), &two);
+    let stderr = String::from_utf8_lossy(&o.stderr);
+    assert!(
+        stderr.contains("resuming after epoch 1") && !stderr.contains("start afresh"),
+        "{stderr}"
+    );
+    let resumed = log_of(&o);
+    let losses = |log: &Value| -> Vec<(f64, f64)> {
+        let epochs = log["epochs"].as_array().unwrap();
+        let loss = |e: &Value, k: &str| e[k].as_f64().unwrap();
+        epochs
+            .iter()
+            .map(|e| (loss(e, "train_loss"), loss(e, "val_seen_loss")))
+            .collect()
+    };
+    assert_eq!(losses(&resumed), losses(&through));
+    let (a, b) = (
+        TensorFile::read(&checkpoint("cut")).unwrap(),
+        TensorFile::read(&checkpoint("through")).unwrap(),
+    );
+    assert!(a.tensors.keys().any(|n| n.starts_with("adamw.")));
+    assert_eq!(
+        a.tensors, b.tensors,
+        "the parameters and the moments, bit for bit"
+    );
+    assert_eq!(a.metadata, b.metadata);
+
+    // Without the optimiser's state the run goes on, warned of, and ends elsewhere.
+    let o = train(&dir("stripped"), &two);
+    let stderr = String::from_utf8_lossy(&o.stderr);
+    assert!(
+        stderr.contains("WARN") && stderr.contains("AdamW's moments start afresh"),
+        "{stderr}"
+    );
+    let restarted = log_of(&o);
+    assert_eq!(losses(&restarted)[0], losses(&through)[0]);
+    assert_ne!(losses(&restarted)[1], losses(&through)[1]);
 }
 
 #[test]

@@ -3,6 +3,7 @@
 //! training; the flat baselines (Seq2Seq, Progress Monitor, Cross-Modal Attention) and the
 //! flattened-HCM ablation.
 
+pub mod adamw;
 pub mod attention;
 pub mod encoders;
 pub mod flat;

@@ -5,16 +5,18 @@
 //! Windows of several episodes ("lanes") train side by side, each lane's LSTM states carried
 //! from its previous window with the gradients cut (truncated backpropagation through time).
 //! Every parameter and every dropout mask is drawn from one seeded generator, so a run is
-//! repeatable on one thread. The low level exports to `rt`'s safetensors layout; the high
+//! repeatable on one thread; a checkpoint keeps that generator's place and the optimiser's
+//! moments, so a run resumed from one is the same run. The low level exports to `rt`'s safetensors layout; the high
 //! level and encoders to the reasoner's file.
 
 use std::collections::BTreeMap;
 
 use candle_core::{D, DType, Device, Tensor, Var};
-use candle_nn::{AdamW, Optimizer, ParamsAdamW, VarBuilder, VarMap};
+use candle_nn::{ParamsAdamW, VarBuilder, VarMap};
 use rand::{RngExt, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 
+use super::adamw::AdamW;
 use super::attention::Dropout;
 use super::encoders::{Frozen, RgbEncoder};
 use super::flat::{Flat, FlatDims, write_flat_metadata};
@@ -192,6 +194,9 @@ impl Model {
     }
 }
 
+/// The metadata key, in a checkpoint, of how many words the dropout generator has drawn.
+const DROPOUT_DRAWS_KEY: &str = "dropout_draws";
+
 /// The agent and its optimiser.
 pub struct Trainer {
     dims: AgentDims,
@@ -243,7 +248,7 @@ impl Trainer {
         };
         let mut rng = ChaCha8Rng::seed_from_u64(seed);
         seeded_init(&varmap, &mut rng)?;
-        let optimiser = optimiser_for(varmap.all_vars(), &settings)?;
+        let optimiser = optimiser_for(sorted(&varmap), &settings)?;
         Ok(Self {
             dims,
             varmap,
@@ -464,15 +469,58 @@ impl Trainer {
         Ok(self.loss(batch, carried, false)?.1)
     }
 
-    /// Every parameter as a safetensors checkpoint.
+    /// Every parameter as a safetensors checkpoint, with the optimiser's moments and where
+    /// the dropout draws have got to, so that [`Trainer::load`] goes on exactly from here.
     pub fn save(&self, path: &std::path::Path) -> candle_core::Result<()> {
-        self.varmap.save(path)
+        let mut file = self.export(|_| true)?;
+        self.optimiser.write_state(&mut file)?;
+        file.metadata.insert(
+            DROPOUT_DRAWS_KEY.to_owned(),
+            self.rng.get_word_pos().to_string(),
+        );
+        file.write(path)
+            .map_err(|e| candle_core::Error::Msg(e.to_string()))
     }
 
-    /// Takes the parameters of a checkpoint [`Trainer::save`] wrote. The optimiser's moments
-    /// start afresh.
-    pub fn load(&mut self, path: &std::path::Path) -> candle_core::Result<()> {
-        self.varmap.load(path)
+    /// Takes the parameters of a checkpoint [`Trainer::save`] wrote, and the optimiser's
+    /// moments and the dropout draws' place, so that the run goes on as if never stopped.
+    /// `false` where the checkpoint has only parameters (written before the rest was kept):
+    /// the moments then start afresh and the draws where a new run's would.
+    pub fn load(&mut self, path: &std::path::Path) -> candle_core::Result<bool> {
+        let msg = |e: crate::rt::weights::WeightsError| candle_core::Error::Msg(e.to_string());
+        let file = TensorFile::read(path).map_err(msg)?;
+        let mut found = Vec::new();
+        for (name, var) in sorted(&self.varmap) {
+            found.push((
+                var.clone(),
+                file.get_shaped(&name, var.dims()).map_err(msg)?,
+            ));
+        }
+        let draws = match file.metadata.get(DROPOUT_DRAWS_KEY) {
+            Some(d) => Some(d.parse::<u128>().map_err(|e| {
+                candle_core::Error::Msg(format!("{DROPOUT_DRAWS_KEY} = {d:?} is not a count: {e}"))
+            })?),
+            None => None,
+        };
+        let exact = self.optimiser.read_state(&file)?;
+        if exact != draws.is_some() {
+            return Err(candle_core::Error::Msg(format!(
+                "has {} of the optimiser's state and the dropout draws' place; a checkpoint \
+                 has both or neither",
+                if exact { "the first" } else { "the second" }
+            )));
+        }
+        for (var, t) in found {
+            var.set(&Tensor::from_slice(
+                &t.values,
+                t.shape.as_slice(),
+                var.device(),
+            )?)?;
+        }
+        if let Some(d) = draws {
+            self.rng.set_word_pos(d);
+        }
+        Ok(exact)
     }
 
     /// Takes every parameter from `files`, weights [`Trainer::export_high_level`] and
@@ -523,13 +571,14 @@ impl Trainer {
                 "no parameter of this agent is named {p}…"
             )));
         }
-        let (names, vars): (Vec<String>, Vec<Var>) = all
+        let learning: Vec<(String, Var)> = all
             .into_iter()
             .filter(|(name, _)| {
                 prefixes.is_empty() || prefixes.iter().any(|p| name.starts_with(p.as_str()))
             })
-            .unzip();
-        self.optimiser = optimiser_for(vars, &self.settings)?;
+            .collect();
+        let names = learning.iter().map(|(name, _)| name.clone()).collect();
+        self.optimiser = optimiser_for(learning, &self.settings)?;
         Ok(names)
     }
 
@@ -595,7 +644,7 @@ impl Trainer {
 }
 
 /// AdamW over `vars` at the settings' learning rate and weight decay.
-fn optimiser_for(vars: Vec<Var>, settings: &TrainSettings) -> candle_core::Result<AdamW> {
+fn optimiser_for(vars: Vec<(String, Var)>, settings: &TrainSettings) -> candle_core::Result<AdamW> {
     AdamW::new(
         vars,
         ParamsAdamW {

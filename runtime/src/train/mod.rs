@@ -336,6 +336,18 @@ pub fn train(cfg: &Config, plan: &TrainPlan) -> Result<TrainLog, DatasetError> {
             t.trainable
         )));
     }
+    // Before a checkpoint is loaded, so that the moments it keeps go to the parameters
+    // that learn.
+    if !t.trainable.is_empty() {
+        let learning = trainer.train_only(&t.trainable).map_err(|e| {
+            DatasetError::BadInput(format!("train.trainable = {:?}: {e}", t.trainable))
+        })?;
+        tracing::info!(
+            "only {} of the parameters learn: {}",
+            learning.len(),
+            learning.join(", ")
+        );
+    }
     let mut log = match earlier {
         Some(mut log) => {
             // Demos grown by `collect --along` since may name a renderer the earlier epochs
@@ -344,7 +356,7 @@ pub fn train(cfg: &Config, plan: &TrainPlan) -> Result<TrainLog, DatasetError> {
                 std::mem::take(&mut log.demos_renderers),
                 manifest.renderers.iter().cloned(),
             );
-            trainer
+            let exact = trainer
                 .load(&checkpoint)
                 .map_err(|e| DatasetError::BadInput(format!("{}: {e}", checkpoint.display())))?;
             tracing::info!(
@@ -352,6 +364,14 @@ pub fn train(cfg: &Config, plan: &TrainPlan) -> Result<TrainLog, DatasetError> {
                 log.epochs.len(),
                 checkpoint.display()
             );
+            if !exact {
+                tracing::warn!(
+                    "{}: written before checkpoints kept the optimiser's state: AdamW's moments \
+                     start afresh and dropout draws anew, so the rest of the run will differ from \
+                     an uninterrupted one's",
+                    checkpoint.display()
+                );
+            }
             warn_of_changes(&log, cfg, &log_file);
             log
         }
@@ -363,16 +383,6 @@ pub fn train(cfg: &Config, plan: &TrainPlan) -> Result<TrainLog, DatasetError> {
             new_log(cfg, &dims, &manifest, plan.init.clone())
         }
     };
-    if !t.trainable.is_empty() {
-        let learning = trainer.train_only(&t.trainable).map_err(|e| {
-            DatasetError::BadInput(format!("train.trainable = {:?}: {e}", t.trainable))
-        })?;
-        tracing::info!(
-            "only {} of the parameters learn: {}",
-            learning.len(),
-            learning.join(", ")
-        );
-    }
     let window = t.tbptt_steps as usize;
     let rgb_maps = reads_cached_maps(cfg, &manifest, &plan.demos);
     let top_down = match &dims {
