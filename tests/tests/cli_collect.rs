@@ -51,6 +51,11 @@ fn demos_repeat_byte_for_byte_and_re_drive_the_ground_truth() {
     let train = &manifest.splits[0];
     let chunk = demos::read_chunk(&a, &train.chunks[0]).unwrap();
     assert_eq!(chunk.steps() as u64, train.steps);
+    assert_eq!(
+        train.chunk_steps,
+        [train.steps],
+        "each chunk's steps counted"
+    );
     let truth: std::collections::BTreeMap<_, _> =
         read_ground_truth(&split_gt_file(small_benchmark(), Split::Train))
             .unwrap()
@@ -197,6 +202,11 @@ fn a_recorded_run_adds_its_episodes_with_the_oracles_labels_and_no_low_level_tar
         }
     );
     assert!(chunk.expert.iter().all(|&e| e == 0), "the agent drove");
+    assert_eq!(
+        train.chunk_steps,
+        [train.steps - added.steps, added.steps],
+        "the added chunk's steps counted after the collection's"
+    );
 
     // One step per recorded command, labelled as the recorded observation was.
     let channels = robovln_runtime::replay::read_channels(&record).unwrap();

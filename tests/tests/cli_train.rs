@@ -219,6 +219,9 @@ fn a_decay_over_the_run_lowers_each_epoch_s_learning_rate_and_none_holds_it() {
         fallen[0] >= 0.0015 && fallen[0] <= 0.003 && fallen[1] <= 0.0015 && fallen[1] < fallen[0],
         "{fallen:?}"
     );
+    // The manifest counts the epoch's steps, so the fall reaches 0 only after the last one:
+    // no step trains at 0.
+    assert!(fallen[1] > 0.0, "{fallen:?}");
 }
 
 #[test]

@@ -150,7 +150,7 @@ pub fn collect_along(
         let steps: usize = driven.iter().map(|d| d.ticks.len()).sum();
         let bar = crate::progress::bar(driven.len() as u64, "episodes", "rendering");
         let groups: Vec<&[Driven]> = driven.chunks(EPISODES_PER_CHUNK).collect();
-        type Written = (String, BTreeSet<String>);
+        type Written = (String, u64, BTreeSet<String>);
         let written: Vec<Result<Written, DatasetError>> = pool.install(|| {
             groups
                 .par_iter()
@@ -159,22 +159,30 @@ pub fn collect_along(
                     let (mut chunk, drawn_by) = render(cfg, &plan.data, &camera, &episodes, group)?;
                     chunk.cache_maps(encoder, &format!("chunk {}", index + k))?;
                     bar.inc(group.len() as u64);
-                    write_chunk(&plan.demos, PREFIX, index + k, &chunk).map(|n| (n, drawn_by))
+                    let steps = chunk.steps() as u64;
+                    write_chunk(&plan.demos, PREFIX, index + k, &chunk)
+                        .map(|n| (n, steps, drawn_by))
                 })
                 .collect()
         });
         bar.finish_and_clear();
         let mut chunks = Vec::new();
+        let mut chunk_steps = Vec::new();
         let mut drawn = Vec::new();
         for w in written {
-            let (name, drawn_by) = w?;
+            let (name, steps, drawn_by) = w?;
             chunks.push(name);
+            chunk_steps.push(steps);
             drawn.extend(drawn_by);
         }
         manifest.renderers =
             super::renderers_of_both(std::mem::take(&mut manifest.renderers), drawn);
         index += chunks.len();
         let split = &mut manifest.splits[train_at];
+        // A manifest from before chunks were counted stays uncounted: a part would mislead.
+        if split.chunk_steps.len() == split.chunks.len() {
+            split.chunk_steps.extend(chunk_steps);
+        }
         split.episodes += driven.len() as u64;
         split.steps += steps as u64;
         split.chunks.extend(chunks.iter().cloned());

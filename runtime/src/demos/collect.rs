@@ -162,10 +162,12 @@ pub fn collect(
             episodes: take as u64,
             steps: 0,
             chunks: Vec::new(),
+            chunk_steps: Vec::new(),
         };
         for w in written {
             let (name, steps, drawn_by) = w?;
             demos.chunks.push(name);
+            demos.chunk_steps.push(steps);
             demos.steps += steps;
             renderers.extend(drawn_by);
         }

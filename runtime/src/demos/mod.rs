@@ -136,6 +136,30 @@ pub struct SplitDemos {
     pub steps: u64,
     /// Chunk file names, in order.
     pub chunks: Vec<String>,
+    /// Each chunk's steps, in the same order; empty in manifests written before they were
+    /// counted.
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub chunk_steps: Vec<u64>,
+}
+
+impl SplitDemos {
+    /// The steps `chunks` (names of this split's) hold together: counted where the manifest
+    /// counts each chunk's, else estimated from the split's mean per chunk.
+    pub fn steps_of(&self, chunks: &[String]) -> f64 {
+        if self.chunk_steps.len() == self.chunks.len() {
+            let counted: Option<u64> = chunks
+                .iter()
+                .map(|c| {
+                    let at = self.chunks.iter().position(|n| n == c)?;
+                    Some(self.chunk_steps[at])
+                })
+                .sum();
+            if let Some(steps) = counted {
+                return steps as f64;
+            }
+        }
+        self.steps as f64 * chunks.len() as f64 / self.chunks.len().max(1) as f64
+    }
 }
 
 /// One chunk, read back.
@@ -480,6 +504,28 @@ pub fn write_chunk(
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn a_split_counts_its_chunks_steps_where_recorded_and_estimates_them_where_not() {
+        let names = |n: &[&str]| n.iter().map(|&c| c.to_owned()).collect::<Vec<_>>();
+        let mut split = SplitDemos {
+            split: "train".into(),
+            episodes: 48,
+            steps: 600,
+            chunks: names(&["a", "b", "c"]),
+            chunk_steps: vec![100, 200, 300],
+        };
+        // Counted, each chunk's own (the mean per chunk is 200).
+        assert_eq!(split.steps_of(&names(&["c", "b"])), 500.0);
+        assert_eq!(split.steps_of(&names(&["c", "c"])), 600.0, "taken twice");
+        assert_eq!(split.steps_of(&[]), 0.0);
+        // A name the split does not hold, or a manifest without the counts: the mean.
+        assert_eq!(split.steps_of(&names(&["c", "z"])), 400.0);
+        split.chunk_steps.clear();
+        assert_eq!(split.steps_of(&names(&["c", "b"])), 400.0);
+        split.chunk_steps = vec![100, 200];
+        assert_eq!(split.steps_of(&names(&["c"])), 200.0, "counts of a part");
+    }
 
     #[test]
     fn a_chunk_with_cached_feature_maps_reads_back_as_written() {

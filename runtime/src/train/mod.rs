@@ -399,10 +399,7 @@ pub fn train(cfg: &Config, plan: &TrainPlan) -> Result<TrainLog, DatasetError> {
         }
         let began = clock.now_ns();
         let order = epoch_chunks(&train_split.chunks, t.epoch_chunks as usize, t.seed, epoch);
-        let share = order.len() as f64 / train_split.chunks.len().max(1) as f64;
-        // The epoch's demonstration steps, estimated from the split's: the chunks' own counts
-        // are not in the manifest.
-        let epoch_steps = train_split.steps as f64 * share;
+        let epoch_steps = train_split.steps_of(&order);
         let bar = crate::progress::bar(epoch_steps as u64, "steps", &format!("epoch {epoch}"));
         let mut rng = ChaCha8Rng::seed_from_u64(t.seed ^ u64::from(epoch).wrapping_mul(0x9e37));
         let mut shuffle = |v: &mut Vec<usize>| v.shuffle(&mut rng);
@@ -894,8 +891,11 @@ fn validate(
         n => n.min(split.chunks.len()),
     };
     let mut stream = Lanes::new(dir, &split.chunks[..n], spec, tokens, &mut keep);
-    let share = n as f64 / split.chunks.len().max(1) as f64;
-    let bar = crate::progress::bar((split.steps as f64 * share) as u64, "steps", "val_seen");
+    let bar = crate::progress::bar(
+        split.steps_of(&split.chunks[..n]) as u64,
+        "steps",
+        "val_seen",
+    );
     let mut sum = LossSum::default();
     let mut carried = Carried::default();
     while let Some(batch) = stream.next_batch()? {

@@ -43,7 +43,7 @@ mod tests {
         let rate = |epoch, done| learning_rate(2e-4, 4, 4, epoch, done);
         assert_eq!(rate(1, 0.0), 2e-4);
         assert!((rate(3, 0.0) - 1e-4).abs() < 1e-18);
-        // A share past the end of the epoch (the bar's length is an estimate) is the end.
+        // A share past the end of the epoch (an older manifest's steps are estimated) is the end.
         assert_eq!(rate(4, 1.3), 0.0);
     }
 }
