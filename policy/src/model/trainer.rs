@@ -6,8 +6,8 @@
 //! from its previous window with the gradients cut (truncated backpropagation through time).
 //! Every parameter and every dropout mask is drawn from one seeded generator, so a run is
 //! repeatable on one thread; a checkpoint keeps that generator's place and the optimiser's
-//! moments, so a run resumed from one is the same run. The low level exports to `rt`'s safetensors layout; the high
-//! level and encoders to the reasoner's file.
+//! moments, so a run resumed from one is the same run. The low level exports to `rt`'s
+//! safetensors layout; the high level and encoders to the reasoner's file.
 
 use std::collections::BTreeMap;
 
