@@ -85,9 +85,9 @@ pub struct AgentConfig {
     pub stop_phase_ticks: u32,
     /// A hierarchical agent's high level enters the stop phase only when it gives it at least
     /// this probability; below, it takes the likeliest of the three moves. 0 takes the
-    /// likeliest sub-goal of all four. 0.6 is what the shipped weights were judged at, and
-    /// 0.7 was the best on val_seen for the ones shipped before them (docs/results.md)
-    /// [probability].
+    /// likeliest sub-goal of all four, as does anything up to 0.25 (the likeliest of four has
+    /// at least that). 0 was the best on all of val_seen for the shipped weights, of 0 to 0.7;
+    /// the weights shipped before them were judged at 0.7 (docs/results.md) [probability].
     pub stop_phase_probability: f64,
     /// No agent but the expert ends an episode before this tick: a hierarchical agent's high
     /// level does not choose the stop phase (it takes the likeliest of the three moves), and
@@ -277,7 +277,7 @@ impl Default for AgentConfig {
             subgoal_embedding_dim: 32,
             stop_probability: 0.5,
             stop_phase_ticks: 15,
-            stop_phase_probability: 0.6,
+            stop_phase_probability: 0.0,
             earliest_stop_tick: 0,
             feed_previous_subgoal: false,
             progress_head: false,
