@@ -81,7 +81,8 @@ pub struct AgentConfig {
     pub stop_probability: f64,
     /// A hierarchical agent also declares the episode done once its high level has chosen the
     /// stop phase for this many ticks in a row (the expert's stop phase lasts about 27); 0
-    /// leaves stopping to the low level's stop head alone [ticks].
+    /// leaves stopping to the low level's stop head alone. 1, its first tick, was the best on
+    /// all of val_seen for the shipped weights, of 0, 1, 3, 6 and 15 (docs/results.md) [ticks].
     pub stop_phase_ticks: u32,
     /// A hierarchical agent's high level enters the stop phase only when it gives it at least
     /// this probability; below, it takes the likeliest of the three moves. 0 takes the
@@ -276,7 +277,7 @@ impl Default for AgentConfig {
             depth_feature_dim: 64,
             subgoal_embedding_dim: 32,
             stop_probability: 0.5,
-            stop_phase_ticks: 15,
+            stop_phase_ticks: 1,
             stop_phase_probability: 0.0,
             earliest_stop_tick: 0,
             feed_previous_subgoal: false,
