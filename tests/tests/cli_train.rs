@@ -235,7 +235,7 @@ fn agents_not_built_and_demos_of_another_dataset_exit_2() {
         assert_refused(&o, &["agent.kind", why]);
     }
     // Settings that do not fit the agent: (agent, settings, what the refusal names).
-    let misfits: [(&str, &[&str], &[&str]); 14] = [
+    let misfits: [(&str, &[&str], &[&str]); 16] = [
         // Its own previous sub-goal, for a high level that takes none.
         (
             "hcm",
@@ -292,6 +292,18 @@ fn agents_not_built_and_demos_of_another_dataset_exit_2() {
             "pm",
             &["agent.attention_match=true"],
             &["agent.attention_match", "pm"],
+        ),
+        // A goal query, for the high level without vision, which has no contexts to pool.
+        (
+            "hcm_novision",
+            &["agent.goal_query=true", "agent.instruction_attention=true"],
+            &["agent.goal_query", "hcm_novision"],
+        ),
+        // A goal query with no attention over the instruction to stand beside.
+        (
+            "hcm",
+            &["agent.goal_query=true"],
+            &["agent.goal_query", "agent.instruction_attention = true"],
         ),
         // A slower reasoner, for an agent with no high level to hold.
         (
@@ -597,11 +609,13 @@ fn an_ensemble_drives_as_its_high_levels_vote_and_misfit_members_exit_2() {
 }
 
 #[test]
-fn with_a_top_down_memory_and_the_match_it_drives_without_allocating_and_another_camera_exits_2() {
+fn with_a_top_down_memory_the_match_and_a_goal_query_it_drives_without_allocating_and_another_camera_exits_2()
+ {
     let tmp = tempfile::tempdir().unwrap();
     let w = tmp.path().join("w");
-    // The match, the floor's colour and the look-ahead head ride along: each of the three
-    // contexts then carries the match, and each memory cell the colour.
+    // The match, the floor's colour, the look-ahead head and the goal query ride along:
+    // each of the three contexts then carries the match, each memory cell the colour, and
+    // the goal query pools the three a second time.
     let memory = [
         "--set",
         "agent.top_down_map=true",
@@ -611,6 +625,10 @@ fn with_a_top_down_memory_and_the_match_it_drives_without_allocating_and_another
         "agent.top_down_floor_colour=true",
         "--set",
         "agent.lookahead_head=true",
+        "--set",
+        "agent.instruction_attention=true",
+        "--set",
+        "agent.goal_query=true",
     ];
     let log = log_of(&train(
         &w,
@@ -630,6 +648,8 @@ fn with_a_top_down_memory_and_the_match_it_drives_without_allocating_and_another
     assert_eq!(high.tensors["high.map_cells.weight"].shape[1], 9);
     assert_eq!(recorded("lookahead_head").as_deref(), Some("1"));
     assert_eq!(high.tensors["high.lookahead.weight"].shape[0], 4);
+    assert_eq!(recorded("goal_query").as_deref(), Some("1"));
+    assert!(high.tensors.contains_key("high.goal_query"));
     let m = log_of(&run_hcm(&tmp.path().join("run"), &w, &DRIVE_40_TICKS));
     assert_eq!(m["ticks"], 40, "{m}");
     assert_eq!(m["allocations_after_warmup"], 0, "{m}");

@@ -146,6 +146,13 @@ pub struct AgentConfig {
     /// record whether they were trained with it. Tried over two draws of six epochs, it drove
     /// worse (docs/results.md) [bool].
     pub attention_match: bool,
+    /// The HCM high level pools its words' cross-modal contexts a second time, with a
+    /// learned query of its own that no state moves, beside the LSTM state's attention, so
+    /// that the goal's words ("stop by the grey sofa") are held against the frames and the
+    /// memory at every step, whatever part of the route the state attends to. Needs
+    /// `agent.instruction_attention`; the hierarchical agents but `hcm_novision` have it, the
+    /// flat ones refuse it. Weights record whether they were trained with it [bool].
+    pub goal_query: bool,
     /// A high level with a progress head enters the stop phase, whatever its probability,
     /// once it estimates more than this share of the episode done; 1 never [share].
     pub stop_phase_progress: f64,
@@ -288,6 +295,7 @@ impl Default for AgentConfig {
             top_down_map: false,
             top_down_floor_colour: false,
             attention_match: false,
+            goal_query: false,
             stop_phase_progress: 1.0,
             feed_previous_command: false,
             oracle_subgoals: false,

@@ -138,7 +138,7 @@ pub const TOP_DOWN_HEIGHT_KEY: &str = "top_down_camera_height_m";
 pub const TOP_DOWN_FLOOR_KEY: &str = "top_down_floor_colour";
 
 /// The metadata keys a high-level file records its sizes under.
-const META: [&str; 16] = [
+const META: [&str; 17] = [
     "vocabulary",
     "d_model",
     "heads",
@@ -155,6 +155,7 @@ const META: [&str; 16] = [
     "odometry",
     "attention_match",
     "lookahead_head",
+    "goal_query",
 ];
 
 /// The name weights record for the text encoder: MiniLM's, or learned word embeddings.
@@ -185,6 +186,7 @@ pub fn write_high_metadata(file: &mut TensorFile, dims: &HighLevelDims) {
         usize::from(dims.odometry),
         usize::from(dims.attention_match),
         usize::from(dims.lookahead_head),
+        usize::from(dims.goal_query),
     ];
     for (k, v) in META.iter().zip(values) {
         file.metadata.insert((*k).to_owned(), v.to_string());
@@ -273,6 +275,7 @@ pub fn read_high_metadata(file: &TensorFile) -> Result<HighLevelDims> {
         odometry: meta_flag(file, META[13], false)?,
         attention_match: meta_flag(file, META[14], false)?,
         lookahead_head: meta_flag(file, META[15], false)?,
+        goal_query: meta_flag(file, META[16], false)?,
         top_down: top_down_spec(file)?,
         pretrained_rgb: named(
             file,

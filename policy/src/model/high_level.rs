@@ -18,6 +18,11 @@
 //! to, a value a head ([`CrossAttentionBlock::forward_matched`]), so the LSTM can tell the
 //! grey sofa in view from none.
 //!
+//! With `goal_query`, a learned query of the high level's own, which no state moves,
+//! attends over the tokens once an episode, and pools each token's contexts with its weights
+//! as a further input: the goal's words ("stop by the grey sofa") held against the frames and
+//! the memory at every step, whatever part of the route the LSTM's state attends to.
+//!
 //! Without vision (the `hcm_novision` ablation) the LSTM sees the pooled instruction and the
 //! previous sub-goal only. With early fusion (the `hcm_early_fusion` ablation) each grid cell's
 //! RGB and depth channels become one key, and one block attends to the fused grid.
@@ -91,6 +96,9 @@ pub struct HighLevelDims {
     pub top_down: Option<MapSpec>,
     /// Each token's context carries how well it matched the grid, a value a head.
     pub attention_match: bool,
+    /// A learned query of its own pools the tokens' contexts as a further input, beside the
+    /// LSTM state's. Needs `instruction_attention` and vision.
+    pub goal_query: bool,
 }
 
 /// What the high level is given at each of `B·T` steps, in sequence-major order.
@@ -130,6 +138,8 @@ pub struct HighLevel {
     query: Option<Linear>,
     /// The tokens' attention to the top-down memory, with `top_down`.
     map: Option<MapAttention>,
+    /// `[1, d]` the query no state moves, with `goal_query`.
+    goal_query: Option<Tensor>,
 }
 
 /// The top-down memory's cells as keys, each with its place's code, and the block that
@@ -154,6 +164,8 @@ enum Seen {
         globals: Option<Tensor>,
         /// `[B, T, ODOMETRY]`; `None` without odometry.
         odometry: Option<Tensor>,
+        /// `[B, 1, L]` the goal query's weights over the tokens; `None` without one.
+        goal: Option<Tensor>,
     },
 }
 
@@ -196,9 +208,17 @@ impl HighLevel {
         let cells = GRID_SIDE * GRID_SIDE;
         let contexts = if dims.early_fusion { 1 } else { 2 } + usize::from(dims.top_down.is_some());
         let context = d + if dims.attention_match { dims.heads } else { 0 };
+        if dims.goal_query && !(dims.vision && dims.instruction_attention) {
+            return Err(candle_core::Error::Msg(
+                "a goal query pools the contexts beside the LSTM state's attention; the high \
+                 level has no such contexts without vision and instruction attention"
+                    .into(),
+            ));
+        }
+        let pooled_contexts = if dims.goal_query { 2 } else { 1 } * contexts;
         let inputs = match (dims.vision, dims.instruction_attention) {
             // The attended words beside the contexts.
-            (true, true) => contexts * context + d + dims.rgb + dims.depth + dims.embedding,
+            (true, true) => pooled_contexts * context + d + dims.rgb + dims.depth + dims.embedding,
             (true, false) => contexts * context + dims.rgb + dims.depth + dims.embedding,
             (false, _) => d + dims.embedding,
         } + if dims.odometry { ODOMETRY } else { 0 };
@@ -249,6 +269,10 @@ impl HighLevel {
             query: dims
                 .instruction_attention
                 .then(|| linear(dims.hidden, d, vb.pp("instruction_query")))
+                .transpose()?,
+            goal_query: dims
+                .goal_query
+                .then(|| vb.get((1, d), "goal_query"))
                 .transpose()?,
             map: match (dims.top_down, dims.vision) {
                 (None, _) => None,
@@ -495,6 +519,7 @@ impl HighLevel {
                 contexts: Vec::new(),
                 globals: None,
                 odometry,
+                goal: None,
             });
         }
         let (_, l, _) = text.features.dims3()?;
@@ -504,33 +529,49 @@ impl HighLevel {
             .map(|c| c.reshape((b, t, l, ())))
             .collect::<Result<_>>()?;
         let globals = Tensor::cat(&[&rgb.global, &depth.global], D::Minus1)?.reshape((b, t, ()))?;
+        let goal = self
+            .goal_query
+            .as_ref()
+            .map(|q| {
+                attention_weights(&q.broadcast_as((b, q.dim(1)?))?, &text.features, &text.mask)
+            })
+            .transpose()?;
         Ok(Seen::Tokens {
             contexts,
             globals: Some(globals),
             odometry,
+            goal,
         })
     }
 
     /// Step `i` of `seen`, `[B, inputs − embedding]`; `h` `[B, hidden]` is the LSTM's output
     /// at the step before, which attends over the tokens when they are not pooled yet.
     fn seen_at(&self, seen: &Seen, text: &Instruction, i: usize, h: &Tensor) -> Result<Tensor> {
-        let (contexts, globals, odometry) = match seen {
+        let (contexts, globals, odometry, goal) = match seen {
             Seen::Pooled(x) => return x.narrow(1, i, 1)?.squeeze(1),
             Seen::Tokens {
                 contexts,
                 globals,
                 odometry,
-            } => (contexts, globals, odometry),
+                goal,
+            } => (contexts, globals, odometry, goal),
         };
         let query = self.query.as_ref().ok_or_else(|| {
             candle_core::Error::Msg("instruction attention without its query".into())
         })?;
         let weights = attention_weights(&query.forward(h)?, &text.features, &text.mask)?;
-        let pool = |x: &Tensor| weights.matmul(&x.contiguous()?)?.squeeze(1);
-        let mut parts = contexts
+        let pool_with = |w: &Tensor, x: &Tensor| w.matmul(&x.contiguous()?)?.squeeze(1);
+        let pool = |x: &Tensor| pool_with(&weights, x);
+        let at_step = contexts
             .iter()
-            .map(|c| pool(&c.narrow(1, i, 1)?.squeeze(1)?))
+            .map(|c| c.narrow(1, i, 1)?.squeeze(1))
             .collect::<Result<Vec<_>>>()?;
+        let mut parts = at_step.iter().map(pool).collect::<Result<Vec<_>>>()?;
+        if let Some(g) = goal {
+            for c in &at_step {
+                parts.push(pool_with(g, c)?);
+            }
+        }
         if let Some(g) = globals {
             parts.push(g.narrow(1, i, 1)?.squeeze(1)?);
         }
@@ -660,3 +701,6 @@ mod top_down_tests;
 
 #[cfg(test)]
 mod match_tests;
+
+#[cfg(test)]
+mod goal_query_tests;

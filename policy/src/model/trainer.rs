@@ -714,6 +714,7 @@ pub(crate) mod tests {
             odometry: false,
             top_down: None,
             attention_match: false,
+            goal_query: false,
         },
         low: LowLevelDims {
             rgb: 16,

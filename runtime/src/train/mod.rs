@@ -660,6 +660,20 @@ fn agent_dims(cfg: &Config, vocabulary: usize) -> Result<AgentDims, DatasetError
             kind.name()
         )));
     }
+    if cfg.agent.goal_query && (kind.is_flat() || kind == AgentKind::HcmNovision) {
+        return Err(DatasetError::BadInput(format!(
+            "agent.goal_query = true: a query of the HCM high level's own over the words' \
+             contexts, which {} has not",
+            kind.name()
+        )));
+    }
+    if cfg.agent.goal_query && !cfg.agent.instruction_attention {
+        return Err(DatasetError::BadInput(
+            "agent.goal_query = true: a second pooling beside the LSTM state's attention over \
+             the instruction, which needs agent.instruction_attention = true"
+                .into(),
+        ));
+    }
     if cfg.agent.odometry && kind.is_flat() {
         return Err(DatasetError::BadInput(format!(
             "agent.odometry = true: an input of a hierarchical high level, which {} has not",
@@ -833,6 +847,7 @@ fn hcm_dims(cfg: &Config, vocabulary: usize) -> HcmDims {
                 floor_colour: a.top_down_floor_colour,
             }),
             attention_match: a.attention_match,
+            goal_query: a.goal_query,
         },
         low: LowLevelDims {
             rgb: a.rgb_feature_dim as usize,
