@@ -6,7 +6,7 @@
 use candle_core::{Result, Tensor, Var, backprop::GradStore};
 use candle_nn::ParamsAdamW;
 
-use crate::rt::weights::TensorFile;
+use crate::rt::weights::{self, TensorFile};
 
 /// The metadata key of the optimiser's step count in a checkpoint.
 const STEPS_KEY: &str = "adamw.steps";
@@ -132,15 +132,20 @@ impl AdamW {
             }
         }
         for (moment, t) in found {
-            moment.set(&Tensor::from_slice(
-                &t.values,
-                t.shape.as_slice(),
-                moment.device(),
-            )?)?;
+            set_stored(moment, t)?;
         }
         self.steps = steps;
         Ok(true)
     }
+}
+
+/// Sets `var` to the values of `stored`, whose shape the caller has checked is its own.
+pub(super) fn set_stored(var: &Var, stored: &weights::Tensor) -> Result<()> {
+    var.set(&Tensor::from_slice(
+        &stored.values,
+        stored.shape.as_slice(),
+        var.device(),
+    )?)
 }
 
 #[cfg(test)]

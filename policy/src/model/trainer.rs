@@ -16,7 +16,7 @@ use candle_nn::{ParamsAdamW, VarBuilder, VarMap};
 use rand::{RngExt, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 
-use super::adamw::AdamW;
+use super::adamw::{AdamW, set_stored};
 use super::attention::Dropout;
 use super::encoders::{Frozen, RgbEncoder};
 use super::flat::{Flat, FlatDims, write_flat_metadata};
@@ -511,11 +511,7 @@ impl Trainer {
             )));
         }
         for (var, t) in found {
-            var.set(&Tensor::from_slice(
-                &t.values,
-                t.shape.as_slice(),
-                var.device(),
-            )?)?;
+            set_stored(&var, t)?;
         }
         if let Some(d) = draws {
             self.rng.set_word_pos(d);
@@ -548,11 +544,7 @@ impl Trainer {
                     var.dims()
                 )));
             }
-            var.set(&Tensor::from_slice(
-                &t.values,
-                t.shape.as_slice(),
-                var.device(),
-            )?)?;
+            set_stored(&var, t)?;
         }
         Ok(seeded)
     }
