@@ -151,7 +151,9 @@ pub struct AgentConfig {
     /// that the goal's words ("stop by the grey sofa") are held against the frames and the
     /// memory at every step, whatever part of the route the state attends to. Needs
     /// `agent.instruction_attention`; the hierarchical agents but `hcm_novision` have it, the
-    /// flat ones refuse it. Weights record whether they were trained with it [bool].
+    /// flat ones refuse it. Weights record whether they were trained with it. Tried over two
+    /// draws of six epochs, its stop phase fired in the first seconds of a quarter of the
+    /// episodes, and it drove worse (docs/results.md) [bool].
     pub goal_query: bool,
     /// A high level with a progress head enters the stop phase, whatever its probability,
     /// once it estimates more than this share of the episode done; 1 never [share].
