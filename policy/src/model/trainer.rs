@@ -849,6 +849,20 @@ pub(crate) mod tests {
         }
     }
 
+    /// The high level of an untrained agent of `dims`, as exported: what weights trained
+    /// without a feature look like, beside a run trained with it.
+    pub(crate) fn untrained_high_level(dims: HcmDims) -> TensorFile {
+        Trainer::new(dims, 7, SETTINGS)
+            .unwrap()
+            .export_high_level("hcm", "test")
+            .unwrap()
+    }
+
+    /// The LSTM's input width of a high level's file.
+    pub(crate) fn high_lstm_inputs(file: &TensorFile) -> usize {
+        file.tensors["high.lstm.weight_ih_l0"].shape[1]
+    }
+
     /// Frames that tell the sub-goal: brighter for turning, so a policy can learn it. Lane 1
     /// ends two steps early and is padded.
     pub(crate) fn batch(seed: u64) -> Batch {

@@ -7,8 +7,9 @@ use candle_core::{Device, Tensor};
 use super::{HighLevelDims, attention_weights};
 use crate::model::encoders::Frozen;
 use crate::model::hcm::{HcmDims, HcmReasoner};
-use crate::model::trainer::Trainer;
-use crate::model::trainer::tests::{DIMS, Driven, SETTINGS, trains_and_drives_as_trained};
+use crate::model::trainer::tests::{
+    DIMS, Driven, trains_and_drives_as_trained, untrained_high_level,
+};
 
 #[test]
 fn the_weights_skip_padding_and_follow_the_query() {
@@ -61,10 +62,7 @@ fn with_attention_the_high_level_trains_and_drives_as_trained() {
     assert!(reasoner.dims().instruction_attention, "the file records it");
 
     // Weights without it read as without it.
-    let plain = Trainer::new(DIMS, 7, SETTINGS)
-        .unwrap()
-        .export_high_level("hcm", "test")
-        .unwrap();
+    let plain = untrained_high_level(DIMS);
     let reasoner = HcmReasoner::from_file(&plain, &Frozen::default()).unwrap();
     assert!(!reasoner.dims().instruction_attention);
 }

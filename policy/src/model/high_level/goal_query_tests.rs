@@ -8,15 +8,11 @@ use candle_nn::{VarBuilder, VarMap};
 
 use crate::model::encoders::Frozen;
 use crate::model::hcm::{HcmDims, HcmReasoner};
-use crate::model::trainer::Trainer;
-use crate::model::trainer::tests::{DIMS, Driven, SETTINGS, trains_and_drives_as_trained};
+use crate::model::trainer::tests::{
+    DIMS, Driven, high_lstm_inputs, trains_and_drives_as_trained, untrained_high_level,
+};
 
 use super::{HighLevel, HighLevelDims};
-
-/// The LSTM's input width of a high level's file.
-fn lstm_inputs(file: &crate::rt::weights::TensorFile) -> usize {
-    file.tensors["high.lstm.weight_ih_l0"].shape[1]
-}
 
 #[test]
 fn with_a_goal_query_the_high_level_trains_records_it_and_drives_as_trained() {
@@ -39,14 +35,11 @@ fn with_a_goal_query_the_high_level_trains_records_it_and_drives_as_trained() {
         file.tensors["high.goal_query"].shape,
         [1, DIMS.high.d_model]
     );
-    let plain = Trainer::new(HcmDims { high, ..DIMS }, 7, SETTINGS)
-        .unwrap()
-        .export_high_level("hcm", "test")
-        .unwrap();
+    let plain = untrained_high_level(HcmDims { high, ..DIMS });
     // The RGB and the depth contexts, each pooled a second time.
     assert_eq!(
-        lstm_inputs(&file),
-        lstm_inputs(&plain) + 2 * DIMS.high.d_model
+        high_lstm_inputs(&file),
+        high_lstm_inputs(&plain) + 2 * DIMS.high.d_model
     );
     // Weights without it read as without it.
     let reasoner = HcmReasoner::from_file(&plain, &Frozen::default()).unwrap();

@@ -4,15 +4,11 @@
 
 use crate::model::encoders::Frozen;
 use crate::model::hcm::{HcmDims, HcmReasoner};
-use crate::model::trainer::Trainer;
-use crate::model::trainer::tests::{DIMS, Driven, SETTINGS, trains_and_drives_as_trained};
+use crate::model::trainer::tests::{
+    DIMS, Driven, high_lstm_inputs, trains_and_drives_as_trained, untrained_high_level,
+};
 
 use super::HighLevelDims;
-
-/// The LSTM's input width of a high level's file.
-fn lstm_inputs(file: &crate::rt::weights::TensorFile) -> usize {
-    file.tensors["high.lstm.weight_ih_l0"].shape[1]
-}
 
 #[test]
 fn with_the_match_the_high_level_trains_records_it_and_drives_as_trained() {
@@ -33,14 +29,11 @@ fn with_the_match_the_high_level_trains_records_it_and_drives_as_trained() {
         };
         let Driven { file, reasoner, .. } = trains_and_drives_as_trained(matched);
         assert!(reasoner.dims().attention_match, "the file records it");
-        let plain = Trainer::new(HcmDims { high, ..DIMS }, 7, SETTINGS)
-            .unwrap()
-            .export_high_level("hcm", "test")
-            .unwrap();
+        let plain = untrained_high_level(HcmDims { high, ..DIMS });
         // The RGB and the depth contexts each carry a value a head.
         assert_eq!(
-            lstm_inputs(&file),
-            lstm_inputs(&plain) + 2 * DIMS.high.heads,
+            high_lstm_inputs(&file),
+            high_lstm_inputs(&plain) + 2 * DIMS.high.heads,
             "with instruction attention {instruction_attention}"
         );
         // Weights without it read as without it.

@@ -4,9 +4,8 @@
 
 use crate::model::encoders::Frozen;
 use crate::model::hcm::{HcmDims, HcmReasoner};
-use crate::model::trainer::Trainer;
 use crate::model::trainer::tests::{
-    DIMS, Driven, SETTINGS, frame, pose, trains_and_drives_as_trained,
+    DIMS, Driven, frame, pose, trains_and_drives_as_trained, untrained_high_level,
 };
 
 use super::HighLevelDims;
@@ -52,10 +51,7 @@ fn with_odometry_the_high_level_trains_and_drives_as_trained() {
     );
 
     // Weights without it read as without it, and ignore the pose.
-    let plain = Trainer::new(DIMS, 7, SETTINGS)
-        .unwrap()
-        .export_high_level("hcm", "test")
-        .unwrap();
+    let plain = untrained_high_level(DIMS);
     let mut reasoner = HcmReasoner::from_file(&plain, &Frozen::default()).unwrap();
     assert!(!reasoner.dims().odometry);
     let mut second_step = |tick: u64, at: [f64; 3]| {
