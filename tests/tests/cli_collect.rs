@@ -127,8 +127,12 @@ fn demos_from_another_dataset_and_bad_splits_are_refused() {
 /// Runs the expert over the first episode of `split` in process, recording, and returns the
 /// record.
 fn record_run(dir: &Path, split: &str) -> std::path::PathBuf {
+    record_run_with(dir, split, &[])
+}
+
+fn record_run_with(dir: &Path, split: &str, extra: &[&str]) -> std::path::PathBuf {
     let data = format!("dataset.dir={}", small_benchmark().display());
-    let o = robovln(&[
+    let mut args = vec![
         "run",
         "--agent",
         "expert",
@@ -147,7 +151,9 @@ fn record_run(dir: &Path, split: &str) -> std::path::PathBuf {
         "record.maps=false",
         "--set",
         "run.assets_dir=/nonexistent",
-    ]);
+    ];
+    args.extend_from_slice(extra);
+    let o = robovln(&args);
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
     dir.join("run.mcap")
 }
@@ -317,6 +323,67 @@ fn the_oracles_stop_radius_widens_the_stop_phase_and_a_record_must_share_it() {
             "within 2 m",
         ],
     );
+}
+
+#[test]
+fn a_record_labelled_at_a_wider_stop_radius_joins_only_with_wider_stop_and_keeps_its_radius() {
+    let tmp = tempfile::tempdir().unwrap();
+    let demos_dir = tmp.path().join("demos");
+    assert!(collect(&demos_dir, &["--split", "train"]).status.success());
+    let near = record_run(&tmp.path().join("near"), "train");
+    let wide = record_run_with(
+        &tmp.path().join("wide"),
+        "train",
+        &["--set", "dataset.oracle_stop_radius_m=2"],
+    );
+    assert_refused(
+        &along(&demos_dir, &wide),
+        &["wide/run.mcap", "= 2 m", "within 0.5 m", "--wider-stop"],
+    );
+    assert!(along(&demos_dir, &near).status.success());
+    let o = along_with(&demos_dir, &wide, &["--wider-stop"]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    assert!(
+        String::from_utf8_lossy(&o.stdout).contains("its stop phase labelled within 2 m"),
+        "{}",
+        String::from_utf8_lossy(&o.stdout)
+    );
+
+    let m = demos::open(&demos_dir, small_benchmark()).unwrap();
+    assert_eq!(
+        m.oracle_stop_radius_m, 0.5,
+        "the expert's labels are as they were"
+    );
+    let radii: Vec<Option<f64>> = m
+        .aggregated
+        .iter()
+        .map(|a| a.oracle_stop_radius_m)
+        .collect();
+    assert_eq!(radii, [None, Some(2.0)]);
+    let chunk = |k: usize| demos::read_chunk(&demos_dir, &m.aggregated[k].chunks[0]).unwrap();
+    let (a, b) = (chunk(0), chunk(1));
+    assert_eq!(a.episode_id, b.episode_id);
+    let stop = HighLevelAction::Stop as u8;
+    let count = |c: &demos::Chunk| c.subgoal.iter().filter(|&&g| g == stop).count();
+    assert!(count(&b) > count(&a), "{} against {}", count(&b), count(&a));
+
+    let o = along_with(&demos_dir, &near, &["--wider-stop"]);
+    assert!(
+        o.status.success(),
+        "the same radius joins with the flag as without it"
+    );
+    // A narrower one is refused even so: it would unteach the demos' own stops.
+    let wide_demos = tmp.path().join("wide_demos");
+    let args = [
+        "--split",
+        "train",
+        "--set",
+        "dataset.oracle_stop_radius_m=2",
+    ];
+    assert!(collect(&wide_demos, &args).status.success());
+    let o = along_with(&wide_demos, &near, &["--wider-stop"]);
+    assert_refused(&o, &["near/run.mcap", "within 2 m"]);
+    assert!(!String::from_utf8_lossy(&o.stderr).contains("--wider-stop"));
 }
 
 #[test]

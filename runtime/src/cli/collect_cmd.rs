@@ -29,6 +29,12 @@ pub struct CollectArgs {
         conflicts_with_all = ["splits", "episodes"]
     )]
     pub along: Vec<PathBuf>,
+    /// With --along: take records whose oracle labelled the stop phase within a wider radius
+    /// (their `dataset.oracle_stop_radius_m`) than DEMOS was, so that the agent's own passes
+    /// near the goal, at speed, are taught as stops too; the manifest keeps each record's
+    /// radius. Without it such a record exits 2.
+    #[arg(long, requires = "along")]
+    pub wider_stop: bool,
     /// Splits to collect, in order (default: train and val_seen).
     #[arg(long = "split", value_name = "SPLIT")]
     pub splits: Vec<String>,
@@ -52,6 +58,7 @@ pub fn run(args: CollectArgs) -> Result<(), CliError> {
             data,
             demos: args.out,
             records: args.along,
+            wider_stop: args.wider_stop,
         };
         let m = collect_along(&cfg, &plan, encoder)?;
         return report(&m, &plan.demos, args.json);
@@ -118,13 +125,16 @@ fn report(m: &Manifest, out: &std::path::Path, json: bool) -> Result<(), CliErro
     for a in &m.aggregated {
         text.push_str(&format!(
             "  of which {:>6} episodes {:>9} steps {:>4} chunks driven by {} ({}, added in \
-             {:.1} s)\n",
+             {:.1} s){}\n",
             a.episodes,
             a.steps,
             a.chunks.len(),
             a.agent,
             a.record.display(),
-            a.seconds
+            a.seconds,
+            a.oracle_stop_radius_m
+                .map(|r| format!(", its stop phase labelled within {r} m"))
+                .unwrap_or_default()
         ));
     }
     if let Some(c) = &m.rgb_features {

@@ -40,6 +40,9 @@ pub struct AlongPlan {
     pub demos: PathBuf,
     /// Records of runs over the train split, in order.
     pub records: Vec<PathBuf>,
+    /// Whether a record may have labelled the stop phase within a wider radius than the
+    /// demos directory's (`collect --along --wider-stop`).
+    pub wider_stop: bool,
 }
 
 /// One recorded tick of an episode.
@@ -135,11 +138,18 @@ pub fn collect_along(
                 recorded.run.split
             )));
         }
-        if recorded.dataset.oracle_stop_radius_m != manifest.oracle_stop_radius_m {
+        let radius = recorded.dataset.oracle_stop_radius_m;
+        let wider = plan.wider_stop && radius > manifest.oracle_stop_radius_m;
+        if radius != manifest.oracle_stop_radius_m && !wider {
+            let hint = if radius > manifest.oracle_stop_radius_m {
+                "; add it with --wider-stop to teach those stops on purpose"
+            } else {
+                ""
+            };
             return Err(bad(format!(
                 "its oracle labelled the stop phase within dataset.oracle_stop_radius_m = {} m \
-                 of the goal, but {} was labelled within {} m",
-                recorded.dataset.oracle_stop_radius_m,
+                 of the goal, but {} was labelled within {} m{hint}",
+                radius,
                 manifest_file.display(),
                 manifest.oracle_stop_radius_m
             )));
@@ -194,6 +204,7 @@ pub fn collect_along(
             steps: steps as u64,
             chunks,
             seconds: (clock.now_ns() - began) as f64 / 1e9,
+            oracle_stop_radius_m: wider.then_some(radius),
         });
     }
     write_manifest(&plan.demos, &manifest)?;

@@ -124,6 +124,10 @@ pub struct Aggregated {
     pub chunks: Vec<String>,
     /// Seconds reading the record and rendering its episodes took.
     pub seconds: f64,
+    /// Where its oracle labelled the stop phase within a wider radius than the manifest's
+    /// (`collect --along --wider-stop`), that radius [m]; else the manifest's holds.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub oracle_stop_radius_m: Option<f64>,
 }
 
 /// One split's demonstrations.
