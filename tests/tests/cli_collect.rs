@@ -323,6 +323,10 @@ fn the_oracles_stop_radius_widens_the_stop_phase_and_a_record_must_share_it() {
             "within 2 m",
         ],
     );
+    // --wider-stop takes only a wider one: a narrower one would unteach these demos' stops.
+    let o = along_with(&wide, &record, &["--wider-stop"]);
+    assert_refused(&o, &["run.mcap", "within 2 m"]);
+    assert!(!String::from_utf8_lossy(&o.stderr).contains("--wider-stop"));
 }
 
 #[test]
@@ -372,18 +376,6 @@ fn a_record_labelled_at_a_wider_stop_radius_joins_only_with_wider_stop_and_keeps
         o.status.success(),
         "the same radius joins with the flag as without it"
     );
-    // A narrower one is refused even so: it would unteach the demos' own stops.
-    let wide_demos = tmp.path().join("wide_demos");
-    let args = [
-        "--split",
-        "train",
-        "--set",
-        "dataset.oracle_stop_radius_m=2",
-    ];
-    assert!(collect(&wide_demos, &args).status.success());
-    let o = along_with(&wide_demos, &near, &["--wider-stop"]);
-    assert_refused(&o, &["near/run.mcap", "within 2 m"]);
-    assert!(!String::from_utf8_lossy(&o.stderr).contains("--wider-stop"));
 }
 
 #[test]
