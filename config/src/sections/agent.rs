@@ -158,6 +158,14 @@ pub struct AgentConfig {
     /// A high level with a progress head enters the stop phase, whatever its probability,
     /// once it estimates more than this share of the episode done; 1 never [share].
     pub stop_phase_progress: f64,
+    /// A hierarchical agent's high level also enters the stop phase, likeliest or not, when
+    /// it gives it at least this probability from tick `agent.stop_phase_floor_tick` on; 1
+    /// never. `robovln eval stop-grid` scores settings of both from a record without running
+    /// them. On the shipped weights no setting of the two lifted val_unseen's strict SR
+    /// (docs/results.md) [probability].
+    pub stop_phase_floor: f64,
+    /// The tick of an episode from which `agent.stop_phase_floor` applies [ticks].
+    pub stop_phase_floor_tick: u32,
     /// A flat agent (Seq2Seq, PM, CMA, `hcm_flat`) takes its previous command as an input, as
     /// the paper's do. Taught with the expert's, which the next command almost repeats, it
     /// learns to copy it, and from rest at an episode's start it stays at rest; off (the small
@@ -299,6 +307,8 @@ impl Default for AgentConfig {
             attention_match: false,
             goal_query: false,
             stop_phase_progress: 1.0,
+            stop_phase_floor: 1.0,
+            stop_phase_floor_tick: 0,
             feed_previous_command: false,
             oracle_subgoals: false,
         }
@@ -367,6 +377,18 @@ impl AgentConfig {
             "agent.stop_phase_progress",
             self.stop_phase_progress,
             "must be at least 0 and at most 1",
+        )?;
+        ensure(
+            (0.0..=1.0).contains(&self.stop_phase_floor),
+            "agent.stop_phase_floor",
+            self.stop_phase_floor,
+            "must be at least 0 and at most 1",
+        )?;
+        within_int(
+            "agent.stop_phase_floor_tick",
+            self.stop_phase_floor_tick,
+            0,
+            100_000,
         )?;
         within_int(
             "agent.subgoal_embedding_dim",

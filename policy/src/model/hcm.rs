@@ -329,6 +329,10 @@ pub struct HcmReasoner {
     stop_phase_progress: f32,
     /// The tick of an episode before which the stop phase is never chosen.
     stop_phase_earliest_tick: u64,
+    /// The probability at which the stop phase is chosen, likeliest or not, from tick
+    /// `stop_phase_floor_tick` on; 1 never.
+    stop_phase_floor: f32,
+    stop_phase_floor_tick: u64,
     /// The pose of the episode's first observation, which odometry is measured from.
     start_pose: Option<[f64; 3]>,
     /// The top-down memory of the episode so far, and the grid read from it, for a high
@@ -384,6 +388,8 @@ impl HcmReasoner {
             stop_phase_probability: 0.0,
             stop_phase_progress: 1.0,
             stop_phase_earliest_tick: 0,
+            stop_phase_floor: 1.0,
+            stop_phase_floor_tick: 0,
             start_pose: None,
             voters: Vec::new(),
         })
@@ -428,6 +434,13 @@ impl HcmReasoner {
     /// instead, whatever the stop phase's probability or the progress estimated.
     pub fn set_stop_phase_earliest_tick(&mut self, tick: u64) {
         self.stop_phase_earliest_tick = tick;
+    }
+
+    /// Also enters the stop phase, likeliest or not, at probability `p` or more from tick
+    /// `tick` of an episode on; `p` = 1 never.
+    pub fn set_stop_phase_floor(&mut self, p: f32, tick: u64) {
+        self.stop_phase_floor = p;
+        self.stop_phase_floor_tick = tick;
     }
 
     pub fn dims(&self) -> HighLevelDims {
@@ -488,6 +501,12 @@ impl HcmReasoner {
         let subgoal = match progress {
             _ if early => argmax(&probabilities[..crate::rt::low_level::STOP_PHASE]),
             Some(done) if done > self.stop_phase_progress => crate::rt::low_level::STOP_PHASE,
+            _ if self.stop_phase_floor < 1.0
+                && tick >= self.stop_phase_floor_tick
+                && probabilities[crate::rt::low_level::STOP_PHASE] >= self.stop_phase_floor =>
+            {
+                crate::rt::low_level::STOP_PHASE
+            }
             _ => choose(&probabilities, self.stop_phase_probability),
         };
         self.previous = subgoal;

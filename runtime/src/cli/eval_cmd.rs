@@ -30,6 +30,10 @@ pub enum EvalAction {
     /// Set two evaluations of the same episodes side by side: A − B on SR, strict SR and SPL,
     /// paired episode by episode, with 95% intervals over the scenes (is B really better?).
     Compare(CompareArgs),
+    /// Score `agent.stop_phase_floor` settings from a hierarchical agent's record (`robovln
+    /// eval --record`, at `agent.stop_phase_ticks = 1`) without running them: until a floor
+    /// fires, the run is the recorded one, so each cell is what an evaluation would give.
+    StopGrid(StopGridArgs),
 }
 
 #[derive(Debug, Args)]
@@ -110,6 +114,32 @@ pub struct CompareArgs {
     pub markdown: bool,
 }
 
+#[derive(Debug, Args)]
+pub struct StopGridArgs {
+    /// The record, such as EVAL/val_seen/run.mcap.
+    #[arg(value_name = "RECORD")]
+    pub record: PathBuf,
+    /// Values of `agent.stop_phase_floor` to score, comma-separated, each above 0 and under 1.
+    #[arg(
+        long = "floor",
+        value_name = "P,..",
+        value_delimiter = ',',
+        default_value = "0.04,0.06,0.08,0.1,0.12,0.15,0.2"
+    )]
+    pub floors: Vec<f64>,
+    /// Values of `agent.stop_phase_floor_tick` to score, comma-separated [ticks].
+    #[arg(
+        long = "from-tick",
+        value_name = "T,..",
+        value_delimiter = ',',
+        default_value = "0,90,150,240"
+    )]
+    pub from_ticks: Vec<u64>,
+    /// Print the grid as JSON, with every episode's end tick per cell.
+    #[arg(long)]
+    pub json: bool,
+}
+
 /// `I/N` as (I, N), checked.
 fn parse_shard(s: &str) -> Result<(u32, u32), CliError> {
     let bad = || CliError::BadInput(format!("--shard {s:?}: expected I/N with 0 <= I < N"));
@@ -160,6 +190,7 @@ pub fn run(cmd: EvalCommand) -> Result<(), CliError> {
             };
             output::stdout(&(head + &table))
         }
+        Some(EvalAction::StopGrid(g)) => stop_grid(g),
         None => evaluate(cmd.args),
     }
 }
@@ -231,6 +262,20 @@ fn evaluate(args: EvalArgs) -> Result<(), CliError> {
         ))?;
     }
     Ok(())
+}
+
+fn stop_grid(g: StopGridArgs) -> Result<(), CliError> {
+    if let Some(p) = g.floors.iter().find(|p| !(**p > 0.0 && **p < 1.0)) {
+        return Err(CliError::BadInput(format!(
+            "--floor {p}: a floor must be above 0 and under 1 (1 is the default, never)"
+        )));
+    }
+    let grid = eval::stop_grid::grid(&g.record, &g.floors, &g.from_ticks)?;
+    if g.json {
+        output::json(&json!(grid))
+    } else {
+        output::stdout(&eval::stop_grid::markdown(&grid, &g.record))
+    }
 }
 
 fn show(report: &EvalReport, as_json: bool) -> Result<(), CliError> {

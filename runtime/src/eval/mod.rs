@@ -8,6 +8,7 @@
 
 pub mod compare;
 mod interval;
+pub mod stop_grid;
 
 use std::fmt::Write as _;
 use std::path::{Path, PathBuf};

@@ -336,6 +336,10 @@ fn hcm_reasoner(
     reasoner.set_stop_phase_probability(cfg.agent.stop_phase_probability as f32);
     reasoner.set_stop_phase_progress(cfg.agent.stop_phase_progress as f32);
     reasoner.set_stop_phase_earliest_tick(u64::from(cfg.agent.earliest_stop_tick));
+    reasoner.set_stop_phase_floor(
+        cfg.agent.stop_phase_floor as f32,
+        u64::from(cfg.agent.stop_phase_floor_tick),
+    );
     let dims = reasoner.dims();
     let a = &cfg.agent;
     if a.stop_phase_progress < 1.0 && !dims.progress_head {

@@ -298,6 +298,11 @@ pub fn train(cfg: &Config, plan: &TrainPlan) -> Result<TrainLog, DatasetError> {
             cfg.agent.progress_head && cfg.agent.stop_phase_progress < 1.0,
             cfg.agent.stop_phase_progress.to_string(),
         ),
+        (
+            "agent.stop_phase_floor",
+            cfg.agent.stop_phase_floor < 1.0,
+            cfg.agent.stop_phase_floor.to_string(),
+        ),
     ];
     if let (Some((own, _)), Some((rule, _, value))) = (
         own.iter().find(|(_, on)| *on),
