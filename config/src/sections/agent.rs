@@ -161,8 +161,8 @@ pub struct AgentConfig {
     /// A hierarchical agent's high level also enters the stop phase, likeliest or not, when
     /// it gives it at least this probability from tick `agent.stop_phase_floor_tick` on; 1
     /// never. `robovln eval stop-grid` scores settings of both from a record without running
-    /// them. On the shipped weights no setting of the two lifted val_unseen's strict SR
-    /// (docs/results.md) [probability].
+    /// them. For the shipped weights the pick on val_seen lost strict SR on val_unseen, where
+    /// no setting gained more than one episode in 320 (docs/results.md) [probability].
     pub stop_phase_floor: f64,
     /// The tick of an episode from which `agent.stop_phase_floor` applies [ticks].
     pub stop_phase_floor_tick: u32,

@@ -129,10 +129,11 @@ pub fn grid(path: &Path, probabilities: &[f64], from_ticks: &[u64]) -> Result<Gr
                 probability,
                 from_tick,
             };
-            // No stop counts before agent.earliest_stop_tick, as the reasoner has it.
+            // As the reasoner has it: no stop before agent.earliest_stop_tick, and the floor
+            // held as the f32 it compares the probabilities with.
             let effective = Floor {
+                probability: f64::from(probability as f32),
                 from_tick: from_tick.max(earliest),
-                ..floor
             };
             let mut c = cell(&episodes, Some(effective), &baseline);
             c.floor = Some(floor);
