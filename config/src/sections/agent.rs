@@ -82,13 +82,15 @@ pub struct AgentConfig {
     /// A hierarchical agent also declares the episode done once its high level has chosen the
     /// stop phase for this many ticks in a row (the expert's stop phase lasts about 27); 0
     /// leaves stopping to the low level's stop head alone. 1, its first tick, was the best on
-    /// all of val_seen for the shipped weights, of 0, 1, 3, 6 and 15 (docs/results.md) [ticks].
+    /// all of val_seen for the HCM shipped before DAgger, of 0, 1, 3, 6 and 15; the DAgger
+    /// weights shipped since were judged at it (docs/results.md) [ticks].
     pub stop_phase_ticks: u32,
     /// A hierarchical agent's high level enters the stop phase only when it gives it at least
     /// this probability; below, it takes the likeliest of the three moves. 0 takes the
     /// likeliest sub-goal of all four, as does anything up to 0.25 (the likeliest of four has
-    /// at least that). 0 was the best on all of val_seen for the shipped weights, of 0 to 0.7;
-    /// the weights shipped before them were judged at 0.7 (docs/results.md) [probability].
+    /// at least that). 0 was the best on all of val_seen for the HCM shipped before DAgger, of
+    /// 0 to 0.7, and the DAgger weights shipped since were judged at it; earlier weights were
+    /// judged at 0.7 (docs/results.md) [probability].
     pub stop_phase_probability: f64,
     /// No agent but the expert ends an episode before this tick: a hierarchical agent's high
     /// level does not choose the stop phase (it takes the likeliest of the three moves), and
@@ -161,8 +163,9 @@ pub struct AgentConfig {
     /// A hierarchical agent's high level also enters the stop phase, likeliest or not, when
     /// it gives it at least this probability from tick `agent.stop_phase_floor_tick` on; 1
     /// never. `robovln eval stop-grid` scores settings of both from a record without running
-    /// them. For the shipped weights the pick on val_seen lost strict SR on val_unseen, where
-    /// no setting gained more than one episode in 320 (docs/results.md) [probability].
+    /// them. For the HCM shipped before DAgger the pick on val_seen lost strict SR on
+    /// val_unseen, where no setting gained more than one episode in 320 (docs/results.md)
+    /// [probability].
     pub stop_phase_floor: f64,
     /// The tick of an episode from which `agent.stop_phase_floor` applies [ticks].
     pub stop_phase_floor_tick: u32,
