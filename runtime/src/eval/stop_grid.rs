@@ -123,8 +123,9 @@ pub fn grid(path: &Path, probabilities: &[f64], from_ticks: &[u64]) -> Result<Gr
     let recorded = cell(&episodes, None, &[]);
     let baseline: Vec<bool> = episodes.iter().map(|e| e.recorded[0] > 0.5).collect();
     let mut cells = Vec::new();
-    for &probability in probabilities {
-        for &from_tick in from_ticks {
+    // A value asked for twice is one row or column: the table counts its columns.
+    for probability in first_of_each(probabilities) {
+        for from_tick in first_of_each(from_ticks) {
             let floor = Floor {
                 probability,
                 from_tick,
@@ -145,6 +146,17 @@ pub fn grid(path: &Path, probabilities: &[f64], from_ticks: &[u64]) -> Result<Gr
         recorded,
         cells,
     })
+}
+
+/// `values` without their repeats, in the order given.
+fn first_of_each<T: PartialEq + Copy>(values: &[T]) -> Vec<T> {
+    let mut out: Vec<T> = Vec::with_capacity(values.len());
+    for &v in values {
+        if !out.contains(&v) {
+            out.push(v);
+        }
+    }
+    out
 }
 
 /// Only a hierarchical agent's lockstep record, ended at the stop phase's first tick, replays.
@@ -387,6 +399,12 @@ mod tests {
         // Driven twice as far as the geodesic: SPL 0.5.
         e.at.insert(9, (3.25, 20.0));
         assert_eq!(e.outcome(floor(0.1, 1)), ([1.0, 0.5], 9));
+    }
+
+    #[test]
+    fn a_value_asked_for_twice_is_scored_once() {
+        assert_eq!(first_of_each(&[0.1, 0.2, 0.1]), vec![0.1, 0.2]);
+        assert_eq!(first_of_each(&[0u64, 0, 30]), vec![0, 30]);
     }
 
     #[test]
