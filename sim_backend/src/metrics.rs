@@ -79,7 +79,7 @@ pub fn evaluate(
     let tl = path_length(&driven.positions);
     let weight = |success: bool| {
         if success {
-            geodesic_m / geodesic_m.max(tl)
+            spl_weight(geodesic_m, tl)
         } else {
             0.0
         }
@@ -102,6 +102,12 @@ pub fn evaluate(
 /// Geodesic distance to a goal through its field; infinite far off the navigable area.
 pub fn geodesic(grid: &NavGrid, field: &GeodesicField) -> impl Fn(&Point2<f64>) -> f64 {
     move |p| field.at(grid, p)
+}
+
+/// What a success counts for in SPL: the shortest distance over the longer of it and the
+/// path driven, `geodesic_m` and `tl` [m].
+pub fn spl_weight(geodesic_m: f64, tl: f64) -> f64 {
+    geodesic_m / geodesic_m.max(tl)
 }
 
 /// Sum of the Euclidean step lengths [m].

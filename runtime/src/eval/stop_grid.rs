@@ -9,14 +9,14 @@ use std::fmt::Write as _;
 use std::path::Path;
 
 use robovln_config::{AgentKind, Config, Mode};
+use robovln_sim::metrics::spl_weight;
 use serde::Serialize;
 use serde_json::Value;
 
 use crate::replay;
 use crate::run::RunError;
 
-/// The stop phase's index among the sub-goals.
-const STOP_PHASE: u64 = 3;
+const STOP_PHASE: u64 = robovln_policy::rt::low_level::STOP_PHASE as u64;
 
 /// How near a replayed score must be to the recorded one to be the same.
 const SAME: f64 = 1e-9;
@@ -57,6 +57,7 @@ struct Episode {
     decisions: Vec<(u64, f64)>,
     /// Per observed tick: the geodesic distance to the goal, and the path driven so far [m].
     at: BTreeMap<u64, (f64, f64)>,
+    /// `eval.success_distance_m` of the run [m].
     radius_m: f64,
     steps: u64,
     /// The high level's last decision entered the stop phase and ended the episode.
@@ -84,10 +85,14 @@ impl Episode {
     fn stopped_at(&self, tick: u64) -> [f64; 2] {
         let (geodesic, path) = self.at[&tick];
         let start = self.at.first_key_value().map_or(0.0, |(_, (g, _))| *g);
-        let success = f64::from(u8::from(geodesic < self.radius_m));
+        let success = geodesic < self.radius_m;
         [
-            success,
-            success * start / start.max(path).max(f64::MIN_POSITIVE),
+            f64::from(u8::from(success)),
+            if success {
+                spl_weight(start, path)
+            } else {
+                0.0
+            },
         ]
     }
 }
@@ -99,7 +104,7 @@ pub fn grid(path: &Path, probabilities: &[f64], from_ticks: &[u64]) -> Result<Gr
     let cfg = replay::recorded_config(path).map_err(|e| RunError::BadInput(e.to_string()))?;
     replayable(&cfg).map_err(bad)?;
     let channels = replay::read_channels(path).map_err(|e| RunError::BadInput(e.to_string()))?;
-    let episodes = episodes(&channels).map_err(bad)?;
+    let episodes = episodes(&channels, cfg.eval.success_distance_m).map_err(bad)?;
     if episodes.is_empty() {
         return Err(bad("no finished episode in the record".into()));
     }
@@ -211,8 +216,12 @@ fn cell(episodes: &[Episode], floor: Option<Floor>, baseline: &[bool]) -> Cell {
     c
 }
 
-/// The record's finished episodes, in the order they ran.
-fn episodes(channels: &BTreeMap<String, Vec<Value>>) -> Result<Vec<Episode>, String> {
+/// The record's finished episodes, in the order they ran, scored at a success radius of
+/// `radius_m`.
+fn episodes(
+    channels: &BTreeMap<String, Vec<Value>>,
+    radius_m: f64,
+) -> Result<Vec<Episode>, String> {
     let none = Vec::new();
     let on = |topic: &str| channels.get(topic).unwrap_or(&none);
     let u = |v: &Value, key: &str| {
@@ -225,17 +234,10 @@ fn episodes(channels: &BTreeMap<String, Vec<Value>>) -> Result<Vec<Episode>, Str
             .as_f64()
             .ok_or_else(|| format!("a message without {key}: {v}"))
     };
-    let mut radius = BTreeMap::new();
-    let mut ended = Vec::new();
-    for m in on("/episode") {
-        match m["event"].as_str() {
-            Some("start") => {
-                radius.insert(u(m, "episode_id")?, f(m, "goal_radius_m")?);
-            }
-            Some("end") => ended.push(m),
-            _ => {}
-        }
-    }
+    let ended: Vec<&Value> = on("/episode")
+        .iter()
+        .filter(|m| m["event"].as_str() == Some("end"))
+        .collect();
     let mut decisions: BTreeMap<u64, Vec<(u64, u64, f64)>> = BTreeMap::new();
     for m in on("/subgoal") {
         if m.get("direct").is_some() {
@@ -296,9 +298,7 @@ fn episodes(channels: &BTreeMap<String, Vec<Value>>) -> Result<Vec<Episode>, Str
             id,
             decisions: decided.into_iter().map(|(t, _, p)| (t, p)).collect(),
             at,
-            radius_m: *radius
-                .get(&id)
-                .ok_or_else(|| format!("episode {id} ended without a start"))?,
+            radius_m,
             steps,
             ended_by_stop_phase,
             recorded: [f(metrics, "success_strict")?, f(metrics, "spl")?],
