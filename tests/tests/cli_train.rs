@@ -190,6 +190,68 @@ fn a_run_cut_short_and_resumed_ends_where_one_run_through_does() {
 }
 
 #[test]
+fn on_two_threads_a_run_resumed_ends_where_one_run_through_does_and_more_threads_than_episodes_exit_2()
+ {
+    let tmp = tempfile::tempdir().unwrap();
+    let dir = |name: &str| tmp.path().join(name);
+    // Two lanes, so that each thread's share holds one; dropout on (the default), so that each
+    // share's masks must resume where they were.
+    let run = |out: &str, epochs: &str| {
+        log_of(&train(
+            &dir(out),
+            &[
+                "--agent",
+                "hcm",
+                "--set",
+                "train.threads=2",
+                "--set",
+                "train.batch_episodes=2",
+                "--set",
+                epochs,
+            ],
+        ))
+    };
+    let through = run("through", "train.max_epochs=2");
+    run("cut", "train.max_epochs=1");
+    let resumed = run("cut", "train.max_epochs=2");
+    let losses = |log: &Value| -> Vec<(f64, f64)> {
+        let epochs = log["epochs"].as_array().unwrap();
+        let loss = |e: &Value, k: &str| e[k].as_f64().unwrap();
+        epochs
+            .iter()
+            .map(|e| (loss(e, "train_loss"), loss(e, "val_seen_loss")))
+            .collect()
+    };
+    assert_eq!(losses(&resumed), losses(&through));
+    assert_eq!(resumed["epochs"][0]["recipe"]["train.threads"], 2);
+    let checkpoint = |d: &str| TensorFile::read(&dir(d).join("checkpoint.safetensors")).unwrap();
+    let (a, b) = (checkpoint("cut"), checkpoint("through"));
+    assert_eq!(
+        a.tensors, b.tensors,
+        "the parameters and the moments, bit for bit"
+    );
+    assert_eq!(a.metadata, b.metadata);
+
+    let o = train(
+        &dir("more"),
+        &[
+            "--agent",
+            "hcm",
+            "--set",
+            "train.threads=3",
+            "--set",
+            "train.batch_episodes=2",
+        ],
+    );
+    assert_eq!(o.status.code(), Some(2));
+    let stderr = String::from_utf8_lossy(&o.stderr);
+    assert!(
+        stderr.contains("train.threads") && stderr.contains("train.batch_episodes (2)"),
+        "{stderr}"
+    );
+}
+
+#[test]
 fn a_decay_over_the_run_lowers_each_epoch_s_learning_rate_and_none_holds_it() {
     let tmp = tempfile::tempdir().unwrap();
     let rates = |name: &str, decay: &str| -> Vec<f64> {

@@ -50,7 +50,10 @@ pub struct TrainConfig {
     /// Chunks of val_seen demonstrations the validation loss is taken over, the first ones in
     /// file order; 0 is all of them [chunks].
     pub val_chunks: u32,
-    /// Threads for training; training is deterministic for a seed on one thread [threads].
+    /// Threads for training, each computing the loss and gradient of its share of a window's
+    /// `batch_episodes` lanes (at most that many threads). A run is repeatable for a seed and
+    /// a thread count; runs on different counts round their sums differently and part after
+    /// some steps. Two threads train nearly twice as fast as one on two free cores [threads].
     pub threads: u32,
     /// A hierarchical agent's high level that takes its previous sub-goal
     /// (`agent.feed_previous_subgoal`) is fed its own previous choice while it trains, as it
@@ -148,6 +151,16 @@ impl TrainConfig {
                 self.max_epochs
             ),
         )?;
-        within_int("train.threads", self.threads, 1, 1024)
+        within_int("train.threads", self.threads, 1, 1024)?;
+        ensure(
+            self.threads <= self.batch_episodes,
+            "train.threads",
+            self.threads,
+            format!(
+                "must not exceed train.batch_episodes ({}): each thread trains a share of a \
+                 window's lanes",
+                self.batch_episodes
+            ),
+        )
     }
 }

@@ -60,10 +60,12 @@ impl AdamW {
     /// Back-propagates `loss` and takes one step.
     pub fn backward_step(&mut self, loss: &Tensor) -> Result<()> {
         let grads = loss.backward()?;
-        self.step(&grads)
+        self.step_summed(std::slice::from_ref(&grads))
     }
 
-    fn step(&mut self, grads: &GradStore) -> Result<()> {
+    /// Takes one step along the sum of `grads`, added in their order: the gradients of a
+    /// window's shares of lanes. One store is taken as it is.
+    pub fn step_summed(&mut self, grads: &[GradStore]) -> Result<()> {
         self.steps += 1;
         let ParamsAdamW {
             lr,
@@ -76,9 +78,12 @@ impl AdamW {
         let scale_m = 1f64 / (1f64 - beta1.powi(t));
         let scale_v = 1f64 / (1f64 - beta2.powi(t));
         for p in &self.params {
-            let Some(g) = grads.get(&p.var) else {
+            let mut each = grads.iter().filter_map(|g| g.get(&p.var));
+            let Some(first) = each.next() else {
                 continue;
             };
+            let summed = each.try_fold(first.clone(), |sum, g| sum + g)?;
+            let g = &summed;
             let next_m = ((p.first.as_tensor() * beta1)? + (g * (1.0 - beta1))?)?;
             let next_v = ((p.second.as_tensor() * beta2)? + (g.sqr()? * (1.0 - beta2))?)?;
             let m_hat = (&next_m * scale_m)?;

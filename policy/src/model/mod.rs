@@ -13,6 +13,7 @@ pub mod lookahead;
 pub mod low_level;
 pub mod odometry;
 pub mod pretrained;
+pub mod shares;
 pub mod top_down;
 pub mod trainer;
 

@@ -11,6 +11,7 @@
 
 use std::collections::BTreeMap;
 
+use candle_core::backprop::GradStore;
 use candle_core::{D, DType, Device, Tensor, Var};
 use candle_nn::{ParamsAdamW, VarBuilder, VarMap};
 use rand::{RngExt, SeedableRng};
@@ -27,6 +28,7 @@ use super::hcm::{
 use super::high_level::PROGRESS_HEAD;
 use super::lookahead::LOOKAHEAD;
 use super::odometry::ODOMETRY;
+use super::shares::shares;
 use super::top_down::MAP_CELLS;
 use crate::feature_maps::FeatureMaps;
 use crate::rt::weights::TensorFile;
@@ -122,6 +124,20 @@ pub struct Losses {
     pub total: f32,
 }
 
+impl Losses {
+    /// Each part added to `other`'s: a window's from its shares'.
+    fn plus(self, other: &Losses) -> Losses {
+        Losses {
+            subgoal: self.subgoal + other.subgoal,
+            action: self.action + other.action,
+            stop: self.stop + other.stop,
+            progress: self.progress + other.progress,
+            lookahead: self.lookahead + other.lookahead,
+            total: self.total + other.total,
+        }
+    }
+}
+
 /// Steps that count toward a term of the loss.
 struct Mask {
     /// 1 on a step that counts, 0 elsewhere.
@@ -130,15 +146,29 @@ struct Mask {
     count: f64,
 }
 
+/// How many steps of a whole window count toward a term (at least 1): the denominator of the
+/// term's mean, the window's even for a share of its lanes ([`super::shares`]).
+fn count(mask: &[f32]) -> f64 {
+    f64::from(mask.iter().sum::<f32>().max(1.0))
+}
+
+/// A window's denominators ([`count`]) of the sub-goal term and of the expert's terms.
+#[derive(Debug, Clone, Copy)]
+struct Counts {
+    subgoal: f64,
+    expert: f64,
+}
+
 impl Mask {
     fn new(
         mask: &[f32],
+        count: f64,
         shape: (usize, usize, usize),
         device: &Device,
     ) -> candle_core::Result<Self> {
         Ok(Self {
             weights: Tensor::from_slice(mask, shape, device)?,
-            count: f64::from(mask.iter().sum::<f32>().max(1.0)),
+            count,
         })
     }
 
@@ -206,6 +236,9 @@ pub struct Trainer {
     settings: TrainSettings,
     rng: ChaCha8Rng,
     device: Device,
+    /// A pool of one thread per share of a window's lanes ([`Trainer::set_threads`]); empty
+    /// where the calling thread computes the whole window.
+    pools: Vec<rayon::ThreadPool>,
 }
 
 impl std::fmt::Debug for Trainer {
@@ -257,7 +290,31 @@ impl Trainer {
             settings,
             rng,
             device,
+            pools: Vec::new(),
         })
+    }
+
+    /// Computes each window on `threads` threads from here on, each the loss and gradient of
+    /// a share of its lanes ([`super::shares`]); a window of fewer lanes takes fewer. A run is
+    /// repeatable for a seed and a thread count. On one thread (the default) the caller's
+    /// thread computes the whole window, as it did before shares existed, to the bit.
+    pub fn set_threads(&mut self, threads: usize) -> candle_core::Result<()> {
+        self.pools = if threads <= 1 {
+            Vec::new()
+        } else {
+            (0..threads)
+                .map(|k| {
+                    // One thread each, so that an operation candle spreads over its pool stays
+                    // on its share's thread instead of queueing behind the other shares'.
+                    rayon::ThreadPoolBuilder::new()
+                        .num_threads(1)
+                        .thread_name(move |_| format!("train-share-{k}"))
+                        .build()
+                        .map_err(|e| candle_core::Error::Msg(format!("a training thread: {e}")))
+                })
+                .collect::<candle_core::Result<_>>()?
+        };
+        Ok(())
     }
 
     /// The HCM agent being trained; `None` for a flat one.
@@ -278,180 +335,88 @@ impl Trainer {
 
     /// The agent's outputs on `batch` from a zero state, without dropout.
     pub fn predict(&mut self, batch: &Batch) -> candle_core::Result<WindowOutputs> {
-        self.forward(batch, &mut Carried::default(), false)
+        let pass = Pass {
+            dims: &self.dims,
+            model: &self.model,
+            settings: &self.settings,
+            device: &self.device,
+        };
+        pass.forward(batch, &mut Carried::default(), &mut Dropout::off())
     }
 
-    /// The outputs on `batch` following `carried`, which becomes the state after it.
-    fn forward(
+    /// The losses of `batch` following `carried`, which becomes the state after it, and when
+    /// `learn` (with dropout) their gradients: one store, or one per share of the lanes.
+    fn run(
         &mut self,
         batch: &Batch,
         carried: &mut Carried,
         learn: bool,
-    ) -> candle_core::Result<WindowOutputs> {
-        let (b, t, h, w) = (batch.lanes, batch.steps, batch.height, batch.width);
-        let n = b * t;
-        let d = &self.device;
-        let rgb = rgb_tensor(&batch.rgb, n, h, w, d)?;
-        let depth: Vec<f32> = batch
-            .depth_mm
-            .iter()
-            .map(|&mm| f32::from(mm) / 1000.0 / super::hcm::DEPTH_SCALE_M)
-            .collect();
-        let depth = Tensor::from_vec(depth, (n, 1, h, w), d)?;
-        let [v_max, w_max] = self.model.limits();
-        let norm = |a: &[[f32; 2]]| -> Vec<f32> {
-            a.iter()
-                .flat_map(|a| [a[0] / v_max, a[1] / w_max])
-                .collect()
+    ) -> candle_core::Result<(Losses, Vec<GradStore>)> {
+        let pass = Pass {
+            dims: &self.dims,
+            model: &self.model,
+            settings: &self.settings,
+            device: &self.device,
         };
-        let tokens = Tensor::from_slice(&batch.tokens, (b, batch.token_len), d)?;
-        let subgoal = Tensor::from_slice(&batch.subgoal, (b, t), d)?;
-        let previous_subgoal = Tensor::from_slice(&batch.previous_subgoal, (b, t), d)?;
-        let previous_action = Tensor::from_vec(norm(&batch.previous_action), (b, t, 2), d)?;
-        let odometry = Tensor::from_vec(
-            batch.odometry.iter().flatten().copied().collect(),
-            (b, t, ODOMETRY),
-            d,
-        )?;
-        // Shaped by the model's own memory, so a batch built for another one fails here.
-        let map = match &self.dims {
-            AgentDims::Hcm(h) if !batch.map.is_empty() => h
-                .high
-                .top_down
-                .map(|spec| Tensor::from_slice(&batch.map, (n, MAP_CELLS, spec.channels()), d))
-                .transpose()?,
-            _ => None,
-        };
-        let keep: Vec<f32> = batch.starts.iter().map(|&s| f32::from(!s)).collect();
-        let keep = Tensor::from_vec(keep, (b, 1), d)?;
-        let start = carried.for_next(&keep)?;
-        let mut dropout = Dropout {
-            rate: self.settings.dropout,
-            rng: learn.then_some(&mut self.rng),
-        };
-        let rgb_map = batch.rgb_maps.as_ref().map(|m| m.tensor(d)).transpose()?;
-        if let Some(m) = &rgb_map
-            && m.dim(0)? != n
-        {
-            return Err(candle_core::Error::Msg(format!(
-                "{} cached feature maps for a window of {n} steps",
-                m.dim(0)?
-            )));
+        let counts = pass.counts(batch);
+        let ranges = shares(batch.lanes, self.pools.len());
+        if ranges.len() == 1 {
+            let mut dropout = Dropout {
+                rate: self.settings.dropout,
+                rng: learn.then_some(&mut self.rng),
+            };
+            let (loss, losses) = pass.loss(batch, carried, &mut dropout, counts)?;
+            let grads = if learn {
+                vec![loss.backward()?]
+            } else {
+                Vec::new()
+            };
+            return Ok((losses, grads));
         }
-        let inputs = WindowInputs {
-            rgb: &rgb,
-            depth: &depth,
-            rgb_map: rgb_map.as_ref(),
-            tokens: &tokens,
-            subgoal: &subgoal,
-            previous_subgoal: &previous_subgoal,
-            previous_action: &previous_action,
-            odometry: Some(&odometry),
-            map: map.as_ref(),
-            own_previous: self.settings.own_previous_subgoal,
-            low_level_own: self.settings.low_level_own_subgoal,
-            period: self.settings.reasoner_period,
-        };
-        let (out, last) = self.model.forward_window(&inputs, &start, &mut dropout)?;
-        *carried = last;
-        Ok(out)
-    }
-
-    /// The loss of `batch` following `carried`, which becomes the state after it.
-    fn loss(
-        &mut self,
-        batch: &Batch,
-        carried: &mut Carried,
-        learn: bool,
-    ) -> candle_core::Result<(Tensor, Losses)> {
-        let out = self.forward(batch, carried, learn)?;
-        let (b, t, d) = (batch.lanes, batch.steps, &self.device);
-        let [v_max, w_max] = self.model.limits();
-        let norm = |a: &[[f32; 2]]| -> Vec<f32> {
-            a.iter()
-                .flat_map(|a| [a[0] / v_max, a[1] / w_max])
-                .collect()
-        };
-        let subgoal = Tensor::from_slice(&batch.subgoal, (b, t), d)?;
-        // The low level's terms count only where the expert drove.
-        let expert = Mask::new(&batch.expert, (b, t, 1), d)?;
-        let zero = Tensor::zeros((), DType::F32, d)?;
-        // Cross-entropy on the oracle's sub-goal, each step weighted by its sub-goal's weight.
-        let subgoal_loss = match &out.logits {
-            Some(logits) => {
-                let log_p = candle_nn::ops::log_softmax(logits, D::Minus1)?;
-                let picked = log_p.gather(&subgoal.unsqueeze(2)?, 2)?;
-                // Only the steps the high level answers are its own; the rest hold them.
-                let period = self.settings.reasoner_period;
-                let weights: Vec<f32> = batch
-                    .subgoal
-                    .iter()
-                    .zip(&batch.valid)
-                    .enumerate()
-                    .map(|(i, (&g, &v))| {
-                        // A label past the four fails the gather above.
-                        let w = self.settings.subgoal_weights.get(g as usize).copied();
-                        let answered = is_answered(i % t, period);
-                        f32::from(answered) * v * w.unwrap_or(1.0) as f32
+        // Each share draws its dropout masks from a generator seeded from the run's, in share
+        // order, so that the run's generator alone says where a run has got to.
+        let mut jobs = Vec::with_capacity(ranges.len());
+        for r in &ranges {
+            let rng = learn.then(|| ChaCha8Rng::seed_from_u64(self.rng.random::<u64>()));
+            jobs.push((batch.lanes_range(r), carried.lanes_range(r)?, rng));
+        }
+        let pass = &pass;
+        let results = std::thread::scope(|s| {
+            let running: Vec<_> = jobs
+                .into_iter()
+                .zip(&self.pools)
+                .map(|((batch, carried, rng), pool)| {
+                    s.spawn(move || {
+                        pool.install(|| pass.share(&batch, carried, rng, counts, learn))
                     })
-                    .collect();
-                Mask::new(&weights, (b, t, 1), d)?.mean(&picked.neg()?)?
-            }
-            None => zero.clone(),
-        };
-        // MSE on the normalised (v, ω), averaged over both.
-        let target = Tensor::from_vec(norm(&batch.action), (b, t, 2), d)?;
-        let action_loss = (expert.mean(&(&out.action - &target)?.sqr()?)? / 2.0)?;
-        // BCE with logits, the positives weighted by w: with softplus in its stable form
-        // sp(z) = max(z, 0) + log(1 + e^−|z|), it is (1 − y + w·y)·sp(z) − w·y·z.
-        let w = self.settings.stop_positive_weight;
-        let y = Tensor::from_slice(&batch.stop, (b, t, 1), d)?;
-        let z = &out.stop;
-        let softplus = (z.relu()? + (z.abs()?.neg()?.exp()? + 1.0)?.log()?)?;
-        let bce = ((softplus * y.affine(w - 1.0, 1.0)?)? - (z * y.affine(w, 0.0)?)?)?;
-        let stop_loss = expert.mean(&bce)?;
-        let progress_loss = match &out.progress {
-            Some(p) => {
-                let target = Tensor::from_slice(&batch.progress, (b, t, 1), d)?;
-                expert.mean(&(p - target)?.sqr()?)?
-            }
-            None => zero.clone(),
-        };
-        // MSE on where the expert will be, averaged over the values.
-        let lookahead_loss = match &out.lookahead {
-            Some(l) => {
-                if batch.lookahead.len() != b * t {
-                    return Err(candle_core::Error::Msg(
-                        "a high level with a look-ahead head was given no look-ahead targets"
-                            .into(),
-                    ));
-                }
-                let flat: Vec<f32> = batch.lookahead.iter().flatten().copied().collect();
-                let target = Tensor::from_vec(flat, (b, t, LOOKAHEAD), d)?;
-                (expert.mean(&(l - target)?.sqr()?)? / LOOKAHEAD as f64)?
-            }
-            None => zero,
-        };
-        let total = ((((&subgoal_loss + &action_loss)?
-            + stop_loss.affine(self.settings.stop_loss_weight, 0.0)?)?
-            + progress_loss.affine(self.settings.progress_loss_weight, 0.0)?)?
-            + lookahead_loss.affine(self.settings.lookahead_loss_weight, 0.0)?)?;
-        let losses = Losses {
-            subgoal: subgoal_loss.to_scalar::<f32>()?,
-            action: action_loss.to_scalar::<f32>()?,
-            stop: stop_loss.to_scalar::<f32>()?,
-            progress: progress_loss.to_scalar::<f32>()?,
-            lookahead: lookahead_loss.to_scalar::<f32>()?,
-            total: total.to_scalar::<f32>()?,
-        };
-        Ok((total, losses))
+                })
+                .collect();
+            running
+                .into_iter()
+                .map(|h| {
+                    h.join().unwrap_or_else(|_| {
+                        Err(candle_core::Error::Msg("a training thread panicked".into()))
+                    })
+                })
+                .collect::<candle_core::Result<Vec<_>>>()
+        })?;
+        let mut losses = Losses::default();
+        let mut grads = Vec::with_capacity(results.len());
+        let mut states = Vec::with_capacity(results.len());
+        for (l, g, c) in results {
+            losses = losses.plus(&l);
+            grads.extend(g);
+            states.push(c);
+        }
+        *carried = Carried::joined(&states)?;
+        Ok((losses, grads))
     }
 
     /// One optimiser step on `batch` following `carried`; returns its losses before the step.
     pub fn step(&mut self, batch: &Batch, carried: &mut Carried) -> candle_core::Result<Losses> {
-        let (loss, parts) = self.loss(batch, carried, true)?;
-        self.optimiser.backward_step(&loss)?;
-        Ok(parts)
+        let (losses, grads) = self.run(batch, carried, true)?;
+        self.optimiser.step_summed(&grads)?;
+        Ok(losses)
     }
 
     /// The optimiser's learning rate from the next step on, for a schedule over the run;
@@ -466,7 +431,7 @@ impl Trainer {
         batch: &Batch,
         carried: &mut Carried,
     ) -> candle_core::Result<Losses> {
-        Ok(self.loss(batch, carried, false)?.1)
+        Ok(self.run(batch, carried, false)?.0)
     }
 
     /// Every parameter as a safetensors checkpoint, with the optimiser's moments and where
@@ -635,6 +600,213 @@ impl Trainer {
     }
 }
 
+/// What a window's pass reads of a trainer: the agent and how it learns, not the optimiser
+/// or the dropout generator, so that shares of a window's lanes can run it side by side.
+struct Pass<'a> {
+    dims: &'a AgentDims,
+    model: &'a Model,
+    settings: &'a TrainSettings,
+    device: &'a Device,
+}
+
+impl Pass<'_> {
+    /// The outputs on `batch` following `carried`, which becomes the state after it.
+    fn forward(
+        &self,
+        batch: &Batch,
+        carried: &mut Carried,
+        dropout: &mut Dropout<'_>,
+    ) -> candle_core::Result<WindowOutputs> {
+        let (b, t, h, w) = (batch.lanes, batch.steps, batch.height, batch.width);
+        let n = b * t;
+        let d = self.device;
+        let rgb = rgb_tensor(&batch.rgb, n, h, w, d)?;
+        let depth: Vec<f32> = batch
+            .depth_mm
+            .iter()
+            .map(|&mm| f32::from(mm) / 1000.0 / super::hcm::DEPTH_SCALE_M)
+            .collect();
+        let depth = Tensor::from_vec(depth, (n, 1, h, w), d)?;
+        let [v_max, w_max] = self.model.limits();
+        let norm = |a: &[[f32; 2]]| -> Vec<f32> {
+            a.iter()
+                .flat_map(|a| [a[0] / v_max, a[1] / w_max])
+                .collect()
+        };
+        let tokens = Tensor::from_slice(&batch.tokens, (b, batch.token_len), d)?;
+        let subgoal = Tensor::from_slice(&batch.subgoal, (b, t), d)?;
+        let previous_subgoal = Tensor::from_slice(&batch.previous_subgoal, (b, t), d)?;
+        let previous_action = Tensor::from_vec(norm(&batch.previous_action), (b, t, 2), d)?;
+        let odometry = Tensor::from_vec(
+            batch.odometry.iter().flatten().copied().collect(),
+            (b, t, ODOMETRY),
+            d,
+        )?;
+        // Shaped by the model's own memory, so a batch built for another one fails here.
+        let map = match self.dims {
+            AgentDims::Hcm(h) if !batch.map.is_empty() => h
+                .high
+                .top_down
+                .map(|spec| Tensor::from_slice(&batch.map, (n, MAP_CELLS, spec.channels()), d))
+                .transpose()?,
+            _ => None,
+        };
+        let keep: Vec<f32> = batch.starts.iter().map(|&s| f32::from(!s)).collect();
+        let keep = Tensor::from_vec(keep, (b, 1), d)?;
+        let start = carried.for_next(&keep)?;
+        let rgb_map = batch.rgb_maps.as_ref().map(|m| m.tensor(d)).transpose()?;
+        if let Some(m) = &rgb_map
+            && m.dim(0)? != n
+        {
+            return Err(candle_core::Error::Msg(format!(
+                "{} cached feature maps for a window of {n} steps",
+                m.dim(0)?
+            )));
+        }
+        let inputs = WindowInputs {
+            rgb: &rgb,
+            depth: &depth,
+            rgb_map: rgb_map.as_ref(),
+            tokens: &tokens,
+            subgoal: &subgoal,
+            previous_subgoal: &previous_subgoal,
+            previous_action: &previous_action,
+            odometry: Some(&odometry),
+            map: map.as_ref(),
+            own_previous: self.settings.own_previous_subgoal,
+            low_level_own: self.settings.low_level_own_subgoal,
+            period: self.settings.reasoner_period,
+        };
+        let (out, last) = self.model.forward_window(&inputs, &start, dropout)?;
+        *carried = last;
+        Ok(out)
+    }
+
+    /// The weight of each step of `batch` in the sub-goal term: only the steps the high level
+    /// answers are its own (the rest hold them), each weighted by its sub-goal's weight.
+    fn subgoal_mask(&self, batch: &Batch) -> Vec<f32> {
+        let (t, period) = (batch.steps, self.settings.reasoner_period);
+        batch
+            .subgoal
+            .iter()
+            .zip(&batch.valid)
+            .enumerate()
+            .map(|(i, (&g, &v))| {
+                // A label past the four fails the loss's gather.
+                let w = self.settings.subgoal_weights.get(g as usize).copied();
+                let answered = is_answered(i % t, period);
+                f32::from(answered) * v * w.unwrap_or(1.0) as f32
+            })
+            .collect()
+    }
+
+    /// The denominators of `batch`'s loss terms.
+    fn counts(&self, batch: &Batch) -> Counts {
+        Counts {
+            subgoal: count(&self.subgoal_mask(batch)),
+            expert: count(&batch.expert),
+        }
+    }
+
+    /// The loss of `batch` following `carried`, which becomes the state after it, each term
+    /// averaged over `counts` of steps.
+    fn loss(
+        &self,
+        batch: &Batch,
+        carried: &mut Carried,
+        dropout: &mut Dropout<'_>,
+        counts: Counts,
+    ) -> candle_core::Result<(Tensor, Losses)> {
+        let out = self.forward(batch, carried, dropout)?;
+        let (b, t, d) = (batch.lanes, batch.steps, self.device);
+        let [v_max, w_max] = self.model.limits();
+        let norm = |a: &[[f32; 2]]| -> Vec<f32> {
+            a.iter()
+                .flat_map(|a| [a[0] / v_max, a[1] / w_max])
+                .collect()
+        };
+        let subgoal = Tensor::from_slice(&batch.subgoal, (b, t), d)?;
+        // The low level's terms count only where the expert drove.
+        let expert = Mask::new(&batch.expert, counts.expert, (b, t, 1), d)?;
+        let zero = Tensor::zeros((), DType::F32, d)?;
+        // Cross-entropy on the oracle's sub-goal, each step weighted by its sub-goal's weight.
+        let subgoal_loss = match &out.logits {
+            Some(logits) => {
+                let log_p = candle_nn::ops::log_softmax(logits, D::Minus1)?;
+                let picked = log_p.gather(&subgoal.unsqueeze(2)?, 2)?;
+                let weights = self.subgoal_mask(batch);
+                Mask::new(&weights, counts.subgoal, (b, t, 1), d)?.mean(&picked.neg()?)?
+            }
+            None => zero.clone(),
+        };
+        // MSE on the normalised (v, ω), averaged over both.
+        let target = Tensor::from_vec(norm(&batch.action), (b, t, 2), d)?;
+        let action_loss = (expert.mean(&(&out.action - &target)?.sqr()?)? / 2.0)?;
+        // BCE with logits, the positives weighted by w: with softplus in its stable form
+        // sp(z) = max(z, 0) + log(1 + e^−|z|), it is (1 − y + w·y)·sp(z) − w·y·z.
+        let w = self.settings.stop_positive_weight;
+        let y = Tensor::from_slice(&batch.stop, (b, t, 1), d)?;
+        let z = &out.stop;
+        let softplus = (z.relu()? + (z.abs()?.neg()?.exp()? + 1.0)?.log()?)?;
+        let bce = ((softplus * y.affine(w - 1.0, 1.0)?)? - (z * y.affine(w, 0.0)?)?)?;
+        let stop_loss = expert.mean(&bce)?;
+        let progress_loss = match &out.progress {
+            Some(p) => {
+                let target = Tensor::from_slice(&batch.progress, (b, t, 1), d)?;
+                expert.mean(&(p - target)?.sqr()?)?
+            }
+            None => zero.clone(),
+        };
+        // MSE on where the expert will be, averaged over the values.
+        let lookahead_loss = match &out.lookahead {
+            Some(l) => {
+                if batch.lookahead.len() != b * t {
+                    return Err(candle_core::Error::Msg(
+                        "a high level with a look-ahead head was given no look-ahead targets"
+                            .into(),
+                    ));
+                }
+                let flat: Vec<f32> = batch.lookahead.iter().flatten().copied().collect();
+                let target = Tensor::from_vec(flat, (b, t, LOOKAHEAD), d)?;
+                (expert.mean(&(l - target)?.sqr()?)? / LOOKAHEAD as f64)?
+            }
+            None => zero,
+        };
+        let total = ((((&subgoal_loss + &action_loss)?
+            + stop_loss.affine(self.settings.stop_loss_weight, 0.0)?)?
+            + progress_loss.affine(self.settings.progress_loss_weight, 0.0)?)?
+            + lookahead_loss.affine(self.settings.lookahead_loss_weight, 0.0)?)?;
+        let losses = Losses {
+            subgoal: subgoal_loss.to_scalar::<f32>()?,
+            action: action_loss.to_scalar::<f32>()?,
+            stop: stop_loss.to_scalar::<f32>()?,
+            progress: progress_loss.to_scalar::<f32>()?,
+            lookahead: lookahead_loss.to_scalar::<f32>()?,
+            total: total.to_scalar::<f32>()?,
+        };
+        Ok((total, losses))
+    }
+
+    /// One share's part of a window: its losses (over the whole window's `counts`), their
+    /// gradient when `learn`, and its lanes' state after it.
+    fn share(
+        &self,
+        batch: &Batch,
+        mut carried: Carried,
+        mut rng: Option<ChaCha8Rng>,
+        counts: Counts,
+        learn: bool,
+    ) -> candle_core::Result<(Losses, Option<GradStore>, Carried)> {
+        let mut dropout = Dropout {
+            rate: self.settings.dropout,
+            rng: rng.as_mut(),
+        };
+        let (loss, losses) = self.loss(batch, &mut carried, &mut dropout, counts)?;
+        let grads = if learn { Some(loss.backward()?) } else { None };
+        Ok((losses, grads, carried))
+    }
+}
+
 /// AdamW over `vars` at the settings' learning rate and weight decay.
 fn optimiser_for(vars: Vec<(String, Var)>, settings: &TrainSettings) -> candle_core::Result<AdamW> {
     AdamW::new(
@@ -734,33 +906,8 @@ pub(crate) mod tests {
     };
 
     /// `data` cut to its first lane, which is not padded.
-    pub(crate) fn first_lane(mut data: Batch) -> Batch {
-        let t = data.steps;
-        let px = data.height * data.width;
-        let map_channels = data.map.len() / (data.lanes * t * MAP_CELLS).max(1);
-        data.lanes = 1;
-        data.rgb.truncate(t * px * 3);
-        data.depth_mm.truncate(t * px);
-        data.tokens.truncate(data.token_len);
-        for v in [&mut data.subgoal, &mut data.previous_subgoal] {
-            v.truncate(t);
-        }
-        for v in [&mut data.action, &mut data.previous_action] {
-            v.truncate(t);
-        }
-        data.odometry.truncate(t);
-        data.lookahead.truncate(t);
-        data.map.truncate(t * MAP_CELLS * map_channels);
-        for v in [
-            &mut data.stop,
-            &mut data.progress,
-            &mut data.valid,
-            &mut data.expert,
-        ] {
-            v.truncate(t);
-        }
-        data.starts.truncate(1);
-        data
+    pub(crate) fn first_lane(data: Batch) -> Batch {
+        data.lanes_range(&(0..1))
     }
 
     /// Step `k` of lane 0 of `data` as the reasoner takes it: RGB bytes and depth in metres.
@@ -938,6 +1085,54 @@ pub(crate) mod tests {
         assert!(losses[14].total < 0.8 * losses[0].total, "{losses:?}");
         assert!(losses[14].subgoal < losses[0].subgoal, "{losses:?}");
         assert_eq!(losses, run(), "the same seed trains the same way");
+    }
+
+    /// Three steps on `data` from seed 7 on `threads` threads, the last two carrying the
+    /// lanes' state on from the window before: the losses of each and after the last.
+    fn three_steps(settings: TrainSettings, threads: usize, data: &Batch) -> Vec<Losses> {
+        let mut trainer = Trainer::new(DIMS, 7, settings).unwrap();
+        trainer.set_threads(threads).unwrap();
+        let mut carried = Carried::default();
+        let mut on = data.clone();
+        let mut losses = Vec::new();
+        for _ in 0..3 {
+            losses.push(trainer.step(&on, &mut carried).unwrap());
+            on.starts = vec![false; on.lanes];
+        }
+        losses.push(trainer.evaluate(&on, &mut carried).unwrap());
+        losses
+    }
+
+    #[test]
+    fn on_two_threads_a_window_trains_as_on_one_and_repeatably() {
+        let data = batch(1);
+        // Without dropout the shares draw nothing, so only the sums' rounding can part them.
+        let plain = TrainSettings {
+            dropout: 0.0,
+            ..SETTINGS
+        };
+        let (one, two) = (three_steps(plain, 1, &data), three_steps(plain, 2, &data));
+        for (a, b) in one.iter().zip(&two) {
+            for (x, y) in [
+                (a.total, b.total),
+                (a.subgoal, b.subgoal),
+                (a.action, b.action),
+                (a.stop, b.stop),
+                (a.progress, b.progress),
+            ] {
+                assert!((x - y).abs() <= 1e-5 * x.abs().max(1.0), "{one:?}\n{two:?}");
+            }
+        }
+        assert_ne!(one[0].total, one[3].total, "the steps learned something");
+        // With dropout each share draws its own masks, the same ones each run.
+        assert_eq!(
+            three_steps(SETTINGS, 2, &data),
+            three_steps(SETTINGS, 2, &data)
+        );
+        assert_eq!(
+            three_steps(SETTINGS, 1, &data),
+            three_steps(SETTINGS, 1, &data)
+        );
     }
 
     #[test]

@@ -50,8 +50,9 @@ pub fn run(args: TrainArgs) -> Result<(), CliError> {
     if let Some(demos) = args.demos {
         cfg.train.demos_dir = demos;
     }
-    // Deterministic for a seed on one thread (train.threads = 1).
-    super::candle_threads(cfg.train.threads);
+    // The trainer spreads a window over train.threads itself, a share of its lanes each; candle
+    // computes each share on its own thread, which keeps a run repeatable for a thread count.
+    super::candle_threads(1);
     let plan = TrainPlan {
         data: args.data.unwrap_or_else(|| cfg.dataset.dir.clone()),
         demos: cfg.train.demos_dir.clone(),

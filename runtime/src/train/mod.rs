@@ -315,6 +315,7 @@ pub fn train(cfg: &Config, plan: &TrainPlan) -> Result<TrainLog, DatasetError> {
         )));
     }
     let mut trainer = Trainer::with_frozen(dims, t.seed, settings, &frozen).map_err(fail)?;
+    trainer.set_threads(t.threads as usize).map_err(fail)?;
     let log_file = plan.out.join("train.json");
     let checkpoint = plan.out.join("checkpoint.safetensors");
     let earlier = match resume(&log_file, &manifest, t.seed, cfg.agent.kind.name())? {
