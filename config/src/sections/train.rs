@@ -53,7 +53,8 @@ pub struct TrainConfig {
     /// Threads for training, each computing the loss and gradient of its share of a window's
     /// `batch_episodes` lanes (at most that many threads). A run is repeatable for a seed and
     /// a thread count; runs on different counts round their sums differently and part after
-    /// some steps. Two threads train nearly twice as fast as one on two free cores [threads].
+    /// some steps. Two threads train 1.5 to 1.8 times as fast as one on two free cores
+    /// [threads].
     pub threads: u32,
     /// A hierarchical agent's high level that takes its previous sub-goal
     /// (`agent.feed_previous_subgoal`) is fed its own previous choice while it trains, as it
