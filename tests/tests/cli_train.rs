@@ -64,6 +64,17 @@ fn log_of(o: &std::process::Output) -> Value {
     serde_json::from_slice(&o.stdout).unwrap()
 }
 
+/// Each logged epoch's train and val_seen losses.
+fn epoch_losses(log: &Value) -> Vec<(f64, f64)> {
+    let loss = |e: &Value, k: &str| e[k].as_f64().unwrap();
+    log["epochs"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|e| (loss(e, "train_loss"), loss(e, "val_seen_loss")))
+        .collect()
+}
+
 #[test]
 fn an_epoch_lowers_the_loss_exports_rt_weights_and_a_second_resumes() {
     let tmp = tempfile::tempdir().unwrap();
@@ -157,15 +168,7 @@ fn a_run_cut_short_and_resumed_ends_where_one_run_through_does() {
         "{stderr}"
     );
     let resumed = log_of(&o);
-    let losses = |log: &Value| -> Vec<(f64, f64)> {
-        let epochs = log["epochs"].as_array().unwrap();
-        let loss = |e: &Value, k: &str| e[k].as_f64().unwrap();
-        epochs
-            .iter()
-            .map(|e| (loss(e, "train_loss"), loss(e, "val_seen_loss")))
-            .collect()
-    };
-    assert_eq!(losses(&resumed), losses(&through));
+    assert_eq!(epoch_losses(&resumed), epoch_losses(&through));
     let (a, b) = (
         TensorFile::read(&checkpoint("cut")).unwrap(),
         TensorFile::read(&checkpoint("through")).unwrap(),
@@ -185,8 +188,8 @@ fn a_run_cut_short_and_resumed_ends_where_one_run_through_does() {
         "{stderr}"
     );
     let restarted = log_of(&o);
-    assert_eq!(losses(&restarted)[0], losses(&through)[0]);
-    assert_ne!(losses(&restarted)[1], losses(&through)[1]);
+    assert_eq!(epoch_losses(&restarted)[0], epoch_losses(&through)[0]);
+    assert_ne!(epoch_losses(&restarted)[1], epoch_losses(&through)[1]);
 }
 
 #[test]
@@ -214,15 +217,7 @@ fn on_two_threads_a_run_resumed_ends_where_one_run_through_does_and_more_threads
     let through = run("through", "train.max_epochs=2");
     run("cut", "train.max_epochs=1");
     let resumed = run("cut", "train.max_epochs=2");
-    let losses = |log: &Value| -> Vec<(f64, f64)> {
-        let epochs = log["epochs"].as_array().unwrap();
-        let loss = |e: &Value, k: &str| e[k].as_f64().unwrap();
-        epochs
-            .iter()
-            .map(|e| (loss(e, "train_loss"), loss(e, "val_seen_loss")))
-            .collect()
-    };
-    assert_eq!(losses(&resumed), losses(&through));
+    assert_eq!(epoch_losses(&resumed), epoch_losses(&through));
     assert_eq!(resumed["epochs"][0]["recipe"]["train.threads"], 2);
     let checkpoint = |d: &str| TensorFile::read(&dir(d).join("checkpoint.safetensors")).unwrap();
     let (a, b) = (checkpoint("cut"), checkpoint("through"));
