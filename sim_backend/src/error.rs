@@ -30,6 +30,16 @@ pub enum SimError {
         /// The model path as the home writes it.
         model: String,
     },
+    /// A part of a scene over a fixed capacity, refused at load time.
+    #[error("{}: {part} is over the capacity of {limit}", path.display())]
+    Capacity {
+        /// The file.
+        path: PathBuf,
+        /// The part at fault, such as `texture image "wood.jpg"`.
+        part: String,
+        /// The capacity exceeded.
+        limit: String,
+    },
     /// A scene without a single triangle.
     #[error("{}: the scene has no triangles", path.display())]
     NoTriangles {

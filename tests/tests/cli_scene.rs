@@ -223,3 +223,46 @@ fn bench_sim_times_the_step_against_the_exact_collision_baseline() {
 
     fails(&["bench", "sim", &scene, "--steps", "5"], "--steps");
 }
+
+#[test]
+fn a_textured_glb_shows_and_an_unreadable_texture_exits_2_naming_it() {
+    let dir = tempfile::tempdir().unwrap();
+    let fixture =
+        std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("fixtures/textured_room.glb");
+    let saved = path(&dir, "room.glb");
+    let o = robovln(&[
+        "scene",
+        "import",
+        fixture.to_str().unwrap(),
+        "--out",
+        &saved,
+    ]);
+    assert_eq!(o.status.code(), Some(0), "{}", stderr(&o));
+    let back = gltf::Gltf::open(&saved).unwrap();
+    assert_eq!(
+        back.images().count(),
+        2,
+        "the saved scene keeps both textures"
+    );
+    let o = robovln(&["scene", "show", &saved, "--json"]);
+    assert_eq!(o.status.code(), Some(0), "{}", stderr(&o));
+    let v: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
+    assert_eq!(v["textures"], 2);
+    // Walls (40 m²) and floor (16 m²) are textured, the ceiling (16 m²) is not.
+    let share = v["textured_area_share"].as_f64().unwrap();
+    assert!((share - 56.0 / 72.0).abs() < 0.01, "{share}");
+
+    // HM3D's textures are KTX2 under KHR_texture_basisu, which robovln cannot read.
+    let bytes = std::fs::read(&fixture).unwrap();
+    let mut glb = gltf::binary::Glb::from_slice(&bytes).unwrap();
+    let mut json: serde_json::Value = serde_json::from_slice(&glb.json).unwrap();
+    json["extensionsUsed"] = serde_json::json!(["KHR_texture_basisu"]);
+    json["extensionsRequired"] = serde_json::json!(["KHR_texture_basisu"]);
+    let json = serde_json::to_vec(&json).unwrap();
+    glb.json = json.into();
+    glb.header.length = 0;
+    let hm3d = path(&dir, "hm3d.basis.glb");
+    std::fs::write(&hm3d, glb.to_vec().unwrap()).unwrap();
+    let o = robovln(&["scene", "show", &hm3d]);
+    robovln_tests::assert_refused(&o, &["hm3d.basis.glb", "KHR_texture_basisu"]);
+}

@@ -8,13 +8,20 @@ use rand_chacha::ChaCha8Rng;
 use robovln_config::{Config, Renderer as RendererChoice, WgpuBackend};
 use robovln_sim::Scene;
 use robovln_sim::robot::RobotSpec;
-use robovln_sim::scene::{procedural, sh3d};
+use robovln_sim::scene::{glb, procedural, sh3d};
 use robovln_sim::sensor::{Camera, CpuRenderer, Frame, GpuRenderer, Renderer, open};
 use robovln_tests::sweethome3d_homes;
 
 /// Shares of pixels whose depth agrees within 1 cm and whose colour is identical, over 20
 /// random navigable poses.
 fn agreement(scene: &Scene, seed: u64) -> (f64, f64) {
+    let (depth, colour, _) = agreement_within(scene, seed, 0);
+    (depth, colour)
+}
+
+/// Shares of pixels whose depth agrees within 1 cm, whose colour is identical, and whose
+/// colour is within `levels` on every channel, over 20 random navigable poses.
+fn agreement_within(scene: &Scene, seed: u64, levels: u8) -> (f64, f64, f64) {
     let cfg = Config::default();
     let camera = Camera::from_config(&cfg).with_size(96, 72);
     let spec = RobotSpec::from_config(&cfg);
@@ -29,7 +36,7 @@ fn agreement(scene: &Scene, seed: u64) -> (f64, f64) {
     let (mut rgb_a, mut depth_a, mut rgb_b, mut depth_b) =
         (vec![0; n * 3], vec![0.0; n], vec![0; n * 3], vec![0.0; n]);
     let mut rng = ChaCha8Rng::seed_from_u64(seed);
-    let (mut depth_ok, mut colour_ok, mut hits) = (0, 0, 0);
+    let (mut depth_ok, mut colour_ok, mut near_ok, mut hits) = (0, 0, 0, 0);
     for _ in 0..20 {
         let p = grid.centre(cells[rng.random_range(0..cells.len())]);
         let view = camera.view(
@@ -51,6 +58,8 @@ fn agreement(scene: &Scene, seed: u64) -> (f64, f64) {
         for i in 0..n {
             depth_ok += usize::from((depth_a[i] - depth_b[i]).abs() <= 0.01);
             colour_ok += usize::from(rgb_a[i * 3..i * 3 + 3] == rgb_b[i * 3..i * 3 + 3]);
+            near_ok +=
+                usize::from((0..3).all(|k| rgb_a[i * 3 + k].abs_diff(rgb_b[i * 3 + k]) <= levels));
             hits += usize::from(depth_a[i] < camera.depth_max_m as f32);
         }
     }
@@ -60,7 +69,101 @@ fn agreement(scene: &Scene, seed: u64) -> (f64, f64) {
         hits as f64 > 0.75 * total,
         "most rays should hit something indoors: {hits} of {total}"
     );
-    (depth_ok as f64 / total, colour_ok as f64 / total)
+    (
+        depth_ok as f64 / total,
+        colour_ok as f64 / total,
+        near_ok as f64 / total,
+    )
+}
+
+fn textured_room() -> Scene {
+    let fixture =
+        std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("fixtures/textured_room.glb");
+    glb::load(&fixture).unwrap()
+}
+
+#[test]
+fn cpu_and_wgpu_agree_in_a_textured_room() {
+    let scene = textured_room();
+    let (depth, colour, near) = agreement_within(&scene, 3, 2);
+    assert!(depth >= 0.995, "depth agrees on {:.3}%", depth * 100.0);
+    assert!(colour >= 0.99, "colour agrees on {:.3}%", colour * 100.0);
+    assert!(
+        near >= 0.999,
+        "colour within 2 levels on {:.3}%",
+        near * 100.0
+    );
+}
+
+/// Runs of pixels along `row` that are red (red over twice blue) or blue (the other way).
+fn stripe_runs(rgb: &[u8], width: usize, row: usize) -> Vec<(bool, usize)> {
+    let mut runs: Vec<(bool, usize)> = Vec::new();
+    for x in 0..width {
+        let p = &rgb[(row * width + x) * 3..(row * width + x) * 3 + 3];
+        let (r, b) = (u32::from(p[0]), u32::from(p[2]));
+        let red = if r > 2 * b {
+            true
+        } else if b > 2 * r {
+            false
+        } else {
+            continue;
+        };
+        match runs.last_mut() {
+            Some((colour, n)) if *colour == red => *n += 1,
+            _ => runs.push((red, 1)),
+        }
+    }
+    runs
+}
+
+#[test]
+fn both_renderers_draw_the_fixture_textures_pattern() {
+    // From the room's centre, facing a wall 2 m away with a 90° field of view, the camera sees
+    // the whole 4 m wall: its texture of eight red and blue stripes, twice, so 16 runs of red
+    // and blue across the middle row; below them the floor's checker, green left, yellow right
+    // (trimesh writes its v-up texture coordinates flipped, as glTF's v runs down the image).
+    let scene = textured_room();
+    let cfg = Config::default();
+    let camera = Camera::from_config(&cfg).with_size(96, 72);
+    let view = camera.view(scene.floor_z, 0.0, 0.0, std::f64::consts::FRAC_PI_2);
+    let mut cpu = CpuRenderer::new(&scene, camera.clone(), 1, "test");
+    let mut gpu = GpuRenderer::new(&scene, camera.clone(), WgpuBackend::Auto, "test").unwrap();
+    let (w, h) = (camera.width as usize, camera.height as usize);
+    for renderer in [&mut cpu as &mut dyn Renderer, &mut gpu] {
+        let (mut rgb, mut depth) = (vec![0; w * h * 3], vec![0.0; w * h]);
+        renderer
+            .render(
+                &view,
+                &mut Frame::new(&camera, &mut rgb, &mut depth).unwrap(),
+            )
+            .unwrap();
+        let backend = renderer.info().backend;
+        let runs = stripe_runs(&rgb, w, h / 2);
+        assert!(
+            (15..=17).contains(&runs.len()),
+            "{backend}: {} runs of red and blue: {runs:?}",
+            runs.len()
+        );
+        assert!(
+            runs.iter().all(|&(_, n)| (3..=9).contains(&n)),
+            "{backend}: stripes of 6 px or so: {runs:?}"
+        );
+        let px = |x: usize, y: usize| &rgb[(y * w + x) * 3..(y * w + x) * 3 + 3];
+        let (left, right) = (px(w / 8, h - 1), px(w - 1 - w / 8, h - 1));
+        assert!(
+            left[1] > 2 * left[0] && left[1] > 2 * left[2],
+            "{backend}: the floor's green square at the left: {left:?}"
+        );
+        assert!(
+            right[0] > 150 && right[1] > 150 && right[2] < 100,
+            "{backend}: the floor's yellow square at the right: {right:?}"
+        );
+        let ceiling = px(w / 2, 0);
+        assert!(
+            ceiling[0] == ceiling[1] && ceiling[1] == ceiling[2] && ceiling[0] > 60,
+            "{backend}: the grey ceiling: {ceiling:?}"
+        );
+    }
 }
 
 #[test]

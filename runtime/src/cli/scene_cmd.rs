@@ -254,6 +254,8 @@ fn summarise(scene: &Scene, grid: &NavGrid) -> serde_json::Value {
         "objects": objects,
         "doors": scene.doors.len(),
         "triangles": scene.mesh.triangles.len(),
+        "textures": scene.mesh.textures.len(),
+        "textured_area_share": round(scene.mesh.textured_area_share(), 3),
         "navigable_area_m2": round(grid.navigable_area_m2(), 2),
         "spawn": spawn,
         "notes": scene.notes,
@@ -268,6 +270,12 @@ fn table(s: &serde_json::Value) -> String {
         s["name"].as_str().unwrap_or("")
     );
     let _ = writeln!(out, "triangles          {}", s["triangles"]);
+    let _ = writeln!(
+        out,
+        "textures           {} (on {}% of the surface)",
+        s["textures"],
+        s["textured_area_share"].as_f64().unwrap_or(0.0) * 100.0
+    );
     let _ = writeln!(out, "navigable area     {} m²", s["navigable_area_m2"]);
     let _ = writeln!(out, "spawn [x, y, yaw]  {}", s["spawn"]);
     let _ = writeln!(out, "doors              {}", s["doors"]);

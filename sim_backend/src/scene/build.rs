@@ -1,6 +1,6 @@
 use nalgebra::{Point2, Point3, Vector2};
 
-use super::Mesh;
+use super::{Mesh, NO_TEXTURE, Texture};
 
 /// An opening cut through a wall: a door or a window, along the wall from its start [m] and
 /// above the floor [m].
@@ -35,6 +35,30 @@ impl MeshBuilder {
 
     /// One triangle, counter-clockwise seen from its front.
     pub fn triangle(&mut self, corners: [Point3<f64>; 3], colour: [u8; 3], id: u32) {
+        self.textured_triangle(corners, [[0.0; 2]; 3], NO_TEXTURE, colour, id);
+    }
+
+    /// Adds a texture for [`Self::textured_triangle`] to refer to, and returns its index.
+    pub fn add_texture(&mut self, texture: Texture) -> u32 {
+        self.mesh.textures.push(texture);
+        (self.mesh.textures.len() - 1) as u32
+    }
+
+    /// Textures added so far.
+    pub fn textures(&self) -> &[Texture] {
+        &self.mesh.textures
+    }
+
+    /// One triangle showing texture `texture` ([`NO_TEXTURE`] for none) at the corners'
+    /// coordinates `uvs`, multiplied by `colour`.
+    pub fn textured_triangle(
+        &mut self,
+        corners: [Point3<f64>; 3],
+        uvs: [[f32; 2]; 3],
+        texture: u32,
+        colour: [u8; 3],
+        id: u32,
+    ) {
         let base = self.mesh.vertices.len() as u32;
         self.mesh.vertices.extend(
             corners
@@ -44,6 +68,8 @@ impl MeshBuilder {
         self.mesh.triangles.push([base, base + 1, base + 2]);
         self.mesh.colours.push(colour);
         self.mesh.object_ids.push(id);
+        self.mesh.texture_ids.push(texture);
+        self.mesh.uvs.push(uvs);
     }
 
     /// A planar quad `a b c d`, counter-clockwise seen from its front.

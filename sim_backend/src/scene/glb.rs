@@ -1,18 +1,17 @@
 //! Scenes as GLB: the mesh in glTF's y-up frame so any viewer shows it upright, per-triangle
-//! colour as `COLOR_0`, object ids as `_OBJECT_ID`, and rooms, objects and doors in the root's
-//! `extras.robovln`, so a saved scene imports back with its semantics. Any other glTF or GLB
-//! (Habitat's Matterport3D scenes, say) imports as geometry.
+//! colour as `COLOR_0`, textures as embedded PNG `baseColorTexture`s at `TEXCOORD_0`, object
+//! ids as `_OBJECT_ID`, and rooms, objects and doors in the root's `extras.robovln`, so a saved
+//! scene imports back with its semantics. Any other glTF or GLB (Habitat's Matterport3D scenes,
+//! say) imports as geometry and textures.
 
 use std::path::Path;
 
-use gltf::Gltf;
-use gltf::mesh::Mode;
-use nalgebra::{Matrix4, Point3};
+use nalgebra::Point3;
 use serde::{Deserialize, Serialize};
 use serde_json::json;
 
-use super::habitat::{from_y_up, to_y_up};
-use super::{Door, Mesh, Object, Room, STRUCTURE_ID, Scene};
+use super::habitat::to_y_up;
+use super::{Door, Filter, Mesh, NO_TEXTURE, Object, Room, Scene, Texture, Wrap, gltf_read};
 use crate::SimError;
 
 /// Version of the `extras.robovln` block.
@@ -32,52 +31,168 @@ struct Semantics {
     notes: Vec<String>,
 }
 
-/// Writes a scene as GLB bytes; the same scene always gives the same bytes.
+/// The triangles of one glTF primitive: those showing one texture, or none.
+struct Group {
+    texture: u32,
+    triangles: Vec<usize>,
+}
+
+/// The mesh's triangles by texture, untextured first, then by texture index; a mesh without
+/// triangles gives one empty untextured group.
+fn groups(mesh: &Mesh) -> Vec<Group> {
+    let mut by_texture: std::collections::BTreeMap<u32, Vec<usize>> = Default::default();
+    for (i, &t) in mesh.texture_ids.iter().enumerate() {
+        by_texture.entry(t).or_default().push(i);
+    }
+    let mut groups: Vec<Group> = by_texture
+        .into_iter()
+        .map(|(texture, triangles)| Group { texture, triangles })
+        .collect();
+    groups.sort_by_key(|g| (g.texture != NO_TEXTURE, g.texture));
+    if groups.is_empty() {
+        groups.push(Group {
+            texture: NO_TEXTURE,
+            triangles: Vec::new(),
+        });
+    }
+    groups
+}
+
+/// The binary chunk and the JSON arrays that describe it, as primitives are written.
+#[derive(Default)]
+struct Chunks {
+    bin: Vec<u8>,
+    views: Vec<serde_json::Value>,
+    accessors: Vec<serde_json::Value>,
+}
+
+impl Chunks {
+    /// Appends a buffer view of `bytes` and returns its index.
+    fn view(&mut self, bytes: &[u8], vertex_data: bool) -> usize {
+        let mut v = json!({"buffer": 0, "byteOffset": self.bin.len(), "byteLength": bytes.len()});
+        if vertex_data {
+            v["target"] = json!(34962);
+        }
+        self.bin.extend_from_slice(bytes);
+        self.views.push(v);
+        self.views.len() - 1
+    }
+
+    /// Writes one group's corners and returns its primitive.
+    fn primitive(&mut self, mesh: &Mesh, group: &Group) -> serde_json::Value {
+        let n = group.triangles.len() * 3;
+        let textured = group.texture != NO_TEXTURE;
+        let mut positions = Vec::with_capacity(n * 12);
+        let mut normals = Vec::with_capacity(n * 12);
+        let mut colours = Vec::with_capacity(n * 4);
+        let mut ids = Vec::with_capacity(n * 4);
+        let mut uvs = Vec::with_capacity(if textured { n * 8 } else { 0 });
+        let (mut lo, mut hi) = ([f32::MAX; 3], [f32::MIN; 3]);
+        for &i in &group.triangles {
+            let tri = mesh.corners(i);
+            let normal = (tri[1] - tri[0]).cross(&(tri[2] - tri[0]));
+            let normal = if normal.norm() > 0.0 {
+                normal.normalize()
+            } else {
+                normal
+            };
+            let up_normal = to_y_up(&Point3::from(normal.cast::<f64>())).map(|v| v as f32);
+            for (c, p) in tri.iter().enumerate() {
+                // Adding 0 turns -0 into 0, so a scene read back and saved again gives the same
+                // bytes.
+                let q = to_y_up(&p.cast::<f64>()).map(|v| v as f32 + 0.0);
+                for k in 0..3 {
+                    lo[k] = lo[k].min(q[k]);
+                    hi[k] = hi[k].max(q[k]);
+                    positions.extend_from_slice(&q[k].to_le_bytes());
+                    normals.extend_from_slice(&up_normal[k].to_le_bytes());
+                }
+                let colour = mesh.colours[i];
+                colours.extend_from_slice(&[colour[0], colour[1], colour[2], 255]);
+                ids.extend_from_slice(&(mesh.object_ids[i] as f32).to_le_bytes());
+                if textured {
+                    for v in mesh.uvs[i][c] {
+                        uvs.extend_from_slice(&v.to_le_bytes());
+                    }
+                }
+            }
+        }
+        let first = self.accessors.len();
+        let views = [&positions, &normals, &colours, &ids].map(|b| self.view(b, true));
+        self.accessors.extend([
+            json!({"bufferView": views[0], "componentType": 5126, "count": n, "type": "VEC3", "min": lo, "max": hi}),
+            json!({"bufferView": views[1], "componentType": 5126, "count": n, "type": "VEC3"}),
+            json!({"bufferView": views[2], "componentType": 5121, "normalized": true, "count": n, "type": "VEC4"}),
+            json!({"bufferView": views[3], "componentType": 5126, "count": n, "type": "SCALAR"}),
+        ]);
+        let mut attributes = json!({"POSITION": first, "NORMAL": first + 1, "COLOR_0": first + 2, "_OBJECT_ID": first + 3});
+        let mut material = 0;
+        if textured {
+            let view = self.view(&uvs, true);
+            self.accessors.push(
+                json!({"bufferView": view, "componentType": 5126, "count": n, "type": "VEC2"}),
+            );
+            attributes["TEXCOORD_0"] = json!(first + 4);
+            material = group.texture as usize + 1;
+        }
+        json!({"attributes": attributes, "material": material, "mode": 4})
+    }
+
+    /// Writes every texture as an embedded PNG; returns the materials, textures, images and
+    /// samplers that describe them.
+    fn textures(&mut self, textures: &[Texture]) -> [Vec<serde_json::Value>; 4] {
+        let mut out: [Vec<serde_json::Value>; 4] = Default::default();
+        for (k, t) in textures.iter().enumerate() {
+            let view = self.view(&png_bytes(t), false);
+            out[0].push(json!({"name": t.name, "pbrMetallicRoughness": {
+                "baseColorFactor": [1.0, 1.0, 1.0, 1.0], "baseColorTexture": {"index": k},
+                "metallicFactor": 0.0, "roughnessFactor": 1.0
+            }}));
+            out[1].push(json!({"sampler": k, "source": k}));
+            out[2].push(json!({"name": t.name, "bufferView": view, "mimeType": "image/png"}));
+            let filter = match t.filter {
+                Filter::Nearest => 9728,
+                Filter::Linear => 9729,
+            };
+            let [s, w] = t.wrap.map(|w| match w {
+                Wrap::Repeat => 10497,
+                Wrap::ClampToEdge => 33071,
+                Wrap::MirroredRepeat => 33648,
+            });
+            out[3].push(json!({"magFilter": filter, "minFilter": filter, "wrapS": s, "wrapT": w}));
+        }
+        out
+    }
+}
+
+/// A texture's texels as PNG bytes.
+fn png_bytes(t: &Texture) -> Vec<u8> {
+    let mut bytes = Vec::new();
+    let mut encoder = png::Encoder::new(&mut bytes, t.width, t.height);
+    encoder.set_color(png::ColorType::Rgba);
+    encoder.set_depth(png::BitDepth::Eight);
+    encoder
+        .write_header()
+        .and_then(|mut w| w.write_image_data(&t.rgba))
+        .expect("a texture's own texels always encode");
+    bytes
+}
+
+/// Writes a scene as GLB bytes; the same scene always gives the same bytes. Each texture's
+/// triangles are a primitive of their own whose material shows it, multiplied by `COLOR_0`
+/// as glTF defines it, so any viewer draws the scene as the sensor does.
 pub fn to_bytes(scene: &Scene) -> Vec<u8> {
     let mesh = &scene.mesh;
-    let n = mesh.triangles.len() * 3;
-    let mut positions = Vec::with_capacity(n * 12);
-    let mut normals = Vec::with_capacity(n * 12);
-    let mut colours = Vec::with_capacity(n * 4);
-    let mut ids = Vec::with_capacity(n * 4);
-    let (mut lo, mut hi) = ([f32::MAX; 3], [f32::MIN; 3]);
-    for i in 0..mesh.triangles.len() {
-        let tri = mesh.corners(i);
-        let normal = (tri[1] - tri[0]).cross(&(tri[2] - tri[0]));
-        let normal = if normal.norm() > 0.0 {
-            normal.normalize()
-        } else {
-            normal
-        };
-        let up_normal = to_y_up(&Point3::from(normal.cast::<f64>())).map(|v| v as f32);
-        for p in tri {
-            // Adding 0 turns -0 into 0, so a scene read back and saved again gives the same bytes.
-            let q = to_y_up(&p.cast::<f64>()).map(|v| v as f32 + 0.0);
-            for k in 0..3 {
-                lo[k] = lo[k].min(q[k]);
-                hi[k] = hi[k].max(q[k]);
-                positions.extend_from_slice(&q[k].to_le_bytes());
-                normals.extend_from_slice(&up_normal[k].to_le_bytes());
-            }
-            let c = mesh.colours[i];
-            colours.extend_from_slice(&[c[0], c[1], c[2], 255]);
-            ids.extend_from_slice(&(mesh.object_ids[i] as f32).to_le_bytes());
-        }
-    }
-    let views = [positions.len(), normals.len(), colours.len(), ids.len()];
-    let mut bin = Vec::with_capacity(views.iter().sum());
-    for chunk in [&positions, &normals, &colours, &ids] {
-        bin.extend_from_slice(chunk);
-    }
-    let mut offset = 0;
-    let buffer_views: Vec<_> = views
+    let mut chunks = Chunks::default();
+    let primitives: Vec<_> = groups(mesh)
         .iter()
-        .map(|&len| {
-            let v = json!({"buffer": 0, "byteOffset": offset, "byteLength": len, "target": 34962});
-            offset += len;
-            v
-        })
+        .map(|g| chunks.primitive(mesh, g))
         .collect();
+    let [texture_materials, textures, images, samplers] = chunks.textures(&mesh.textures);
+    let mut materials = vec![json!({"name": "vertex colour", "pbrMetallicRoughness": {
+        "baseColorFactor": [1.0, 1.0, 1.0, 1.0], "metallicFactor": 0.0, "roughnessFactor": 1.0
+    }})];
+    materials.extend(texture_materials);
     let semantics = Semantics {
         version: SEMANTICS_VERSION,
         frame: "world, z up, metres".into(),
@@ -88,29 +203,23 @@ pub fn to_bytes(scene: &Scene) -> Vec<u8> {
         doors: scene.doors.clone(),
         notes: scene.notes.clone(),
     };
-    let root = json!({
+    let mut root = json!({
         "asset": {"version": "2.0", "generator": "robovln"},
         "extras": {"robovln": semantics},
         "scene": 0,
         "scenes": [{"name": scene.name, "nodes": [0]}],
         "nodes": [{"name": scene.name, "mesh": 0}],
-        "meshes": [{"name": scene.name, "primitives": [{
-            "attributes": {"POSITION": 0, "NORMAL": 1, "COLOR_0": 2, "_OBJECT_ID": 3},
-            "material": 0,
-            "mode": 4
-        }]}],
-        "materials": [{"name": "vertex colour", "pbrMetallicRoughness": {
-            "baseColorFactor": [1.0, 1.0, 1.0, 1.0], "metallicFactor": 0.0, "roughnessFactor": 1.0
-        }}],
-        "accessors": [
-            {"bufferView": 0, "componentType": 5126, "count": n, "type": "VEC3", "min": lo, "max": hi},
-            {"bufferView": 1, "componentType": 5126, "count": n, "type": "VEC3"},
-            {"bufferView": 2, "componentType": 5121, "normalized": true, "count": n, "type": "VEC4"},
-            {"bufferView": 3, "componentType": 5126, "count": n, "type": "SCALAR"}
-        ],
-        "bufferViews": buffer_views,
-        "buffers": [{"byteLength": bin.len()}],
+        "meshes": [{"name": scene.name, "primitives": primitives}],
+        "materials": materials,
     });
+    if !textures.is_empty() {
+        root["textures"] = json!(textures);
+        root["images"] = json!(images);
+        root["samplers"] = json!(samplers);
+    }
+    root["accessors"] = json!(chunks.accessors);
+    root["bufferViews"] = json!(chunks.views);
+    root["buffers"] = json!([{"byteLength": chunks.bin.len()}]);
     let json = serde_json::to_vec(&root).expect("a JSON value always serialises");
     let glb = gltf::binary::Glb {
         header: gltf::binary::Header {
@@ -119,7 +228,7 @@ pub fn to_bytes(scene: &Scene) -> Vec<u8> {
             length: 0,
         },
         json: json.into(),
-        bin: Some(bin.into()),
+        bin: Some(chunks.bin.into()),
     };
     glb.to_vec()
         .expect("a GLB of in-memory chunks always writes")
@@ -138,16 +247,8 @@ pub fn load(path: &Path) -> Result<Scene, SimError> {
 
 /// Parses glTF or GLB bytes; `path` names the file in errors and resolves external buffers.
 pub fn from_bytes(bytes: &[u8], path: &Path) -> Result<Scene, SimError> {
-    let gltf = Gltf::from_slice(bytes)
-        .map_err(|e| SimError::format(path, format!("not a glTF/GLB file: {e}")))?;
-    let buffers = load_buffers(&gltf, path)?;
-    let mut mesh = Mesh::default();
-    let scene_root = gltf.default_scene().or_else(|| gltf.scenes().next());
-    if let Some(root) = scene_root {
-        for node in root.nodes() {
-            collect_node(&node, Matrix4::identity(), &buffers, &mut mesh, path)?;
-        }
-    }
+    let gltf = gltf_read::parse(bytes, path)?;
+    let mesh = gltf_read::read_mesh(&gltf, path)?;
     if mesh.triangles.is_empty() {
         return Err(SimError::NoTriangles {
             path: path.to_owned(),
@@ -164,7 +265,7 @@ pub fn from_bytes(bytes: &[u8], path: &Path) -> Result<Scene, SimError> {
         .and_then(|raw| serde_json::from_str::<serde_json::Value>(raw.get()).ok())
         .and_then(|v| v.get("robovln").cloned());
     let Some(semantics) = semantics else {
-        let floor_z = estimate_floor(&mesh);
+        let floor_z = gltf_read::estimate_floor(&mesh);
         return Ok(Scene {
             name: stem,
             mesh,
@@ -208,151 +309,4 @@ pub fn from_bytes(bytes: &[u8], path: &Path) -> Result<Scene, SimError> {
         doors: s.doors,
         notes: s.notes,
     })
-}
-
-fn load_buffers(gltf: &Gltf, path: &Path) -> Result<Vec<Vec<u8>>, SimError> {
-    gltf.buffers()
-        .map(|b| match b.source() {
-            gltf::buffer::Source::Bin => gltf
-                .blob
-                .clone()
-                .ok_or_else(|| SimError::format(path, "the GLB has no binary chunk")),
-            gltf::buffer::Source::Uri(uri) if uri.starts_with("data:") => Err(SimError::format(
-                path,
-                "embedded data: URIs are not supported; convert to GLB",
-            )),
-            gltf::buffer::Source::Uri(uri) => {
-                let file = path.parent().unwrap_or(Path::new(".")).join(uri);
-                std::fs::read(&file)
-                    .map_err(|e| SimError::io(file, "cannot read the glTF buffer", e))
-            }
-        })
-        .collect()
-}
-
-fn collect_node(
-    node: &gltf::Node<'_>,
-    parent: Matrix4<f32>,
-    buffers: &[Vec<u8>],
-    mesh: &mut Mesh,
-    path: &Path,
-) -> Result<(), SimError> {
-    let local = Matrix4::from_column_slice(&node.transform().matrix().concat());
-    let transform = parent * local;
-    if let Some(m) = node.mesh() {
-        for primitive in m.primitives() {
-            if primitive.mode() != Mode::Triangles {
-                continue;
-            }
-            let reader = primitive.reader(|b| buffers.get(b.index()).map(Vec::as_slice));
-            let Some(positions) = reader.read_positions() else {
-                continue;
-            };
-            let base = mesh.vertices.len() as u32;
-            let mut vertex_colours = Vec::new();
-            for p in positions {
-                let q = transform.transform_point(&Point3::new(p[0], p[1], p[2]));
-                let w = from_y_up([f64::from(q.x), f64::from(q.y), f64::from(q.z)]);
-                mesh.vertices
-                    .push(Point3::new(w.x as f32, w.y as f32, w.z as f32));
-            }
-            let count = mesh.vertices.len() as u32 - base;
-            if let Some(c) = reader.read_colors(0) {
-                vertex_colours = c.into_rgb_u8().collect();
-            }
-            let factor = primitive
-                .material()
-                .pbr_metallic_roughness()
-                .base_color_factor();
-            let material_colour =
-                [0, 1, 2].map(|k| (factor[k].clamp(0.0, 1.0) * 255.0).round() as u8);
-            let ids: Vec<u32> = primitive
-                .attributes()
-                .find(|(s, _)| matches!(s, gltf::Semantic::Extras(name) if name == "OBJECT_ID"))
-                .and_then(|(_, accessor)| read_f32(&accessor, buffers))
-                .map(|v| v.iter().map(|&f| f.max(0.0) as u32).collect())
-                .unwrap_or_default();
-            let indices: Vec<u32> = match reader.read_indices() {
-                Some(i) => i.into_u32().collect(),
-                None => (0..count).collect(),
-            };
-            if let Some(&bad) = indices.iter().find(|&&i| i >= count) {
-                return Err(SimError::format(
-                    path,
-                    format!(
-                        "mesh {:?}: index {bad} past its {count} vertices",
-                        m.name().unwrap_or("")
-                    ),
-                ));
-            }
-            for t in indices.chunks_exact(3) {
-                let colour = if vertex_colours.len() == count as usize {
-                    let c: Vec<u32> = t.iter().map(|&i| vertex_colours[i as usize]).fold(
-                        vec![0; 3],
-                        |mut acc, c| {
-                            for k in 0..3 {
-                                acc[k] += u32::from(c[k]);
-                            }
-                            acc
-                        },
-                    );
-                    [0, 1, 2].map(|k| (c[k] / 3) as u8)
-                } else {
-                    material_colour
-                };
-                mesh.triangles.push([base + t[0], base + t[1], base + t[2]]);
-                mesh.colours.push(colour);
-                mesh.object_ids
-                    .push(ids.get(t[0] as usize).copied().unwrap_or(STRUCTURE_ID));
-            }
-        }
-    }
-    for child in node.children() {
-        collect_node(&child, transform, buffers, mesh, path)?;
-    }
-    Ok(())
-}
-
-/// A float accessor's values, tightly packed or strided.
-fn read_f32(accessor: &gltf::Accessor<'_>, buffers: &[Vec<u8>]) -> Option<Vec<f32>> {
-    if accessor.data_type() != gltf::accessor::DataType::F32
-        || accessor.dimensions() != gltf::accessor::Dimensions::Scalar
-    {
-        return None;
-    }
-    let view = accessor.view()?;
-    let data = buffers.get(view.buffer().index())?;
-    let stride = view.stride().unwrap_or(4);
-    let start = view.offset() + accessor.offset();
-    (0..accessor.count())
-        .map(|i| {
-            let at = start + i * stride;
-            data.get(at..at + 4)
-                .map(|b| f32::from_le_bytes([b[0], b[1], b[2], b[3]]))
-        })
-        .collect()
-}
-
-/// The floor of a mesh without semantics: the height holding the most upward-facing area, in
-/// 5 cm bins, refined to the area-weighted mean height of that bin [m].
-fn estimate_floor(mesh: &Mesh) -> f64 {
-    let mut bins: std::collections::BTreeMap<i64, (f64, f64)> = std::collections::BTreeMap::new();
-    for i in 0..mesh.triangles.len() {
-        let t = mesh.corners(i);
-        let n = (t[1] - t[0]).cross(&(t[2] - t[0]));
-        let area = f64::from(n.norm()) / 2.0;
-        if area <= 0.0 || f64::from(n.z) / (2.0 * area) < 0.9 {
-            continue;
-        }
-        let z = f64::from(t[0].z + t[1].z + t[2].z) / 3.0;
-        let e = bins.entry((z / 0.05).floor() as i64).or_default();
-        e.0 += area;
-        e.1 += area * z;
-    }
-    bins.values()
-        .fold(
-            (0.0, 0.0),
-            |best, &(a, az)| if a > best.0 { (a, az / a) } else { best },
-        )
-        .1
 }

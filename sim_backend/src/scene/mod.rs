@@ -3,11 +3,13 @@
 
 mod build;
 pub mod glb;
+mod gltf_read;
 pub mod habitat;
 mod obj;
 mod palette;
 pub mod procedural;
 pub mod sh3d;
+pub mod texture;
 
 use std::path::Path;
 
@@ -18,6 +20,7 @@ use crate::SimError;
 
 pub use build::MeshBuilder;
 pub use palette::{COLOURS, NamedColour};
+pub use texture::{Filter, NO_TEXTURE, Texture, Wrap};
 
 /// Reads a scene from any source by its extension: glTF/GLB, or a Sweet Home 3D `.xml` or
 /// `.sh3d`.
@@ -38,24 +41,50 @@ pub fn load(path: &Path) -> Result<Scene, SimError> {
 /// Object id of structure: walls, floors and ceilings.
 pub const STRUCTURE_ID: u32 = 0;
 
-/// A triangle soup in the world frame (z up, metres). Triangle `i` has colour `colours[i]` and
-/// belongs to object `object_ids[i]` ([`STRUCTURE_ID`] for structure).
+/// A triangle soup in the world frame (z up, metres). Triangle `i` has colour `colours[i]`,
+/// belongs to object `object_ids[i]` ([`STRUCTURE_ID`] for structure), and shows texture
+/// `texture_ids[i]` ([`NO_TEXTURE`] for none) at its corners' coordinates `uvs[i]`.
 #[derive(Debug, Clone, Default, PartialEq)]
 pub struct Mesh {
     /// Vertex positions [m].
     pub vertices: Vec<Point3<f32>>,
     /// Vertex indices, counter-clockwise seen from the front.
     pub triangles: Vec<[u32; 3]>,
-    /// Per-triangle base colour, sRGB.
+    /// Per-triangle base colour, sRGB; a textured triangle's texels are multiplied by it.
     pub colours: Vec<[u8; 3]>,
     /// Per-triangle object id: an index into [`Scene::objects`] plus one, or [`STRUCTURE_ID`].
     pub object_ids: Vec<u32>,
+    /// Per-triangle index into `textures`, or [`NO_TEXTURE`].
+    pub texture_ids: Vec<u32>,
+    /// Per-triangle texture coordinates of its three corners (u across, v down the image).
+    pub uvs: Vec<[[f32; 2]; 3]>,
+    /// The base-colour textures the triangles show.
+    pub textures: Vec<Texture>,
 }
 
 impl Mesh {
     /// The three corners of triangle `i`.
     pub fn corners(&self, i: usize) -> [Point3<f32>; 3] {
         self.triangles[i].map(|v| self.vertices[v as usize])
+    }
+
+    /// The texture triangle `i` shows, if any.
+    pub fn texture_of(&self, i: usize) -> Option<&Texture> {
+        self.textures.get(self.texture_ids[i] as usize)
+    }
+
+    /// The share of the surface area that shows a texture, 0 for a mesh without area.
+    pub fn textured_area_share(&self) -> f64 {
+        let (mut textured, mut all) = (0.0, 0.0);
+        for i in 0..self.triangles.len() {
+            let [a, b, c] = self.corners(i);
+            let area = f64::from((b - a).cross(&(c - a)).norm()) / 2.0;
+            all += area;
+            if self.texture_of(i).is_some() {
+                textured += area;
+            }
+        }
+        if all > 0.0 { textured / all } else { 0.0 }
     }
 }
 

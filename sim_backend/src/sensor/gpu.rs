@@ -1,6 +1,7 @@
-//! The wgpu back end: headless, offscreen rasterisation of the flat-coloured mesh, with the
-//! shader writing linear depth. Device, pipeline, mesh, targets and readback buffers are made
-//! once per scene; a frame writes one uniform, draws, copies back and reads.
+//! The wgpu back end: headless, offscreen rasterisation of the flat-coloured or textured mesh,
+//! with the shader writing linear depth. Device, pipeline, mesh, texture atlas, targets and
+//! readback buffers are made once per scene; a frame writes one uniform, draws, copies back and
+//! reads.
 
 use std::sync::Arc;
 use std::sync::atomic::{AtomicU8, Ordering};
@@ -8,9 +9,10 @@ use std::sync::atomic::{AtomicU8, Ordering};
 use robovln_config::WgpuBackend;
 use wgpu::util::DeviceExt;
 
-use super::shading::shaded_colours;
+use super::shading::shades;
 use super::{Camera, Frame, RenderError, Renderer, RendererInfo, View};
 use crate::Scene;
+use crate::scene::{Filter, Texture, Wrap};
 
 /// Geometry nearer the camera than this is not drawn [m]. The CPU ray caster sees it; nothing
 /// comes this close to a camera inside a robot of the configured radius.
@@ -21,12 +23,50 @@ const COLOUR_FORMAT: wgpu::TextureFormat = wgpu::TextureFormat::Rgba8Unorm;
 const DEPTH_OUT_FORMAT: wgpu::TextureFormat = wgpu::TextureFormat::R32Float;
 const DEPTH_FORMAT: wgpu::TextureFormat = wgpu::TextureFormat::Depth32Float;
 
-/// A de-indexed vertex: flat shading needs the triangle's colour at each of its corners.
+/// A de-indexed vertex: flat shading needs the triangle's colour, tint and texture at each of
+/// its corners.
 #[repr(C)]
 #[derive(Clone, Copy, bytemuck::Pod, bytemuck::Zeroable)]
 struct Vertex {
     position: [f32; 3],
     colour: [u8; 4],
+    uv: [f32; 2],
+    tint: [f32; 3],
+    texture: u32,
+}
+
+/// The shader's `TextureInfo`: first texel in the atlas, width, height, sampler bits.
+#[repr(C)]
+#[derive(Clone, Copy, bytemuck::Pod, bytemuck::Zeroable)]
+struct TextureInfo([u32; 4]);
+
+/// Every texture's texels one after another (RGBA, red in the low byte), and where each
+/// starts. Neither is empty: wgpu refuses an empty binding.
+fn atlas(textures: &[Texture]) -> (Vec<u32>, Vec<TextureInfo>) {
+    let mut texels = Vec::with_capacity(textures.iter().map(|t| t.texels() as usize).sum());
+    let mut infos = Vec::with_capacity(textures.len().max(1));
+    for t in textures {
+        let code = |w: Wrap| match w {
+            Wrap::Repeat => 0,
+            Wrap::ClampToEdge => 1,
+            Wrap::MirroredRepeat => 2,
+        };
+        let linear = if t.filter == Filter::Linear { 16 } else { 0 };
+        let mode = code(t.wrap[0]) | code(t.wrap[1]) << 2 | linear;
+        infos.push(TextureInfo([texels.len() as u32, t.width, t.height, mode]));
+        texels.extend(
+            t.rgba
+                .chunks_exact(4)
+                .map(|p| u32::from_le_bytes([p[0], p[1], p[2], p[3]])),
+        );
+    }
+    if texels.is_empty() {
+        texels.push(0);
+    }
+    if infos.is_empty() {
+        infos.push(TextureInfo([0; 4]));
+    }
+    (texels, infos)
 }
 
 /// The shader's `View`, six vec4s.
@@ -120,6 +160,202 @@ fn error_text(e: &wgpu::Error) -> String {
     }
 }
 
+/// The scene's triangles as de-indexed vertices, and their count.
+fn upload_mesh(device: &wgpu::Device, scene: &Scene) -> Result<(wgpu::Buffer, u32), RenderError> {
+    let mut mesh: Vec<Vertex> = Vec::with_capacity(scene.mesh.triangles.len() * 3);
+    for (i, shade) in shades(scene).iter().enumerate() {
+        let c = shade.flat;
+        for (p, uv) in scene.mesh.corners(i).iter().zip(scene.mesh.uvs[i]) {
+            mesh.push(Vertex {
+                position: [p.x, p.y, p.z],
+                colour: [c[0], c[1], c[2], 255],
+                uv,
+                tint: shade.tint,
+                texture: scene.mesh.texture_ids[i],
+            });
+        }
+    }
+    let vertex_count = u32::try_from(mesh.len())
+        .map_err(|_| RenderError::Device(format!("{} vertices are too many", mesh.len())))?;
+    if mesh.is_empty() {
+        // A zero-sized vertex buffer is not allowed; nothing is drawn from this one.
+        mesh.push(bytemuck::Zeroable::zeroed());
+    }
+    let vertices = device.create_buffer_init(&wgpu::util::BufferInitDescriptor {
+        label: Some("scene mesh"),
+        contents: bytemuck::cast_slice(&mesh),
+        usage: wgpu::BufferUsages::VERTEX,
+    });
+    Ok((vertices, vertex_count))
+}
+
+/// The view uniform and the texture atlas, bound as the shader's group 0; refused when the
+/// atlas is over the adapter's storage buffer limit.
+fn bindings(
+    device: &wgpu::Device,
+    scene: &Scene,
+    adapter: &str,
+) -> Result<(wgpu::BindGroupLayout, wgpu::BindGroup, wgpu::Buffer), RenderError> {
+    let (texels, infos) = atlas(&scene.mesh.textures);
+    let atlas_bytes = std::mem::size_of_val(texels.as_slice()) as u64;
+    let limit = device.limits().max_storage_buffer_binding_size;
+    if atlas_bytes > limit {
+        return Err(RenderError::Device(format!(
+            "{}: its textures take {atlas_bytes} bytes, over {}'s storage buffer limit of {limit}",
+            scene.name, adapter
+        )));
+    }
+    let storage = |label, contents: &[u8]| {
+        device.create_buffer_init(&wgpu::util::BufferInitDescriptor {
+            label: Some(label),
+            contents,
+            usage: wgpu::BufferUsages::STORAGE,
+        })
+    };
+    let texel_buffer = storage("texture atlas", bytemuck::cast_slice(&texels));
+    let info_buffer = storage("texture infos", bytemuck::cast_slice(&infos));
+    let uniform = device.create_buffer(&wgpu::BufferDescriptor {
+        label: Some("view"),
+        size: std::mem::size_of::<ViewUniform>() as u64,
+        usage: wgpu::BufferUsages::UNIFORM | wgpu::BufferUsages::COPY_DST,
+        mapped_at_creation: false,
+    });
+    let entry = |binding, ty| wgpu::BindGroupLayoutEntry {
+        binding,
+        visibility: wgpu::ShaderStages::VERTEX_FRAGMENT,
+        ty: wgpu::BindingType::Buffer {
+            ty,
+            has_dynamic_offset: false,
+            min_binding_size: None,
+        },
+        count: None,
+    };
+    let read_only = wgpu::BufferBindingType::Storage { read_only: true };
+    let layout = device.create_bind_group_layout(&wgpu::BindGroupLayoutDescriptor {
+        label: Some("view and textures"),
+        entries: &[
+            entry(0, wgpu::BufferBindingType::Uniform),
+            entry(1, read_only),
+            entry(2, read_only),
+        ],
+    });
+    let bind_group = device.create_bind_group(&wgpu::BindGroupDescriptor {
+        label: Some("view and textures"),
+        layout: &layout,
+        entries: &[
+            wgpu::BindGroupEntry {
+                binding: 0,
+                resource: uniform.as_entire_binding(),
+            },
+            wgpu::BindGroupEntry {
+                binding: 1,
+                resource: texel_buffer.as_entire_binding(),
+            },
+            wgpu::BindGroupEntry {
+                binding: 2,
+                resource: info_buffer.as_entire_binding(),
+            },
+        ],
+    });
+    Ok((layout, bind_group, uniform))
+}
+
+/// The render pipeline: `render.wgsl` into the colour and linear depth targets, reversed
+/// depth test, no culling.
+fn pipeline(device: &wgpu::Device, layout: &wgpu::BindGroupLayout) -> wgpu::RenderPipeline {
+    let shader = device.create_shader_module(wgpu::ShaderModuleDescriptor {
+        label: Some("render.wgsl"),
+        source: wgpu::ShaderSource::Wgsl(include_str!("render.wgsl").into()),
+    });
+    let pipeline_layout = device.create_pipeline_layout(&wgpu::PipelineLayoutDescriptor {
+        label: Some("sensor"),
+        bind_group_layouts: &[Some(layout)],
+        immediate_size: 0,
+    });
+    let target = |format| {
+        Some(wgpu::ColorTargetState {
+            format,
+            blend: None,
+            write_mask: wgpu::ColorWrites::ALL,
+        })
+    };
+    device.create_render_pipeline(&wgpu::RenderPipelineDescriptor {
+        label: Some("sensor"),
+        layout: Some(&pipeline_layout),
+        vertex: wgpu::VertexState {
+            module: &shader,
+            entry_point: Some("vs_main"),
+            compilation_options: Default::default(),
+            buffers: &[Some(wgpu::VertexBufferLayout {
+                array_stride: std::mem::size_of::<Vertex>() as u64,
+                step_mode: wgpu::VertexStepMode::Vertex,
+                attributes: &wgpu::vertex_attr_array![
+                    0 => Float32x3, 1 => Unorm8x4, 2 => Float32x2, 3 => Float32x3, 4 => Uint32
+                ],
+            })],
+        },
+        primitive: wgpu::PrimitiveState {
+            cull_mode: None,
+            ..Default::default()
+        },
+        depth_stencil: Some(wgpu::DepthStencilState {
+            format: DEPTH_FORMAT,
+            depth_write_enabled: Some(true),
+            depth_compare: Some(wgpu::CompareFunction::Greater),
+            stencil: Default::default(),
+            bias: Default::default(),
+        }),
+        multisample: Default::default(),
+        fragment: Some(wgpu::FragmentState {
+            module: &shader,
+            entry_point: Some("fs_main"),
+            compilation_options: Default::default(),
+            targets: &[target(COLOUR_FORMAT), target(DEPTH_OUT_FORMAT)],
+        }),
+        multiview_mask: None,
+        cache: None,
+    })
+}
+
+/// A render target the camera's size.
+fn target(
+    device: &wgpu::Device,
+    camera: &Camera,
+    label: &str,
+    format: wgpu::TextureFormat,
+    usage: wgpu::TextureUsages,
+) -> wgpu::Texture {
+    device.create_texture(&wgpu::TextureDescriptor {
+        label: Some(label),
+        size: wgpu::Extent3d {
+            width: camera.width,
+            height: camera.height,
+            depth_or_array_layers: 1,
+        },
+        mip_level_count: 1,
+        sample_count: 1,
+        dimension: wgpu::TextureDimension::D2,
+        format,
+        usage,
+        view_formats: &[],
+    })
+}
+
+/// A mappable buffer for one target's frame, `row_bytes` a row.
+fn readback_buffer(
+    device: &wgpu::Device,
+    camera: &Camera,
+    row_bytes: u32,
+    label: &str,
+) -> wgpu::Buffer {
+    device.create_buffer(&wgpu::BufferDescriptor {
+        label: Some(label),
+        size: u64::from(row_bytes) * u64::from(camera.height),
+        usage: wgpu::BufferUsages::MAP_READ | wgpu::BufferUsages::COPY_DST,
+        mapped_at_creation: false,
+    })
+}
+
 impl GpuRenderer {
     /// Opens an adapter the choice allows and uploads `scene` to it.
     pub fn new(
@@ -143,125 +379,11 @@ impl GpuRenderer {
         // Vulkan driver, does): that is an error `auto` falls back from, not a panic.
         let scope = device.push_error_scope(wgpu::ErrorFilter::Validation);
 
-        let colours = shaded_colours(scene);
-        let mut mesh: Vec<Vertex> = Vec::with_capacity(scene.mesh.triangles.len() * 3);
-        for (i, c) in colours.iter().enumerate() {
-            for p in scene.mesh.corners(i) {
-                mesh.push(Vertex {
-                    position: [p.x, p.y, p.z],
-                    colour: [c[0], c[1], c[2], 255],
-                });
-            }
-        }
-        let vertex_count = u32::try_from(mesh.len())
-            .map_err(|_| RenderError::Device(format!("{} vertices are too many", mesh.len())))?;
-        if mesh.is_empty() {
-            // A zero-sized vertex buffer is not allowed; nothing is drawn from this one.
-            mesh.push(Vertex {
-                position: [0.0; 3],
-                colour: [0; 4],
-            });
-        }
-        let vertices = device.create_buffer_init(&wgpu::util::BufferInitDescriptor {
-            label: Some("scene mesh"),
-            contents: bytemuck::cast_slice(&mesh),
-            usage: wgpu::BufferUsages::VERTEX,
-        });
-        let uniform = device.create_buffer(&wgpu::BufferDescriptor {
-            label: Some("view"),
-            size: std::mem::size_of::<ViewUniform>() as u64,
-            usage: wgpu::BufferUsages::UNIFORM | wgpu::BufferUsages::COPY_DST,
-            mapped_at_creation: false,
-        });
-        let layout = device.create_bind_group_layout(&wgpu::BindGroupLayoutDescriptor {
-            label: Some("view"),
-            entries: &[wgpu::BindGroupLayoutEntry {
-                binding: 0,
-                visibility: wgpu::ShaderStages::VERTEX_FRAGMENT,
-                ty: wgpu::BindingType::Buffer {
-                    ty: wgpu::BufferBindingType::Uniform,
-                    has_dynamic_offset: false,
-                    min_binding_size: None,
-                },
-                count: None,
-            }],
-        });
-        let bind_group = device.create_bind_group(&wgpu::BindGroupDescriptor {
-            label: Some("view"),
-            layout: &layout,
-            entries: &[wgpu::BindGroupEntry {
-                binding: 0,
-                resource: uniform.as_entire_binding(),
-            }],
-        });
-        let shader = device.create_shader_module(wgpu::ShaderModuleDescriptor {
-            label: Some("render.wgsl"),
-            source: wgpu::ShaderSource::Wgsl(include_str!("render.wgsl").into()),
-        });
-        let pipeline_layout = device.create_pipeline_layout(&wgpu::PipelineLayoutDescriptor {
-            label: Some("sensor"),
-            bind_group_layouts: &[Some(&layout)],
-            immediate_size: 0,
-        });
-        let target = |format| {
-            Some(wgpu::ColorTargetState {
-                format,
-                blend: None,
-                write_mask: wgpu::ColorWrites::ALL,
-            })
-        };
-        let pipeline = device.create_render_pipeline(&wgpu::RenderPipelineDescriptor {
-            label: Some("sensor"),
-            layout: Some(&pipeline_layout),
-            vertex: wgpu::VertexState {
-                module: &shader,
-                entry_point: Some("vs_main"),
-                compilation_options: Default::default(),
-                buffers: &[Some(wgpu::VertexBufferLayout {
-                    array_stride: std::mem::size_of::<Vertex>() as u64,
-                    step_mode: wgpu::VertexStepMode::Vertex,
-                    attributes: &wgpu::vertex_attr_array![0 => Float32x3, 1 => Unorm8x4],
-                })],
-            },
-            primitive: wgpu::PrimitiveState {
-                cull_mode: None,
-                ..Default::default()
-            },
-            depth_stencil: Some(wgpu::DepthStencilState {
-                format: DEPTH_FORMAT,
-                depth_write_enabled: Some(true),
-                depth_compare: Some(wgpu::CompareFunction::Greater),
-                stencil: Default::default(),
-                bias: Default::default(),
-            }),
-            multisample: Default::default(),
-            fragment: Some(wgpu::FragmentState {
-                module: &shader,
-                entry_point: Some("fs_main"),
-                compilation_options: Default::default(),
-                targets: &[target(COLOUR_FORMAT), target(DEPTH_OUT_FORMAT)],
-            }),
-            multiview_mask: None,
-            cache: None,
-        });
+        let (vertices, vertex_count) = upload_mesh(&device, scene)?;
+        let (layout, bind_group, uniform) = bindings(&device, scene, &adapter_info.name)?;
+        let pipeline = pipeline(&device, &layout);
 
-        let size = wgpu::Extent3d {
-            width: camera.width,
-            height: camera.height,
-            depth_or_array_layers: 1,
-        };
-        let texture = |label, format, usage| {
-            device.create_texture(&wgpu::TextureDescriptor {
-                label: Some(label),
-                size,
-                mip_level_count: 1,
-                sample_count: 1,
-                dimension: wgpu::TextureDimension::D2,
-                format,
-                usage,
-                view_formats: &[],
-            })
-        };
+        let texture = |label, format, usage| target(&device, &camera, label, format, usage);
         let readable = wgpu::TextureUsages::RENDER_ATTACHMENT | wgpu::TextureUsages::COPY_SRC;
         let colour = texture("colour", COLOUR_FORMAT, readable);
         let depth_out = texture("linear depth", DEPTH_OUT_FORMAT, readable);
@@ -273,14 +395,7 @@ impl GpuRenderer {
         .create_view(&Default::default());
         // Both targets hold 4 bytes a pixel, so one row pitch serves both.
         let row_bytes = (camera.width * 4).div_ceil(ROW_ALIGN) * ROW_ALIGN;
-        let readback = |label| {
-            device.create_buffer(&wgpu::BufferDescriptor {
-                label: Some(label),
-                size: u64::from(row_bytes) * u64::from(camera.height),
-                usage: wgpu::BufferUsages::MAP_READ | wgpu::BufferUsages::COPY_DST,
-                mapped_at_creation: false,
-            })
-        };
+        let readback = |label| readback_buffer(&device, &camera, row_bytes, label);
         if let Some(e) = pollster::block_on(scope.pop()) {
             return Err(RenderError::NoAdapter(format!(
                 "{} ({:?}) cannot build the sensor's pipeline: {}",

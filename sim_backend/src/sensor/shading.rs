@@ -1,6 +1,7 @@
-//! Flat colour: each triangle's own colour under one directional light, the same for both
-//! renderers because it is computed once, here. No textures: enough to tell a red sofa from a
-//! grey wall.
+//! Colour under one directional light, computed once per triangle here so both renderers use
+//! the same numbers: an untextured triangle's flat sRGB colour, and a textured one's tint, the
+//! factor its texels are multiplied by. Two-sided, so a wall seen from behind shades as from
+//! the front.
 
 use crate::Scene;
 
@@ -10,9 +11,18 @@ const LIGHT: [f32; 3] = [0.4, 0.25, 0.88];
 /// Brightness of a surface edge-on to the light.
 const AMBIENT: f32 = 0.45;
 
-/// The shaded sRGB colour of every triangle; two-sided, so a wall seen from behind shades as
-/// from the front.
-pub fn shaded_colours(scene: &Scene) -> Vec<[u8; 3]> {
+/// One triangle's shading.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Shade {
+    /// The lit colour of an untextured triangle, sRGB.
+    pub flat: [u8; 3],
+    /// What a textured triangle's texels (0–255) are multiplied by: its base colour over 255
+    /// times the light.
+    pub tint: [f32; 3],
+}
+
+/// The shading of every triangle of the scene.
+pub fn shades(scene: &Scene) -> Vec<Shade> {
     let norm = LIGHT.iter().map(|c| c * c).sum::<f32>().sqrt();
     let light = LIGHT.map(|c| c / norm);
     (0..scene.mesh.triangles.len())
@@ -26,7 +36,17 @@ pub fn shaded_colours(scene: &Scene) -> Vec<[u8; 3]> {
                 0.0
             };
             let k = AMBIENT + (1.0 - AMBIENT) * lambert;
-            scene.mesh.colours[i].map(|ch| (f32::from(ch) * k).round().clamp(0.0, 255.0) as u8)
+            let base = scene.mesh.colours[i];
+            Shade {
+                flat: base.map(|ch| (f32::from(ch) * k).round().clamp(0.0, 255.0) as u8),
+                tint: base.map(|ch| f32::from(ch) / 255.0 * k),
+            }
         })
         .collect()
+}
+
+/// A texel (0–255 values) under a tint, as an sRGB colour: rounded half up, as `render.wgsl`
+/// rounds it.
+pub fn tinted(texel: [f32; 3], tint: [f32; 3]) -> [u8; 3] {
+    [0, 1, 2].map(|k| ((texel[k] * tint[k]).clamp(0.0, 255.0) + 0.5).floor() as u8)
 }
