@@ -212,12 +212,15 @@ fn instructions_vary_and_name_where_to_stop() {
                 text.ends_with('.') && text.starts_with(char::is_uppercase),
                 "{text:?}"
             );
-            // The waypoints run from start to goal about every 2 m.
+            // The waypoints run from start to goal about every 2 m along the path; a gap
+            // across a bend of it is shorter, never longer.
             assert_eq!(c.waypoints.first(), Some(&c.start));
             assert_eq!(c.waypoints.last(), Some(&c.goal));
+            let spacing = c.route.length_m / (c.waypoints.len() - 1) as f64;
+            assert!((1.0..=3.0).contains(&spacing), "waypoint spacing {spacing}");
             for w in c.waypoints.windows(2) {
                 let gap = (w[1] - w[0]).norm();
-                assert!((1.0..=3.0).contains(&gap), "waypoint gap {gap}");
+                assert!(gap > 0.0 && gap <= 1.05 * spacing + 0.05, "waypoint gap {gap} of {spacing}");
             }
             texts.insert(text);
         }

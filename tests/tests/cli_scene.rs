@@ -266,3 +266,120 @@ fn a_textured_glb_shows_and_an_unreadable_texture_exits_2_naming_it() {
     let o = robovln(&["scene", "show", &hm3d]);
     robovln_tests::assert_refused(&o, &["hm3d.basis.glb", "KHR_texture_basisu"]);
 }
+
+/// A two-room home with a table in the kitchen: enough for every figure of `scene stats`.
+fn two_room_home(dir: &tempfile::TempDir) -> String {
+    home(
+        dir,
+        "two-rooms.xml",
+        "<room name='Kitchen'><point x='0' y='0'/><point x='400' y='0'/>\
+         <point x='400' y='400'/><point x='0' y='400'/></room>\
+         <room name='Living room'><point x='400' y='0'/><point x='900' y='0'/>\
+         <point x='900' y='400'/><point x='400' y='400'/></room>\
+         <wall id='w1' xStart='0' yStart='0' xEnd='900' yEnd='0' height='250' thickness='10'/>\
+         <wall id='w2' xStart='900' yStart='0' xEnd='900' yEnd='400' height='250' thickness='10'/>\
+         <wall id='w3' xStart='900' yStart='400' xEnd='0' yEnd='400' height='250' thickness='10'/>\
+         <wall id='w4' xStart='0' yStart='400' xEnd='0' yEnd='0' height='250' thickness='10'/>\
+         <pieceOfFurniture name='Table' x='200' y='200' width='120' depth='80' height='75'/>",
+    )
+}
+
+#[test]
+fn scene_stats_compares_the_procedural_houses_with_the_homes() {
+    let dir = tempfile::tempdir().unwrap();
+    two_room_home(&dir);
+    let homes = dir.path().display().to_string();
+    let png = path(&dir, "stats.png");
+    let o = robovln(&[
+        "scene", "stats", "--procedural", "3", "--homes", &homes, "--json", "--png", &png,
+    ]);
+    assert_eq!(o.status.code(), Some(0), "{}", stderr(&o));
+    let v: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
+    let sets = v["sets"].as_array().unwrap();
+    assert_eq!(sets.len(), 2);
+    assert_eq!((sets[0]["scenes"].as_u64(), sets[1]["scenes"].as_u64()), (Some(3), Some(1)));
+    let matched: Vec<&str> = v["matched"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|m| m["figure"].as_str().unwrap())
+        .collect();
+    assert_eq!(matched, ["room area", "furniture per m2", "narrowest passage"]);
+    assert_eq!(&std::fs::read(&png).unwrap()[..8], b"\x89PNG\r\n\x1a\n");
+
+    let o = robovln(&["scene", "stats", "--procedural", "2", "--homes", &homes]);
+    let table = String::from_utf8(o.stdout).unwrap();
+    assert!(table.contains("room area") && table.contains("homes (1 scenes)"), "{table}");
+
+    let empty = tempfile::tempdir().unwrap();
+    let empty = empty.path().display().to_string();
+    fails(
+        &["scene", "stats", "--procedural", "1", "--homes", &empty],
+        &format!("{empty}: no Sweet Home 3D homes"),
+    );
+}
+
+/// Writes a one-entry default catalog under `root`: a textured stool, or (`mesh` false) an
+/// entry without a model.
+fn catalog_tree(root: &std::path::Path, mesh: bool) {
+    let props = root.join(robovln_sim::scene::catalog::DEFAULT_CATALOG);
+    std::fs::create_dir_all(props.parent().unwrap()).unwrap();
+    std::fs::create_dir_all(root.join("models")).unwrap();
+    let model = if mesh { "model#1=/models/stool.obj\n" } else { "" };
+    std::fs::write(
+        &props,
+        format!("id#1=t#stool\nname#1=Stool\ncategory#1=Kitchen\n{model}width#1=40\ndepth#1=40\nheight#1=60\n"),
+    )
+    .unwrap();
+    std::fs::write(
+        root.join("models/stool.obj"),
+        "mtllib stool.mtl\nv 0 0 0\nv 1 0 0\nv 0 1 0\nv 1 1 0\nvt 0 0\nvt 1 0\nvt 0 1\nusemtl wood\nf 1/1 2/2 3/3\nusemtl legs\nf 2 4 3\n",
+    )
+    .unwrap();
+    std::fs::write(root.join("models/stool.mtl"), "newmtl wood\nmap_Kd wood.png\nnewmtl legs\nKd 0.2 0.2 0.2\n").unwrap();
+    let mut texture = Vec::new();
+    let mut enc = png::Encoder::new(&mut texture, 1, 1);
+    enc.set_color(png::ColorType::Rgb);
+    enc.write_header().unwrap().write_image_data(&[150, 100, 50]).unwrap();
+    std::fs::write(root.join("models/wood.png"), texture).unwrap();
+}
+
+#[test]
+fn scene_catalog_lists_models_per_category_and_refuses_an_entry_without_a_mesh() {
+    let dir = tempfile::tempdir().unwrap();
+    catalog_tree(dir.path(), true);
+    let root = dir.path().display().to_string();
+    let o = robovln(&["scene", "catalog", "--dir", &root, "--json"]);
+    assert_eq!(o.status.code(), Some(0), "{}", stderr(&o));
+    let v: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
+    assert_eq!(v["categories"]["Kitchen"]["models"], 1);
+    assert_eq!(v["categories"]["Kitchen"]["textured_models"], 1);
+    let stool = &v["models"][0];
+    assert_eq!((stool["name"].as_str(), stool["triangles"].as_u64()), (Some("Stool"), Some(2)));
+    assert_eq!(stool["textured_triangles"], 1);
+    assert_eq!(stool["size_m"][2], 0.6);
+
+    // A texture the files do not hold is shown in its colour, as Sweet Home 3D does; one
+    // that is there but corrupt is refused.
+    std::fs::remove_file(dir.path().join("models/wood.png")).unwrap();
+    let o = robovln(&["scene", "catalog", "--dir", &root, "--json"]);
+    assert_eq!(o.status.code(), Some(0), "{}", stderr(&o));
+    let v: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
+    assert_eq!(v["models"][0]["textured_triangles"], 0);
+    assert!(v["models"][0]["notes"][0].as_str().unwrap().contains("wood.png"));
+    std::fs::write(dir.path().join("models/wood.png"), b"\x89PNG\r\n\x1a\n truncated").unwrap();
+    fails(
+        &["scene", "catalog", "--dir", &root],
+        "entry #1 \"Stool\": models/wood.png",
+    );
+    catalog_tree(dir.path(), false);
+    fails(
+        &["scene", "catalog", "--dir", &root],
+        "entry #1 \"Stool\": no model#1: a catalog entry needs a mesh",
+    );
+    let empty = tempfile::tempdir().unwrap();
+    fails(
+        &["scene", "catalog", "--dir", &empty.path().display().to_string()],
+        "no furniture catalog here",
+    );
+}

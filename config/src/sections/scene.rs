@@ -15,11 +15,17 @@ pub struct SceneConfig {
     pub wall_height_m: f64,
     /// Wall thickness of procedural apartments [m].
     pub wall_thickness_m: f64,
-    /// Width of a door opening in procedural apartments [m].
+    /// Widest door opening in procedural houses; each door's width is drawn from
+    /// `door_width_min_m` to this [m].
     pub door_width_m: f64,
-    /// Fewest pieces of furniture in a procedural room [objects].
+    /// Narrowest door opening in procedural houses [m].
+    pub door_width_min_m: f64,
+    /// Pieces of furniture against the walls of a procedural room per m² of its floor, before
+    /// `furniture_min` and `furniture_max` bound the count [1/m²].
+    pub furniture_per_m2: f64,
+    /// Fewest pieces of furniture against the walls of a procedural room [objects].
     pub furniture_min: u32,
-    /// Most pieces of furniture in a procedural room [objects].
+    /// Most pieces of furniture against the walls of a procedural room [objects].
     pub furniture_max: u32,
     /// Cell size of the navigability grid (the reference navmesh used 0.05 m) [m].
     pub nav_cell_m: f64,
@@ -30,13 +36,15 @@ pub struct SceneConfig {
 impl Default for SceneConfig {
     fn default() -> Self {
         Self {
-            rooms_min: 3,
+            rooms_min: 4,
             rooms_max: 8,
             wall_height_m: 2.5,
             wall_thickness_m: 0.1,
             door_width_m: 0.9,
+            door_width_min_m: 0.75,
+            furniture_per_m2: 0.75,
             furniture_min: 1,
-            furniture_max: 4,
+            furniture_max: 12,
             nav_cell_m: 0.05,
             nav_step_height_m: 0.05,
         }
@@ -57,6 +65,25 @@ impl SceneConfig {
                 "must be wider than the robot (2 × robot.radius_m = {})",
                 2.0 * robot_radius_m
             ),
+        )?;
+        ensure(
+            self.door_width_min_m.is_finite()
+                && self.door_width_min_m > 2.0 * robot_radius_m
+                && self.door_width_min_m <= self.door_width_m,
+            "scene.door_width_min_m",
+            self.door_width_min_m,
+            format_args!(
+                "must be wider than the robot (2 × robot.radius_m = {}) and at most \
+                 scene.door_width_m ({})",
+                2.0 * robot_radius_m,
+                self.door_width_m
+            ),
+        )?;
+        ensure(
+            self.furniture_per_m2.is_finite() && (0.0..=2.0).contains(&self.furniture_per_m2),
+            "scene.furniture_per_m2",
+            self.furniture_per_m2,
+            "must be from 0 to 2",
         )?;
         within_int(
             "scene.furniture_max",

@@ -50,6 +50,28 @@ pub struct Parity {
     pub colour_identical: f64,
 }
 
+/// The frame side texture cost is measured at [px].
+pub const TEXTURE_COST_SIZE: u32 = 64;
+
+/// What its textures cost one renderer on a textured scene: its median frame time against
+/// the same scene's without textures, in the same run.
+#[derive(Debug, Clone)]
+pub struct TextureCost {
+    /// `cpu×N` or `wgpu`.
+    pub renderer: String,
+    /// Median frame time, textured [µs].
+    pub textured_us: f64,
+    /// Median frame time, the same mesh untextured [µs].
+    pub untextured_us: f64,
+}
+
+impl TextureCost {
+    /// Textured over untextured time.
+    pub fn ratio(&self) -> f64 {
+        self.textured_us / self.untextured_us.max(1e-9)
+    }
+}
+
 /// Everything measured on one scene.
 #[derive(Debug, Clone)]
 pub struct SceneRender {
@@ -61,6 +83,8 @@ pub struct SceneRender {
     pub parity: Option<Parity>,
     /// Why wgpu was not measured, when it was not.
     pub wgpu_missing: Option<String>,
+    /// Each renderer's texture cost at [`TEXTURE_COST_SIZE`]², for a scene with textures.
+    pub texture_cost: Vec<TextureCost>,
 }
 
 /// Times the CPU ray caster on one thread and on `threads`, and wgpu when an adapter exists.
@@ -94,12 +118,60 @@ pub fn measure(scene: &Scene, cfg: &Config, threads: usize) -> Result<SceneRende
             Err(e) => wgpu_missing = Some(e.to_string()),
         }
     }
+    let texture_cost = if scene.mesh.textures.is_empty() {
+        Vec::new()
+    } else {
+        texture_cost(scene, cfg, &views, threads)?
+    };
     Ok(SceneRender {
         triangles: scene.mesh.triangles.len(),
         rows,
         parity,
         wgpu_missing,
+        texture_cost,
     })
+}
+
+/// Times each renderer at [`TEXTURE_COST_SIZE`]² on the scene and on its untextured twin,
+/// one after the other on the same poses.
+fn texture_cost(
+    scene: &Scene,
+    cfg: &Config,
+    views: &[View],
+    threads: usize,
+) -> Result<Vec<TextureCost>, RenderError> {
+    let camera = Camera::from_config(cfg).with_size(TEXTURE_COST_SIZE, TEXTURE_COST_SIZE);
+    let plain = Scene {
+        mesh: scene.mesh.untextured(),
+        ..scene.clone()
+    };
+    let mut costs = Vec::new();
+    let counts = if threads > 1 {
+        vec![1, threads]
+    } else {
+        vec![1]
+    };
+    for t in counts {
+        let mut textured = CpuRenderer::new(scene, camera.clone(), t, "bench");
+        let mut untextured = CpuRenderer::new(&plain, camera.clone(), t, "bench");
+        costs.push(TextureCost {
+            renderer: format!("cpu×{t}"),
+            textured_us: time(&mut textured, views)?.frame.p50,
+            untextured_us: time(&mut untextured, views)?.frame.p50,
+        });
+    }
+    let backend = cfg.sensor.wgpu_backend;
+    if let (Ok(mut textured), Ok(mut untextured)) = (
+        GpuRenderer::new(scene, camera.clone(), backend, "bench"),
+        GpuRenderer::new(&plain, camera.clone(), backend, "bench"),
+    ) {
+        costs.push(TextureCost {
+            renderer: "wgpu".into(),
+            textured_us: time(&mut textured, views)?.frame.p50,
+            untextured_us: time(&mut untextured, views)?.frame.p50,
+        });
+    }
+    Ok(costs)
 }
 
 /// Random navigable poses with a fixed seed, so every run and renderer sees the same views.

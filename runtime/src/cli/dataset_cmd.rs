@@ -4,7 +4,6 @@ use std::path::PathBuf;
 
 use clap::Subcommand;
 use robovln_config::{Config, Override};
-use robovln_sim::scene::sh3d;
 
 use super::{CliError, ConfigSource, output};
 use crate::dataset::build::{BuildPlan, build, homes_in};
@@ -155,7 +154,7 @@ fn report(stats: &BuildStats, json: bool) -> Result<(), CliError> {
 }
 
 /// The build plan from the config and the flags.
-fn plan(
+pub(super) fn plan(
     cfg: &Config,
     out: Option<PathBuf>,
     procedural: Option<u32>,
@@ -179,11 +178,7 @@ fn plan(
         Some(dir) => Some(dir),
         None if !d.homes_dir.as_os_str().is_empty() => Some(d.homes_dir.clone()),
         None => {
-            let fetched = cfg
-                .run
-                .assets_dir
-                .join("sweethome3d")
-                .join(sh3d::EXAMPLES_DIR);
+            let fetched = super::assets_cmd::homes_dir(&cfg.run.assets_dir);
             if fetched.is_dir() {
                 Some(fetched)
             } else {
@@ -209,10 +204,7 @@ fn plan(
         }
         None => Vec::new(),
     };
-    let threads = match cfg.run.threads {
-        0 => std::thread::available_parallelism().map_or(1, usize::from),
-        n => n as usize,
-    };
+    let threads = worker_threads(cfg);
     Ok(BuildPlan {
         out: out.unwrap_or_else(|| d.dir.clone()),
         seen_scenes,
@@ -220,4 +212,12 @@ fn plan(
         homes,
         threads,
     })
+}
+
+/// The worker threads `run.threads` asks for, 0 meaning one per core.
+pub(super) fn worker_threads(cfg: &Config) -> usize {
+    match cfg.run.threads {
+        0 => std::thread::available_parallelism().map_or(1, usize::from),
+        n => n as usize,
+    }
 }

@@ -39,6 +39,42 @@ pub enum SceneCommand {
         #[command(flatten)]
         source: ConfigSource,
     },
+    /// Compare the benchmark's procedural houses with the Sweet Home 3D homes: rooms per scene,
+    /// room area, free-floor share, the narrowest passage on expert paths, furniture per m²,
+    /// triangles and texture coverage, as quartiles per set and the factor between medians.
+    Stats {
+        /// Procedural scenes to measure: the benchmark's first N (default: dataset.seen_scenes
+        /// + dataset.unseen_scenes).
+        #[arg(long, value_name = "N")]
+        procedural: Option<u32>,
+        /// Directory of Sweet Home 3D homes (default: dataset.homes_dir, else the example homes
+        /// of `robovln assets fetch`, when fetched).
+        #[arg(long, value_name = "DIR")]
+        homes: Option<PathBuf>,
+        /// Draw the comparison: one panel per figure, each set's quartiles as a box.
+        #[arg(long, value_name = "OUT.png")]
+        png: Option<PathBuf>,
+        /// Print one JSON object instead of a table.
+        #[arg(long)]
+        json: bool,
+        #[command(flatten)]
+        source: ConfigSource,
+    },
+    /// List the furniture catalog (Sweet Home 3D's default catalog and its `.sh3f` plugin
+    /// catalogs) per category: models, how many carry textures, median triangles. Every model
+    /// is loaded with its materials and textures; an entry without a mesh, a missing model or a
+    /// corrupt texture exits 2 naming the catalog, the entry and the file.
+    Catalog {
+        /// The catalog's root: the jar's unpacked tree with `furniture/*.sh3f` beside it
+        /// (default: `run.assets_dir`/sweethome3d, as `robovln assets fetch` leaves it).
+        #[arg(long, value_name = "DIR")]
+        dir: Option<PathBuf>,
+        /// Print one JSON object (per category, then every model) instead of a table.
+        #[arg(long)]
+        json: bool,
+        #[command(flatten)]
+        source: ConfigSource,
+    },
     /// Summarise a scene (rooms, objects, triangles, navigable area, a spawn pose) and draw its
     /// top-down map.
     Show {
@@ -120,6 +156,22 @@ pub fn run(cmd: SceneCommand) -> Result<(), CliError> {
             glb::save(&scene, &out)?;
             tracing::info!(scene = %scene.name, rooms = scene.rooms.len(), out = %out.display(), "scene written");
             Ok(())
+        }
+        SceneCommand::Stats {
+            procedural,
+            homes,
+            png,
+            json,
+            source,
+        } => {
+            let config = source.load(Vec::new())?;
+            super::scene_stats_cmd::run(&config, procedural, homes, png, json)
+        }
+        SceneCommand::Catalog { dir, json, source } => {
+            let config = source.load(Vec::new())?;
+            let root = dir.unwrap_or_else(|| super::assets_cmd::sweethome3d_dir(&config.run.assets_dir));
+            let threads = super::dataset_cmd::worker_threads(&config);
+            super::scene_catalog_cmd::run(&root, threads, json)
         }
         SceneCommand::Import { src, out, source } => {
             let config = source.load(Vec::new())?;

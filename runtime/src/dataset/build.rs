@@ -142,16 +142,7 @@ pub fn build(cfg: &Config, plan: &BuildPlan) -> Result<BuildStats, DatasetError>
 
 fn jobs(cfg: &Config, plan: &BuildPlan) -> Vec<Job> {
     let d = &cfg.dataset;
-    // Distinct procedural seeds drawn from the dataset seed: seen scenes first, then unseen.
-    let mut rng = ChaCha8Rng::seed_from_u64(d.seed);
-    let total = (plan.seen_scenes + plan.unseen_scenes) as usize;
-    let mut seeds: Vec<u64> = Vec::with_capacity(total);
-    while seeds.len() < total {
-        let s = rng.random_range(0..=procedural::MAX_SEED);
-        if !seeds.contains(&s) {
-            seeds.push(s);
-        }
-    }
+    let seeds = procedural_seeds(d.seed, (plan.seen_scenes + plan.unseen_scenes) as usize);
     let mut jobs = Vec::new();
     for (i, &seed) in seeds.iter().enumerate() {
         let wanted = if i < plan.seen_scenes as usize {
@@ -176,6 +167,20 @@ fn jobs(cfg: &Config, plan: &BuildPlan) -> Vec<Job> {
         });
     }
     jobs
+}
+
+/// The benchmark's `total` distinct procedural scene seeds, drawn from the dataset seed: seen
+/// scenes first, then unseen.
+pub fn procedural_seeds(dataset_seed: u64, total: usize) -> Vec<u64> {
+    let mut rng = ChaCha8Rng::seed_from_u64(dataset_seed);
+    let mut seeds: Vec<u64> = Vec::with_capacity(total);
+    while seeds.len() < total {
+        let s = rng.random_range(0..=procedural::MAX_SEED);
+        if !seeds.contains(&s) {
+            seeds.push(s);
+        }
+    }
+    seeds
 }
 
 /// Makes the job's scene, saves it, and draws and replays its episodes.

@@ -12,6 +12,8 @@ pub mod expert;
 pub mod figure;
 pub mod stats;
 pub mod world;
+pub mod world_figure;
+pub mod world_stats;
 
 use std::path::{Path, PathBuf};
 

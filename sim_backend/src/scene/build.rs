@@ -38,8 +38,12 @@ impl MeshBuilder {
         self.textured_triangle(corners, [[0.0; 2]; 3], NO_TEXTURE, colour, id);
     }
 
-    /// Adds a texture for [`Self::textured_triangle`] to refer to, and returns its index.
+    /// Adds a texture for [`Self::textured_triangle`] to refer to, and returns its index; a
+    /// texture equal to one added before shares that one's index.
     pub fn add_texture(&mut self, texture: Texture) -> u32 {
+        if let Some(at) = self.mesh.textures.iter().position(|t| *t == texture) {
+            return at as u32;
+        }
         self.mesh.textures.push(texture);
         (self.mesh.textures.len() - 1) as u32
     }

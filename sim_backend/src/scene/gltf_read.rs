@@ -310,7 +310,15 @@ where
         .read_tex_coords(set)
         .map(|t| t.into_f32().collect())
         .unwrap_or_default();
-    if uvs.len() == count {
+    if let Some(k) = uvs
+        .iter()
+        .position(|t| !t[0].is_finite() || !t[1].is_finite())
+    {
+        Err(format!(
+            "TEXCOORD_{set} of vertex {k} is not finite: {:?}",
+            uvs[k]
+        ))
+    } else if uvs.len() == count {
         Ok(uvs)
     } else {
         Err(format!(

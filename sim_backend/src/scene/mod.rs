@@ -2,10 +2,15 @@
 //! and the semantics instructions are made of (rooms, objects, doors, the room graph).
 
 mod build;
+pub mod catalog;
 pub mod glb;
 mod gltf_read;
 pub mod habitat;
+mod fit;
+pub mod furniture_model;
+mod mtl;
 mod obj;
+mod properties;
 mod palette;
 pub mod procedural;
 pub mod sh3d;
@@ -71,6 +76,16 @@ impl Mesh {
     /// The texture triangle `i` shows, if any.
     pub fn texture_of(&self, i: usize) -> Option<&Texture> {
         self.textures.get(self.texture_ids[i] as usize)
+    }
+
+    /// The same mesh without its textures: every triangle in its base colour alone.
+    pub fn untextured(&self) -> Mesh {
+        Mesh {
+            texture_ids: vec![NO_TEXTURE; self.triangles.len()],
+            uvs: vec![[[0.0; 2]; 3]; self.triangles.len()],
+            textures: Vec::new(),
+            ..self.clone()
+        }
     }
 
     /// The share of the surface area that shows a texture, 0 for a mesh without area.

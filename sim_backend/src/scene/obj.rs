@@ -1,7 +1,8 @@
-//! A Wavefront OBJ reader for furniture models: positions, faces (fan-triangulated), and the
-//! material name of each face. Sweet Home 3D's models name their materials with `usemtl` but
-//! ship no `.mtl` file (the colours live in the home), which is why this is not `tobj`: it drops
-//! material names it cannot resolve.
+//! A Wavefront OBJ reader for furniture models: positions, texture coordinates, faces
+//! (fan-triangulated), the material name of each face and the material libraries named. Sweet
+//! Home 3D's default models name their materials with `usemtl` but ship no `.mtl` file (the
+//! colours live in the home), which is why this is not `tobj`: it drops material names it cannot
+//! resolve.
 
 /// A model as its file gives it: y up, arbitrary units.
 #[derive(Debug, Clone, Default, PartialEq)]
@@ -14,6 +15,12 @@ pub struct ObjModel {
     pub material: Vec<Option<u16>>,
     /// Material names in order of first use.
     pub materials: Vec<String>,
+    /// Texture coordinates as the file gives them (`vt`: v up from the image's bottom).
+    pub uvs: Vec<[f32; 2]>,
+    /// Per-triangle indices into `uvs`, if every corner of the face had one.
+    pub corner_uvs: Vec<Option<[u32; 3]>>,
+    /// The `mtllib` files named, in order, as written (relative to the OBJ file).
+    pub libraries: Vec<String>,
 }
 
 /// Parses OBJ text; an error names the 1-based line.
@@ -33,14 +40,38 @@ pub fn parse(text: &str) -> Result<ObjModel, String> {
                 }
                 m.positions.push(xyz);
             }
+            Some("vt") => {
+                let mut uv = [0.0f32; 2];
+                for v in &mut uv {
+                    *v = words
+                        .next()
+                        .and_then(|w| w.parse::<f32>().ok())
+                        .filter(|v| v.is_finite())
+                        .ok_or_else(|| {
+                            format!("line {}: a texture coordinate needs two numbers", n + 1)
+                        })?;
+                }
+                m.uvs.push(uv);
+            }
             Some("f") => {
                 let corners = words
-                    .map(|w| index(w, m.positions.len()))
-                    .collect::<Option<Vec<u32>>>()
+                    .map(|w| corner(w, m.positions.len(), m.uvs.len()))
+                    .collect::<Option<Vec<(u32, Option<u32>)>>>()
                     .ok_or_else(|| format!("line {}: a face refers to a missing vertex", n + 1))?;
                 for k in 1..corners.len().saturating_sub(1) {
-                    m.triangles.push([corners[0], corners[k], corners[k + 1]]);
+                    let three = [corners[0], corners[k], corners[k + 1]];
+                    m.triangles.push(three.map(|c| c.0));
+                    m.corner_uvs.push(match three.map(|c| c.1) {
+                        [Some(a), Some(b), Some(c)] => Some([a, b, c]),
+                        _ => None,
+                    });
                     m.material.push(current);
+                }
+            }
+            Some("mtllib") => {
+                let name = words.collect::<Vec<_>>().join(" ");
+                if !name.is_empty() {
+                    m.libraries.push(name);
                 }
             }
             Some("usemtl") => {
@@ -60,9 +91,18 @@ pub fn parse(text: &str) -> Result<ObjModel, String> {
     Ok(m)
 }
 
-/// The position index of a face corner `v`, `v/vt`, `v//vn` or `v/vt/vn`; negative counts back.
-fn index(corner: &str, count: usize) -> Option<u32> {
-    let v: i64 = corner.split('/').next()?.parse().ok()?;
+/// The position index and texture-coordinate index of a face corner `v`, `v/vt`, `v//vn` or
+/// `v/vt/vn`; `None` when the position is missing. A missing `vt` leaves the corner without one.
+fn corner(word: &str, positions: usize, uvs: usize) -> Option<(u32, Option<u32>)> {
+    let mut parts = word.split('/');
+    let v = index(parts.next()?, positions)?;
+    let vt = parts.next().and_then(|t| index(t, uvs));
+    Some((v, vt))
+}
+
+/// A 1-based OBJ index (negative counts back from the end) as a 0-based one below `count`.
+fn index(word: &str, count: usize) -> Option<u32> {
+    let v: i64 = word.parse().ok()?;
     let i = if v < 0 { count as i64 + v } else { v - 1 };
     (0..count as i64).contains(&i).then_some(i as u32)
 }
@@ -78,6 +118,19 @@ mod tests {
         assert_eq!(m.triangles, vec![[0, 1, 2], [0, 2, 3], [0, 1, 2]]);
         assert_eq!(m.material, vec![Some(0), Some(0), Some(1)]);
         assert_eq!(m.materials, vec!["red", "blue"]);
+        assert_eq!(m.corner_uvs, vec![None; 3], "no vt lines: no coordinates");
+    }
+
+    #[test]
+    fn texture_coordinates_follow_the_corners() {
+        let m = parse(
+            "mtllib chair.mtl\nv 0 0 0\nv 1 0 0\nv 1 1 0\nvt 0 0\nvt 1 0\nvt 1 1\nf 1/1 2/2 3/3\nf 1 2 3\n",
+        )
+        .unwrap();
+        assert_eq!(m.libraries, vec!["chair.mtl"]);
+        assert_eq!(m.uvs, vec![[0.0, 0.0], [1.0, 0.0], [1.0, 1.0]]);
+        assert_eq!(m.corner_uvs, vec![Some([0, 1, 2]), None]);
+        assert!(parse("vt 0 nan\n").unwrap_err().starts_with("line 1"));
     }
 
     #[test]

@@ -14,7 +14,8 @@ use nalgebra::{Point2, Point3, Vector2};
 use roxmltree::{Document, Node};
 
 use super::build::{MeshBuilder, Opening};
-use super::obj::{self, ObjModel};
+use super::fit::{self, Fit, NO_ROTATION};
+use super::furniture_model::FurnitureModel;
 use super::palette::{CEILING, WALL, floor_for, nearest_name};
 use super::{Door, Object, Room, STRUCTURE_ID, Scene};
 use crate::SimError;
@@ -96,7 +97,7 @@ struct Importer<'a, 'd> {
     path: &'a Path,
     doc: &'a Document<'d>,
     models: Models,
-    cache: BTreeMap<String, ObjModel>,
+    cache: BTreeMap<String, std::rc::Rc<FurnitureModel>>,
     /// The imported level's id; `None` for a home without levels.
     level: Option<String>,
 }
@@ -124,7 +125,7 @@ impl<'a, 'd> Importer<'a, 'd> {
             return Err(self.error(root, "the root element is not <home>"));
         }
         let wall_height = self.num_or(root, "wallHeight", 250.0)?;
-        let (level, notes) = self.pick_level()?;
+        let (level, mut notes) = self.pick_level()?;
         let (elevation, level_height) = level.as_ref().map_or((0.0, wall_height), |l| (l.1, l.2));
         self.level = level.map(|l| l.0);
         let floor_z = elevation / 100.0;
@@ -156,6 +157,9 @@ impl<'a, 'd> Importer<'a, 'd> {
             if let Some(o) = self.piece(n, floor_z, &rooms, objects.len() as u32 + 1, &mut b)? {
                 objects.push(o);
             }
+        }
+        for (name, model) in &self.cache {
+            notes.extend(model.notes.iter().map(|n| format!("model {name}: {n}")));
         }
         let doors = cuts
             .iter()
@@ -428,7 +432,7 @@ impl<'a, 'd> Importer<'a, 'd> {
             .attribute("model")
             .ok_or_else(|| self.error(n, "missing attribute model"))?;
         let model = self.model(model_path)?;
-        if model.triangles.is_empty() {
+        if model.obj.triangles.is_empty() {
             return Ok(None);
         }
         let centre = plan(self.need(n, "x")?, self.need(n, "y")?);
@@ -442,93 +446,38 @@ impl<'a, 'd> Importer<'a, 'd> {
         let bottom = floor_z + self.num_or(n, "elevation", 0.0)? / 100.0;
         let mirrored = n.attribute("modelMirrored") == Some("true");
         let rotation = match n.attribute("modelRotation") {
-            Some(r) => {
-                let m: Vec<f64> = r
-                    .split_whitespace()
-                    .filter_map(|v| v.parse().ok())
-                    .collect();
-                if m.len() != 9 {
-                    return Err(self.error(n, format!("modelRotation={r:?} is not 9 numbers")));
-                }
-                m
-            }
-            None => vec![1.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0],
+            Some(r) => model_rotation(r).ok_or_else(|| {
+                self.error(n, format!("modelRotation={r:?} is not 9 numbers"))
+            })?,
+            None => NO_ROTATION,
         };
-        let rotated: Vec<[f64; 3]> = model
-            .positions
-            .iter()
-            .map(|p| {
-                [0, 1, 2].map(|r| {
-                    rotation[3 * r] * p[0] + rotation[3 * r + 1] * p[1] + rotation[3 * r + 2] * p[2]
-                })
-            })
-            .collect();
-        let (mut lo, mut hi) = ([f64::MAX; 3], [f64::MIN; 3]);
-        for p in &rotated {
-            for k in 0..3 {
-                lo[k] = lo[k].min(p[k]);
-                hi[k] = hi[k].max(p[k]);
-            }
-        }
-        let (s, c) = angle.sin_cos();
-        let world: Vec<Point3<f64>> = rotated
-            .iter()
-            .map(|p| {
-                let unit = [0, 1, 2].map(|k| {
-                    if hi[k] > lo[k] {
-                        (p[k] - lo[k]) / (hi[k] - lo[k])
-                    } else {
-                        0.5
-                    }
-                });
-                let mut x = (unit[0] - 0.5) * size[0];
-                if mirrored {
-                    x = -x;
-                }
-                let z_depth = (unit[2] - 0.5) * size[2];
-                // Turn in the plan (y down), then flip y into the world.
-                let (px, py) = (x * c - z_depth * s, x * s + z_depth * c);
-                Point3::new(centre.x + px, centre.y - py, bottom + unit[1] * size[1])
-            })
-            .collect();
+        let world = fit::place(
+            &model.obj,
+            &Fit {
+                centre,
+                // The plan's y points down, so its clockwise angle turns the world backwards.
+                yaw: -angle,
+                size: [size[0], size[2], size[1]],
+                bottom,
+                mirrored,
+                rotation,
+            },
+        );
         let piece_colour = colour_attr(n.attribute("color"));
         let overrides: BTreeMap<&str, [u8; 3]> = n
             .children()
             .filter(|m| m.has_tag_name("material"))
             .filter_map(|m| Some((m.attribute("name")?, colour_attr(m.attribute("color"))?)))
             .collect();
-        let (mut sum, mut area_sum) = ([0.0; 3], 0.0);
-        let (mut min, mut max) = (
-            Point3::new(f64::MAX, f64::MAX, f64::MAX),
-            Point3::new(f64::MIN, f64::MIN, f64::MIN),
-        );
-        for (t, material) in model.triangles.iter().zip(&model.material) {
-            let corners = t.map(|i| world[i as usize]);
-            let name = material
-                .and_then(|m| model.materials.get(usize::from(m)))
-                .map(String::as_str);
-            let colour = piece_colour
-                .or_else(|| name.and_then(|m| overrides.get(m).copied()))
-                .unwrap_or_else(|| name.map_or([170, 170, 170], material_colour));
-            let area = (corners[1] - corners[0])
-                .cross(&(corners[2] - corners[0]))
-                .norm()
-                / 2.0;
-            for k in 0..3 {
-                sum[k] += f64::from(colour[k]) * area;
-            }
-            area_sum += area;
-            for p in &corners {
-                min = Point3::new(min.x.min(p.x), min.y.min(p.y), min.z.min(p.z));
-                max = Point3::new(max.x.max(p.x), max.y.max(p.y), max.z.max(p.z));
-            }
-            b.triangle(corners, colour, id);
-        }
-        let mean = if area_sum > 0.0 {
-            sum.map(|v| (v / area_sum).round() as u8)
-        } else {
-            [170; 3]
+        let override_of = |k: Option<usize>| {
+            piece_colour.or_else(|| {
+                k.and_then(|k| overrides.get(model.obj.materials[k].as_str()).copied())
+            })
         };
+        let fallback = |name: Option<&str>| name.map_or([170, 170, 170], material_colour);
+        let drawn = model.emit(&world, &override_of, &fallback, id, b);
+        let (min, max) = (drawn.min, drawn.max);
+        let mean = drawn.mean_colour();
         let category = n
             .attribute("name")
             .map_or_else(|| "object".to_owned(), |s| s.trim().to_lowercase());
@@ -541,9 +490,10 @@ impl<'a, 'd> Importer<'a, 'd> {
         }))
     }
 
-    /// Loads (once) the model at a path as the home writes it: beside the home file, then in
-    /// each parent directory, so the jar's tree unpacked anywhere imports as it is.
-    fn model(&mut self, model: &str) -> Result<ObjModel, SimError> {
+    /// Loads (once) the model at a path as the home writes it, with its MTL colours and
+    /// textures: beside the home file, then in each parent directory, so the jar's tree
+    /// unpacked anywhere imports as it is.
+    fn model(&mut self, model: &str) -> Result<std::rc::Rc<FurnitureModel>, SimError> {
         if let Some(m) = self.cache.get(model) {
             return Ok(m.clone());
         }
@@ -551,42 +501,52 @@ impl<'a, 'd> Importer<'a, 'd> {
             home: self.path.to_owned(),
             model: model.to_owned(),
         };
-        let (text, origin) = match &self.models {
+        let relative = model.trim_start_matches('/');
+        let loaded = match &self.models {
             Models::Dir(dir) => {
-                let found = dir
+                let base = dir
                     .ancestors()
-                    .map(|d| d.join(model))
-                    .find(|p| p.is_file())
+                    .find(|d| d.join(relative).is_file())
                     .ok_or_else(missing)?;
-                let text = std::fs::read_to_string(&found)
-                    .map_err(|e| SimError::io(&found, "cannot read", e))?;
-                (text, found)
+                let mut read = |p: &str| std::fs::read(base.join(p)).map_err(|e| e.to_string());
+                FurnitureModel::load(relative, &mut read)
+                    .map_err(|e| SimError::format(base.join(&e.file), e.message))?
             }
             Models::Zip(entries) => {
-                let bytes = entries
-                    .get(model)
-                    .or_else(|| {
-                        entries
-                            .iter()
-                            .find(|(k, _)| {
-                                k.starts_with(&format!("{model}/")) && k.ends_with(".obj")
-                            })
-                            .map(|(_, v)| v)
-                    })
-                    .ok_or_else(missing)?;
-                let text = String::from_utf8(bytes.clone()).map_err(|_| {
-                    SimError::format(
-                        self.path,
-                        format!("model {model:?} is not an OBJ text file"),
-                    )
-                })?;
-                (text, self.path.join(model))
+                // A multi-part model is a directory of entries with its OBJ inside.
+                let name = if entries.contains_key(relative) {
+                    relative.to_owned()
+                } else {
+                    entries
+                        .keys()
+                        .find(|k| k.starts_with(&format!("{relative}/")) && k.ends_with(".obj"))
+                        .cloned()
+                        .ok_or_else(missing)?
+                };
+                let mut read = |p: &str| {
+                    entries
+                        .get(p)
+                        .cloned()
+                        .ok_or_else(|| "not in the file".to_owned())
+                };
+                FurnitureModel::load(&name, &mut read).map_err(|e| {
+                    SimError::format(self.path, format!("{}: {}", e.file, e.message))
+                })?
             }
         };
-        let parsed = obj::parse(&text).map_err(|e| SimError::format(origin, e))?;
-        self.cache.insert(model.to_owned(), parsed.clone());
-        Ok(parsed)
+        let loaded = std::rc::Rc::new(loaded);
+        self.cache.insert(model.to_owned(), loaded.clone());
+        Ok(loaded)
     }
+}
+
+/// A `modelRotation` value: nine finite numbers, row-major.
+pub(crate) fn model_rotation(text: &str) -> Option<[f64; 9]> {
+    let m: Vec<f64> = text
+        .split_whitespace()
+        .map(|v| v.parse().ok().filter(|v: &f64| v.is_finite()))
+        .collect::<Option<_>>()?;
+    m.try_into().ok()
 }
 
 /// Points along a wall from `a` to `b`: the two ends for a straight wall, or the arc of

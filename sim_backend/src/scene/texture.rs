@@ -118,16 +118,16 @@ impl Texture {
     /// it), as 0–255 values. f32 throughout, in the order `render.wgsl` computes it.
     pub fn sample(&self, uv: [f32; 2]) -> [f32; 3] {
         let (w, h) = (self.width as i32, self.height as i32);
-        let x = uv[0] * w as f32;
-        let y = uv[1] * h as f32;
+        let x = reduce(self.wrap[0], uv[0]) * w as f32;
+        let y = reduce(self.wrap[1], uv[1]) * h as f32;
         if self.filter == Filter::Nearest {
             return self.texel(
-                wrap(self.wrap[0], x.floor() as i32, w),
-                wrap(self.wrap[1], y.floor() as i32, h),
+                wrap(self.wrap[0], floor(x) as i32, w),
+                wrap(self.wrap[1], floor(y) as i32, h),
             );
         }
         let (x, y) = (x - 0.5, y - 0.5);
-        let (x0, y0) = (x.floor(), y.floor());
+        let (x0, y0) = (floor(x), floor(y));
         let (ax, ay) = (x - x0, y - y0);
         let (x0, y0) = (x0 as i32, y0 as i32);
         let (xa, xb) = (wrap(self.wrap[0], x0, w), wrap(self.wrap[0], x0 + 1, w));
@@ -138,17 +138,50 @@ impl Texture {
     }
 }
 
+/// `x.floor()` (equal in value; -0 comes back as 0), without the library call it costs on the baseline x86-64 target
+/// (which has no SSE4.1 rounding instruction): every f32 of magnitude 2²³ or more is an
+/// integer already.
+fn floor(x: f32) -> f32 {
+    if x.abs() < 8_388_608.0 {
+        let t = x as i32 as f32;
+        if t > x { t - 1.0 } else { t }
+    } else {
+        x
+    }
+}
+
 fn lerp3(a: [f32; 3], b: [f32; 3], t: f32) -> [f32; 3] {
     [0, 1, 2].map(|k| a[k] + (b[k] - a[k]) * t)
 }
 
-/// An integer texel coordinate folded into `0..n` by the wrap mode.
-fn wrap(mode: Wrap, i: i32, n: i32) -> i32 {
+/// A coordinate brought into one period of the wrap, [0, 1) for repeat and [0, 2) for
+/// mirrored repeat (up to rounding at the top), [-1, 2] for clamp, so the texel indices
+/// [`wrap`] folds lie within one period of the image either side.
+fn reduce(mode: Wrap, u: f32) -> f32 {
     match mode {
-        Wrap::Repeat => i.rem_euclid(n),
+        Wrap::Repeat => u - floor(u),
+        Wrap::MirroredRepeat => u - 2.0 * floor(u * 0.5),
+        Wrap::ClampToEdge => u.clamp(-1.0, 2.0),
+    }
+}
+
+/// A texel index from a [`reduce`]d coordinate, at most one period outside `0..n`, folded into
+/// `0..n` by the wrap mode.
+fn wrap(mode: Wrap, i: i32, n: i32) -> i32 {
+    let period = |i: i32, p: i32| {
+        if i < 0 {
+            i + p
+        } else if i >= p {
+            i - p
+        } else {
+            i
+        }
+    };
+    match mode {
+        Wrap::Repeat => period(i, n),
         Wrap::ClampToEdge => i.clamp(0, n - 1),
         Wrap::MirroredRepeat => {
-            let m = i.rem_euclid(2 * n);
+            let m = period(i, 2 * n);
             if m >= n { 2 * n - 1 - m } else { m }
         }
     }
@@ -188,6 +221,31 @@ mod tests {
         let m = two_by_one(Wrap::MirroredRepeat, Filter::Nearest);
         assert_eq!(m.sample([1.25, 0.5]), [200.0, 100.0, 50.0], "mirrored");
         assert_eq!(m.sample([1.75, 0.5]), [0.0; 3], "mirrored");
+    }
+
+    #[test]
+    fn floor_is_the_librarys() {
+        for x in [
+            0.0f32,
+            -0.0,
+            0.5,
+            -0.5,
+            1.0,
+            -1.0,
+            2.999_999_8,
+            -2.999_999_8,
+            8_388_607.5,
+            -8_388_607.5,
+            8_388_608.0,
+            1e20,
+            -1e20,
+            f32::MIN_POSITIVE,
+            -f32::MIN_POSITIVE,
+        ] {
+            assert_eq!(floor(x), x.floor(), "{x}");
+        }
+        assert!(floor(f32::NAN).is_nan());
+        assert_eq!(floor(f32::NEG_INFINITY), f32::NEG_INFINITY);
     }
 
     #[test]

@@ -1,14 +1,14 @@
 //! The CPU back end: one ray per pixel centre through parry3d's BVH over the scene mesh, the
-//! rows of a frame spread over threads. A textured hit is looked up at the hit point's
-//! barycentric texture coordinate.
+//! rows of a frame spread over threads. A textured hit is looked up at the hit point's texture
+//! coordinate on its triangle.
 
-use nalgebra::{Point3, Vector3};
+use nalgebra::Point3;
 
 use super::shading::{Shade, shades, tinted};
+use super::uv_map::TextureMaps;
 use super::{Camera, Frame, RenderError, Renderer, RendererInfo, View};
 use crate::Scene;
 use crate::geom::SceneRays;
-use crate::scene::Mesh;
 
 /// Colour where a ray hits nothing.
 const SKY: [u8; 3] = [0, 0, 0];
@@ -19,7 +19,7 @@ pub struct CpuRenderer {
     camera: Camera,
     rays: SceneRays,
     shades: Vec<Shade>,
-    mesh: Mesh,
+    textures: TextureMaps,
     threads: usize,
     info: RendererInfo,
 }
@@ -32,7 +32,7 @@ impl CpuRenderer {
             camera,
             rays: SceneRays::new(scene),
             shades: shades(scene),
-            mesh: scene.mesh.clone(),
+            textures: TextureMaps::new(&scene.mesh),
             threads,
             info: RendererInfo {
                 backend: "cpu",
@@ -74,31 +74,11 @@ impl CpuRenderer {
     /// The colour of triangle `tri` at point `p` on it.
     fn colour_at(&self, tri: usize, p: &Point3<f64>) -> [u8; 3] {
         let shade = &self.shades[tri];
-        let Some(texture) = self.mesh.texture_of(tri) else {
-            return shade.flat;
-        };
-        let w = barycentric(self.mesh.corners(tri).map(|c| c.cast::<f64>()), p);
-        let uv = self.mesh.uvs[tri];
-        let at = [0, 1].map(|k| {
-            (w[0] * f64::from(uv[0][k]) + w[1] * f64::from(uv[1][k]) + w[2] * f64::from(uv[2][k]))
-                as f32
-        });
-        tinted(texture.sample(at), shade.tint)
+        match self.textures.at(tri, p) {
+            Some((texture, uv)) => tinted(texture.sample(uv), shade.tint),
+            None => shade.flat,
+        }
     }
-}
-
-/// The barycentric weights of `p` (on the triangle's plane) against its corners.
-fn barycentric([a, b, c]: [Point3<f64>; 3], p: &Point3<f64>) -> [f64; 3] {
-    let (e1, e2, d): (Vector3<f64>, Vector3<f64>, Vector3<f64>) = (b - a, c - a, p - a);
-    let (d11, d12, d22) = (e1.dot(&e1), e1.dot(&e2), e2.dot(&e2));
-    let (d1, d2) = (d.dot(&e1), d.dot(&e2));
-    let det = d11 * d22 - d12 * d12;
-    if det.abs() < 1e-300 {
-        return [1.0, 0.0, 0.0];
-    }
-    let v = (d22 * d1 - d12 * d2) / det;
-    let w = (d11 * d2 - d12 * d1) / det;
-    [1.0 - v - w, v, w]
 }
 
 impl Renderer for CpuRenderer {

@@ -6,6 +6,7 @@ mod cpu;
 mod gpu;
 pub mod image;
 mod shading;
+mod uv_map;
 
 pub use camera::{Camera, Rays, View};
 pub use cpu::CpuRenderer;

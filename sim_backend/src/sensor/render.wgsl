@@ -65,15 +65,37 @@ fn vs_main(
     return out;
 }
 
+// A coordinate brought into one period of its wrap mode (texture.rs's `reduce`).
+fn reduce(mode: u32, u: f32) -> f32 {
+    if mode == 1u {
+        return clamp(u, -1.0, 2.0);
+    }
+    if mode == 2u {
+        return u - 2.0 * floor(u * 0.5);
+    }
+    return u - floor(u);
+}
+
+fn period(i: i32, p: i32) -> i32 {
+    if i < 0 {
+        return i + p;
+    }
+    if i >= p {
+        return i - p;
+    }
+    return i;
+}
+
+// A texel index at most one period outside 0..n folded into it (texture.rs's `wrap`).
 fn wrap(mode: u32, i: i32, n: i32) -> i32 {
     if mode == 1u {
         return clamp(i, 0, n - 1);
     }
     if mode == 2u {
-        let m = ((i % (2 * n)) + 2 * n) % (2 * n);
+        let m = period(i, 2 * n);
         return select(m, 2 * n - 1 - m, m >= n);
     }
-    return ((i % n) + n) % n;
+    return period(i, n);
 }
 
 fn texel(t: TextureInfo, x: i32, y: i32) -> vec3<f32> {
@@ -90,8 +112,8 @@ fn sample(t: TextureInfo, uv: vec2<f32>) -> vec3<f32> {
     let h = i32(t.height);
     let wrap_u = t.mode & 3u;
     let wrap_v = (t.mode >> 2u) & 3u;
-    let x = uv.x * f32(w);
-    let y = uv.y * f32(h);
+    let x = reduce(wrap_u, uv.x) * f32(w);
+    let y = reduce(wrap_v, uv.y) * f32(h);
     if (t.mode & 16u) == 0u {
         return texel(t, wrap(wrap_u, i32(floor(x)), w), wrap(wrap_v, i32(floor(y)), h));
     }

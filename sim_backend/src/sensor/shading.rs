@@ -46,7 +46,7 @@ pub fn shades(scene: &Scene) -> Vec<Shade> {
 }
 
 /// A texel (0–255 values) under a tint, as an sRGB colour: rounded half up, as `render.wgsl`
-/// rounds it.
+/// rounds it (`floor(x + 0.5)`; the cast truncates, which is the floor of a value ≥ 0).
 pub fn tinted(texel: [f32; 3], tint: [f32; 3]) -> [u8; 3] {
-    [0, 1, 2].map(|k| ((texel[k] * tint[k]).clamp(0.0, 255.0) + 0.5).floor() as u8)
+    [0, 1, 2].map(|k| ((texel[k] * tint[k]).clamp(0.0, 255.0) + 0.5) as u8)
 }

@@ -112,11 +112,15 @@ pub enum BenchCommand {
     /// the largest one. Reports how closely wgpu matches the CPU at 128², and the ratio to
     /// Habitat-Sim's published 2,050 RGB-D frames per second at 128² on a GPU. Targets: CPU
     /// 64² under 1 ms on one core for a 30k-triangle home; wgpu on lavapipe at least 1,000
-    /// frames per second at 128² for the procedural scene.
+    /// frames per second at 128² for the procedural scene. For a scene with textures, each
+    /// renderer's 64² frame time textured against the same mesh untextured.
     Render {
         /// Seed of the procedural apartment.
         #[arg(long, default_value_t = 7)]
         seed: u64,
+        /// A scene file to measure as well (glTF/GLB, Sweet Home 3D); repeatable.
+        #[arg(long = "scene", value_name = "FILE")]
+        scenes: Vec<PathBuf>,
         /// Print one JSON object instead of a table.
         #[arg(long)]
         json: bool,
@@ -138,9 +142,15 @@ pub fn run(cmd: BenchCommand) -> Result<(), CliError> {
             source,
         } => (json, ipc(&source.load(Vec::new())?, samples)?),
         BenchCommand::Policy { steps, json } => (json, policy_bench(steps)?),
-        BenchCommand::Render { seed, json, source } => {
-            (json, render_bench(&source.load(Vec::new())?, seed)?)
-        }
+        BenchCommand::Render {
+            seed,
+            scenes,
+            json,
+            source,
+        } => (
+            json,
+            render_bench(&source.load(Vec::new())?, seed, &scenes)?,
+        ),
         BenchCommand::Sim {
             scenes,
             seed,
@@ -165,7 +175,7 @@ pub fn run(cmd: BenchCommand) -> Result<(), CliError> {
                 ("ipc", ipc(&config, 2000)?),
                 ("sim", sim_bench(&config, Vec::new(), 7, 20_000, 3)?),
                 ("policy", policy_bench(2000)?),
-                ("render", render_bench(&config, 7)?),
+                ("render", render_bench(&config, 7, &[])?),
             ];
             let value = json!(
                 parts
@@ -233,7 +243,7 @@ fn policy_bench(steps: u64) -> Result<Measured, CliError> {
     Ok((policy_json(&reports), policy_table(&reports)))
 }
 
-fn render_bench(config: &Config, seed: u64) -> Result<Measured, CliError> {
+fn render_bench(config: &Config, seed: u64, extra: &[PathBuf]) -> Result<Measured, CliError> {
     let mut scenes = vec![(
         format!("procedural-{seed}"),
         procedural::generate(seed, &config.scene)?,
@@ -259,6 +269,10 @@ fn render_bench(config: &Config, seed: u64) -> Result<Measured, CliError> {
         if scenes.iter().all(|(n, _)| *n != home.name) {
             scenes.push((home.name.clone(), home));
         }
+    }
+    for path in extra {
+        let scene = scene_cmd::import(path)?;
+        scenes.push((path.display().to_string(), scene));
     }
     let threads = sensor::cpu_threads(config);
     let mut measured = Vec::new();

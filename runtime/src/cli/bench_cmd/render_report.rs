@@ -5,7 +5,7 @@ use std::fmt::Write as _;
 use serde_json::json;
 
 use super::r2;
-use crate::bench::render::{HABITAT_SIM_FPS_128, SceneRender};
+use crate::bench::render::{HABITAT_SIM_FPS_128, SceneRender, TEXTURE_COST_SIZE};
 
 pub(super) fn render_json(
     measured: &[(String, SceneRender)],
@@ -25,6 +25,13 @@ pub(super) fn render_json(
                     "fps": r2(r.fps),
                     "frame": r.frame.to_json(),
                     "vs_habitat_sim_128": (r.size == 128).then(|| r2(r.fps / HABITAT_SIM_FPS_128)),
+                })).collect::<Vec<_>>(),
+                "texture_cost": m.texture_cost.iter().map(|c| json!({
+                    "renderer": c.renderer,
+                    "size": TEXTURE_COST_SIZE,
+                    "textured_p50_us": r2(c.textured_us),
+                    "untextured_p50_us": r2(c.untextured_us),
+                    "ratio": r2(c.ratio()),
                 })).collect::<Vec<_>>(),
                 "parity": m.parity.map(|p| json!({
                     "size": p.size,
@@ -85,6 +92,19 @@ pub(super) fn render_table(measured: &[(String, SceneRender)], notes: &[String])
                 p.size,
                 p.depth_within_1cm * 100.0,
                 p.colour_identical * 100.0
+            );
+        }
+    }
+    for (name, m) in measured {
+        for c in &m.texture_cost {
+            let _ = writeln!(
+                s,
+                "{:<32} textures at {TEXTURE_COST_SIZE}² on {}: p50 {:.3} ms against {:.3} ms untextured, {:.2}×",
+                name,
+                c.renderer,
+                c.textured_us / 1e3,
+                c.untextured_us / 1e3,
+                c.ratio()
             );
         }
     }
