@@ -101,17 +101,29 @@ fn a_table_top_blocks_the_body_though_only_its_legs_touch_the_floor() {
 }
 
 #[test]
-fn floors_are_textured_and_every_room_is_furnished_or_small() {
+fn floors_are_textured_and_houses_are_furnished_at_the_configured_density() {
+    let per_m2 = Config::default().scene.furniture_per_m2;
+    let mut densities = Vec::new();
+    let mut varied = false;
     for scene in houses() {
         let share = scene.mesh.textured_area_share();
         assert!(share > 0.1, "{}: textured share {share}", scene.name);
-        assert_eq!(scene.mesh.textures.len(), 3, "{}", scene.name);
+        let kinds = scene.mesh.textures.len();
+        assert!((1..=scene.rooms.len().min(3)).contains(&kinds), "{}: {kinds}", scene.name);
+        varied |= kinds > 1;
         let floor: f64 = scene.rooms.iter().map(|r| r.area()).sum();
         let density = scene.objects.len() as f64 / floor;
         assert!(
-            (0.25..1.0).contains(&density),
+            (0.2..per_m2 * 1.2).contains(&density),
             "{}: {density} pieces per m²",
             scene.name
         );
+        densities.push(density);
     }
+    // Doors, openings and walkways leave no room for some pieces, so a house holds fewer than
+    // asked; the median still holds two thirds of the configured density.
+    assert!(varied, "every house shows one floor texture");
+    densities.sort_by(f64::total_cmp);
+    let median = densities[densities.len() / 2];
+    assert!(median >= per_m2 / 1.5, "median {median} pieces per m², {per_m2} asked");
 }

@@ -267,8 +267,14 @@ fn a_textured_glb_shows_and_an_unreadable_texture_exits_2_naming_it() {
     robovln_tests::assert_refused(&o, &["hm3d.basis.glb", "KHR_texture_basisu"]);
 }
 
+/// A unit box as an OBJ, y up: eight corners and twelve triangles.
+const BOX_OBJ: &str = "v 0 0 0\nv 1 0 0\nv 1 1 0\nv 0 1 0\nv 0 0 1\nv 1 0 1\nv 1 1 1\nv 0 1 1\n\
+                       f 1 2 3\nf 1 3 4\nf 5 7 6\nf 5 8 7\nf 1 5 6\nf 1 6 2\n\
+                       f 4 3 7\nf 4 7 8\nf 1 4 8\nf 1 8 5\nf 2 6 7\nf 2 7 3\n";
+
 /// A two-room home with a table in the kitchen: enough for every figure of `scene stats`.
 fn two_room_home(dir: &tempfile::TempDir) -> String {
+    std::fs::write(dir.path().join("box.obj"), BOX_OBJ).unwrap();
     home(
         dir,
         "two-rooms.xml",
@@ -280,7 +286,8 @@ fn two_room_home(dir: &tempfile::TempDir) -> String {
          <wall id='w2' xStart='900' yStart='0' xEnd='900' yEnd='400' height='250' thickness='10'/>\
          <wall id='w3' xStart='900' yStart='400' xEnd='0' yEnd='400' height='250' thickness='10'/>\
          <wall id='w4' xStart='0' yStart='400' xEnd='0' yEnd='0' height='250' thickness='10'/>\
-         <pieceOfFurniture name='Table' x='200' y='200' width='120' depth='80' height='75'/>",
+         <pieceOfFurniture name='Table' x='200' y='200' width='120' depth='80' height='75' \
+         model='box.obj'/>",
     )
 }
 

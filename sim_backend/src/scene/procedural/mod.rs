@@ -20,7 +20,7 @@ use self::furnish::House;
 use self::plan::{Plan, Rect, outline, shared_walls};
 use super::build::MeshBuilder;
 use super::palette::{CEILING, COLOURS, WALL};
-use super::{Door, Room, STRUCTURE_ID, Scene};
+use super::{Door, NO_TEXTURE, Room, STRUCTURE_ID, Scene};
 use crate::SimError;
 
 /// Largest seed the generator takes.
@@ -88,8 +88,9 @@ struct Floor {
     metres: f64,
 }
 
-/// Draws each room's floor material and wall paint, adds the floor textures, and builds the
-/// ceilings; the floors are built last ([`build_floors`]).
+/// Draws each room's floor material and wall paint, adds the floor textures in use, and builds
+/// the ceilings; the floors are built last ([`build_floors`]). Only textures some floor shows
+/// are added, in the order of [`materials::FLOORS`], as a saved house loads them back.
 fn materials_and_ceilings(
     rng: &mut ChaCha8Rng,
     b: &mut MeshBuilder,
@@ -97,17 +98,24 @@ fn materials_and_ceilings(
     categories: &[&str],
     height: f64,
 ) -> (Vec<Floor>, Vec<[u8; 3]>) {
-    let textures: Vec<u32> = materials::FLOORS
+    let mut drawn = Vec::with_capacity(plan.rooms);
+    let mut paints = Vec::with_capacity(plan.rooms);
+    for category in categories {
+        drawn.push(materials::draw_floor(rng, category));
+        paints.push(materials::draw_paint(rng));
+    }
+    let textures: Vec<Option<u32>> = materials::FLOORS
         .iter()
-        .map(|k| b.add_texture(materials::texture(k)))
+        .enumerate()
+        .map(|(kind, k)| {
+            let used = drawn.iter().any(|&(d, _)| d == kind);
+            used.then(|| b.add_texture(materials::texture(k)))
+        })
         .collect();
     let mut floors = Vec::with_capacity(plan.rooms);
-    let mut paints = Vec::with_capacity(plan.rooms);
-    for (room, category) in categories.iter().enumerate() {
-        let (kind, tint) = materials::draw_floor(rng, category);
-        paints.push(materials::draw_paint(rng));
+    for (room, &(kind, tint)) in drawn.iter().enumerate() {
         floors.push(Floor {
-            texture: textures[kind],
+            texture: textures[kind].unwrap_or(NO_TEXTURE),
             tint,
             metres: materials::FLOORS[kind].metres,
         });
