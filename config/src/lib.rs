@@ -29,7 +29,7 @@ pub use sections::ipc::IpcConfig;
 pub use sections::record::{Compression, RecordConfig};
 pub use sections::robot::RobotConfig;
 pub use sections::run::{Mode, RunConfig};
-pub use sections::scene::SceneConfig;
+pub use sections::scene::{FurnitureModels, SceneConfig};
 pub use sections::sensor::{Renderer, SensorConfig, WgpuBackend};
 pub use sections::timing::{BudgetConfig, OverrunPolicy, TimingConfig};
 pub use sections::train::TrainConfig;

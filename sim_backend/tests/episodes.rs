@@ -220,7 +220,10 @@ fn instructions_vary_and_name_where_to_stop() {
             assert!((1.0..=3.0).contains(&spacing), "waypoint spacing {spacing}");
             for w in c.waypoints.windows(2) {
                 let gap = (w[1] - w[0]).norm();
-                assert!(gap > 0.0 && gap <= 1.05 * spacing + 0.05, "waypoint gap {gap} of {spacing}");
+                assert!(
+                    gap > 0.0 && gap <= 1.05 * spacing + 0.05,
+                    "waypoint gap {gap} of {spacing}"
+                );
             }
             texts.insert(text);
         }

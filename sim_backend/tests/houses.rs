@@ -30,7 +30,10 @@ fn houses_have_l_shaped_rooms_corridors_and_open_plans() {
             .iter()
             .filter(|r| {
                 let (lo, hi) = r.polygon.iter().fold(
-                    (Point2::new(f64::MAX, f64::MAX), Point2::new(f64::MIN, f64::MIN)),
+                    (
+                        Point2::new(f64::MAX, f64::MAX),
+                        Point2::new(f64::MIN, f64::MIN),
+                    ),
                     |(lo, hi), p| (lo.inf(p), hi.sup(p)),
                 );
                 let (w, d) = (hi.x - lo.x, hi.y - lo.y);
@@ -60,9 +63,15 @@ fn houses_have_l_shaped_rooms_corridors_and_open_plans() {
             }
         }
     }
-    assert!(l_shaped >= 10, "{l_shaped} L-shaped rooms in {HOUSES} houses");
+    assert!(
+        l_shaped >= 10,
+        "{l_shaped} L-shaped rooms in {HOUSES} houses"
+    );
     assert!(corridors >= 5, "{corridors} corridors in {HOUSES} houses");
-    assert!(open_plans >= 5, "{open_plans} open-plan openings in {HOUSES} houses");
+    assert!(
+        open_plans >= 5,
+        "{open_plans} open-plan openings in {HOUSES} houses"
+    );
 }
 
 #[test]
@@ -85,7 +94,11 @@ fn a_table_top_blocks_the_body_though_only_its_legs_touch_the_floor() {
     let mut tables = 0;
     for scene in houses().iter().take(20) {
         let grid = spec.nav_grid(scene, cfg.scene.nav_cell_m).unwrap();
-        for o in scene.objects.iter().filter(|o| o.category.ends_with("table")) {
+        for o in scene
+            .objects
+            .iter()
+            .filter(|o| o.category.ends_with("table"))
+        {
             tables += 1;
             let under = o.centre();
             assert!(
@@ -109,7 +122,11 @@ fn floors_are_textured_and_houses_are_furnished_at_the_configured_density() {
         let share = scene.mesh.textured_area_share();
         assert!(share > 0.1, "{}: textured share {share}", scene.name);
         let kinds = scene.mesh.textures.len();
-        assert!((1..=scene.rooms.len().min(3)).contains(&kinds), "{}: {kinds}", scene.name);
+        assert!(
+            (1..=scene.rooms.len().min(3)).contains(&kinds),
+            "{}: {kinds}",
+            scene.name
+        );
         varied |= kinds > 1;
         let floor: f64 = scene.rooms.iter().map(|r| r.area()).sum();
         let density = scene.objects.len() as f64 / floor;
@@ -125,5 +142,91 @@ fn floors_are_textured_and_houses_are_furnished_at_the_configured_density() {
     assert!(varied, "every house shows one floor texture");
     densities.sort_by(f64::total_cmp);
     let median = densities[densities.len() / 2];
-    assert!(median >= per_m2 / 1.5, "median {median} pieces per m², {per_m2} asked");
+    assert!(
+        median >= per_m2 / 1.5,
+        "median {median} pieces per m², {per_m2} asked"
+    );
+}
+
+/// A unit box as an OBJ, y up: twelve triangles.
+const BOX_OBJ: &str = "v 0 0 0\nv 1 0 0\nv 1 1 0\nv 0 1 0\nv 0 0 1\nv 1 0 1\nv 1 1 1\nv 0 1 1\n\
+                       f 1 2 3\nf 1 3 4\nf 5 7 6\nf 5 8 7\nf 1 5 6\nf 1 6 2\n\
+                       f 4 3 7\nf 4 7 8\nf 1 4 8\nf 1 8 5\nf 2 6 7\nf 2 7 3\n";
+
+/// A catalog tree whose only models are a chair and a sofa, each a box.
+fn box_catalog(dir: &std::path::Path) -> robovln_sim::scene::catalog::Catalog {
+    use robovln_sim::scene::catalog::{Catalog, DEFAULT_CATALOG};
+    let props = dir.join(DEFAULT_CATALOG);
+    std::fs::create_dir_all(props.parent().unwrap()).unwrap();
+    std::fs::create_dir_all(dir.join("models")).unwrap();
+    std::fs::write(dir.join("models/box.obj"), BOX_OBJ).unwrap();
+    std::fs::write(
+        &props,
+        "id#1=t#chair\nname#1=Chair\ncategory#1=Kitchen\nmodel#1=/models/box.obj\n\
+         width#1=45\ndepth#1=50\nheight#1=90\n\
+         id#2=t#sofa\nname#2=Sofa\ncategory#2=Living room\nmodel#2=/models/box.obj\n\
+         width#2=200\ndepth#2=90\nheight#2=85\n",
+    )
+    .unwrap();
+    Catalog::load(dir).unwrap()
+}
+
+#[test]
+fn catalog_furniture_keeps_the_layout_and_draws_each_piece_as_its_model() {
+    use procedural::FurnitureLibrary;
+    use robovln_sim::scene::glb;
+    let dir = tempfile::tempdir().unwrap();
+    let library = FurnitureLibrary::from_catalog(&box_catalog(dir.path())).unwrap();
+    assert_eq!(library.counts(), vec![("chair", 1), ("sofa", 1)]);
+    let cfg = Config::default();
+    let mut drawn = 0;
+    for seed in 0..12 {
+        let parts = procedural::generate(seed, &cfg.scene).unwrap();
+        let scene = procedural::generate_with(seed, &cfg.scene, Some(&library)).unwrap();
+        assert_eq!(
+            (&scene.rooms, &scene.objects, &scene.doors),
+            (&parts.rooms, &parts.objects, &parts.doors)
+        );
+        for (k, o) in scene.objects.iter().enumerate() {
+            let id = k as u32 + 1;
+            let mine: Vec<usize> = (0..scene.mesh.triangles.len())
+                .filter(|&i| scene.mesh.object_ids[i] == id)
+                .collect();
+            let theirs = parts.mesh.object_ids.iter().filter(|&&i| i == id).count();
+            if matches!(o.category.as_str(), "chair" | "sofa") {
+                drawn += 1;
+                assert_eq!(
+                    mine.len(),
+                    12,
+                    "{} {}: the box model",
+                    scene.name,
+                    o.category
+                );
+                // The box fills the piece's footprint and height.
+                for &i in &mine {
+                    for c in scene.mesh.corners(i) {
+                        let c = c.cast::<f64>();
+                        assert!(c.x >= o.min.x - 1e-4 && c.x <= o.max.x + 1e-4, "{c}");
+                        assert!(c.y >= o.min.y - 1e-4 && c.y <= o.max.y + 1e-4, "{c}");
+                        assert!(c.z >= -1e-4 && c.z <= o.max.z + 1e-4, "{c}");
+                    }
+                }
+            } else {
+                assert_eq!(
+                    mine.len(),
+                    theirs,
+                    "{} {}: its parts",
+                    scene.name,
+                    o.category
+                );
+            }
+        }
+        let back = glb::from_bytes(&glb::to_bytes(&scene), std::path::Path::new("s.glb")).unwrap();
+        assert!(
+            back == scene,
+            "{}: a saved house loads back identical",
+            scene.name
+        );
+    }
+    assert!(drawn >= 10, "{drawn} chairs and sofas in 12 houses");
 }

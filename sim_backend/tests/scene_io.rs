@@ -196,4 +196,3 @@ fn a_corridor_narrower_than_the_robot_is_not_navigable() {
     let right = g.is_navigable_at(&Point2::new(5.5, 1.5));
     assert!(left != right, "only one side is the largest region");
 }
-

@@ -298,25 +298,42 @@ fn scene_stats_compares_the_procedural_houses_with_the_homes() {
     let homes = dir.path().display().to_string();
     let png = path(&dir, "stats.png");
     let o = robovln(&[
-        "scene", "stats", "--procedural", "3", "--homes", &homes, "--json", "--png", &png,
+        "scene",
+        "stats",
+        "--procedural",
+        "3",
+        "--homes",
+        &homes,
+        "--json",
+        "--png",
+        &png,
     ]);
     assert_eq!(o.status.code(), Some(0), "{}", stderr(&o));
     let v: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
     let sets = v["sets"].as_array().unwrap();
     assert_eq!(sets.len(), 2);
-    assert_eq!((sets[0]["scenes"].as_u64(), sets[1]["scenes"].as_u64()), (Some(3), Some(1)));
+    assert_eq!(
+        (sets[0]["scenes"].as_u64(), sets[1]["scenes"].as_u64()),
+        (Some(3), Some(1))
+    );
     let matched: Vec<&str> = v["matched"]
         .as_array()
         .unwrap()
         .iter()
         .map(|m| m["figure"].as_str().unwrap())
         .collect();
-    assert_eq!(matched, ["room area", "furniture per m2", "narrowest passage"]);
+    assert_eq!(
+        matched,
+        ["room area", "furniture per m2", "narrowest passage"]
+    );
     assert_eq!(&std::fs::read(&png).unwrap()[..8], b"\x89PNG\r\n\x1a\n");
 
     let o = robovln(&["scene", "stats", "--procedural", "2", "--homes", &homes]);
     let table = String::from_utf8(o.stdout).unwrap();
-    assert!(table.contains("room area") && table.contains("homes (1 scenes)"), "{table}");
+    assert!(
+        table.contains("room area") && table.contains("homes (1 scenes)"),
+        "{table}"
+    );
 
     let empty = tempfile::tempdir().unwrap();
     let empty = empty.path().display().to_string();
@@ -332,7 +349,11 @@ fn catalog_tree(root: &std::path::Path, mesh: bool) {
     let props = root.join(robovln_sim::scene::catalog::DEFAULT_CATALOG);
     std::fs::create_dir_all(props.parent().unwrap()).unwrap();
     std::fs::create_dir_all(root.join("models")).unwrap();
-    let model = if mesh { "model#1=/models/stool.obj\n" } else { "" };
+    let model = if mesh {
+        "model#1=/models/stool.obj\n"
+    } else {
+        ""
+    };
     std::fs::write(
         &props,
         format!("id#1=t#stool\nname#1=Stool\ncategory#1=Kitchen\n{model}width#1=40\ndepth#1=40\nheight#1=60\n"),
@@ -343,11 +364,18 @@ fn catalog_tree(root: &std::path::Path, mesh: bool) {
         "mtllib stool.mtl\nv 0 0 0\nv 1 0 0\nv 0 1 0\nv 1 1 0\nvt 0 0\nvt 1 0\nvt 0 1\nusemtl wood\nf 1/1 2/2 3/3\nusemtl legs\nf 2 4 3\n",
     )
     .unwrap();
-    std::fs::write(root.join("models/stool.mtl"), "newmtl wood\nmap_Kd wood.png\nnewmtl legs\nKd 0.2 0.2 0.2\n").unwrap();
+    std::fs::write(
+        root.join("models/stool.mtl"),
+        "newmtl wood\nmap_Kd wood.png\nnewmtl legs\nKd 0.2 0.2 0.2\n",
+    )
+    .unwrap();
     let mut texture = Vec::new();
     let mut enc = png::Encoder::new(&mut texture, 1, 1);
     enc.set_color(png::ColorType::Rgb);
-    enc.write_header().unwrap().write_image_data(&[150, 100, 50]).unwrap();
+    enc.write_header()
+        .unwrap()
+        .write_image_data(&[150, 100, 50])
+        .unwrap();
     std::fs::write(root.join("models/wood.png"), texture).unwrap();
 }
 
@@ -362,7 +390,10 @@ fn scene_catalog_lists_models_per_category_and_refuses_an_entry_without_a_mesh()
     assert_eq!(v["categories"]["Kitchen"]["models"], 1);
     assert_eq!(v["categories"]["Kitchen"]["textured_models"], 1);
     let stool = &v["models"][0];
-    assert_eq!((stool["name"].as_str(), stool["triangles"].as_u64()), (Some("Stool"), Some(2)));
+    assert_eq!(
+        (stool["name"].as_str(), stool["triangles"].as_u64()),
+        (Some("Stool"), Some(2))
+    );
     assert_eq!(stool["textured_triangles"], 1);
     assert_eq!(stool["size_m"][2], 0.6);
 
@@ -373,8 +404,17 @@ fn scene_catalog_lists_models_per_category_and_refuses_an_entry_without_a_mesh()
     assert_eq!(o.status.code(), Some(0), "{}", stderr(&o));
     let v: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
     assert_eq!(v["models"][0]["textured_triangles"], 0);
-    assert!(v["models"][0]["notes"][0].as_str().unwrap().contains("wood.png"));
-    std::fs::write(dir.path().join("models/wood.png"), b"\x89PNG\r\n\x1a\n truncated").unwrap();
+    assert!(
+        v["models"][0]["notes"][0]
+            .as_str()
+            .unwrap()
+            .contains("wood.png")
+    );
+    std::fs::write(
+        dir.path().join("models/wood.png"),
+        b"\x89PNG\r\n\x1a\n truncated",
+    )
+    .unwrap();
     fails(
         &["scene", "catalog", "--dir", &root],
         "entry #1 \"Stool\": models/wood.png",
@@ -386,7 +426,12 @@ fn scene_catalog_lists_models_per_category_and_refuses_an_entry_without_a_mesh()
     );
     let empty = tempfile::tempdir().unwrap();
     fails(
-        &["scene", "catalog", "--dir", &empty.path().display().to_string()],
+        &[
+            "scene",
+            "catalog",
+            "--dir",
+            &empty.path().display().to_string(),
+        ],
         "no furniture catalog here",
     );
 }

@@ -27,6 +27,10 @@ pub struct SceneConfig {
     pub furniture_min: u32,
     /// Most pieces of furniture against the walls of a procedural room [objects].
     pub furniture_max: u32,
+    /// What a procedural house's furniture is drawn as: `parts` (boxes shaped as legs, tops,
+    /// backs and arms) or `catalog` (Sweet Home 3D's catalog models, from `robovln assets
+    /// fetch`, in each piece's colour). The layout is the same either way [choice].
+    pub furniture_models: FurnitureModels,
     /// Cell size of the navigability grid (the reference navmesh used 0.05 m) [m].
     pub nav_cell_m: f64,
     /// Geometry lower than this above the floor does not block the robot (thresholds, rugs) [m].
@@ -45,10 +49,21 @@ impl Default for SceneConfig {
             furniture_per_m2: 0.75,
             furniture_min: 1,
             furniture_max: 12,
+            furniture_models: FurnitureModels::Parts,
             nav_cell_m: 0.05,
             nav_step_height_m: 0.05,
         }
     }
+}
+
+/// What procedural furniture is drawn as.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, JsonSchema)]
+#[serde(rename_all = "snake_case")]
+pub enum FurnitureModels {
+    /// Built in parts by the generator.
+    Parts,
+    /// Sweet Home 3D's catalog models, from `robovln assets fetch`.
+    Catalog,
 }
 
 impl SceneConfig {

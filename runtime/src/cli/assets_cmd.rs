@@ -9,11 +9,11 @@ use robovln_sim::scene::catalog;
 use robovln_sim::scene::sh3d::EXAMPLES_DIR;
 
 use super::{CliError, ConfigSource, output};
+use crate::dataset::furniture::SWEETHOME3D;
 
 /// The jar's subtree the homes and their furniture models live in.
 const RESOURCES: &str = "com/eteks/sweethome3d/io/resources/";
 /// The directory under `run.assets_dir` that holds the jar's unpacked tree.
-const SWEETHOME3D: &str = "sweethome3d";
 /// The jar inside Debian's `sweethome3d` package.
 const JAR: &str = "usr/share/sweethome3d/sweethome3d.jar";
 /// Where Debian's `sweethome3d-furniture` package keeps its `.sh3f` catalogs.
@@ -135,7 +135,9 @@ fn with_package(
                 "apt-get update",
             )?;
             if !apt_download(package, &work)? {
-                return Err(runtime(format!("apt-get download {package} failed after apt-get update; is Debian's main archive in the sources?")));
+                return Err(runtime(format!(
+                    "apt-get download {package} failed after apt-get update; is Debian's main archive in the sources?"
+                )));
             }
         }
         let deb = std::fs::read_dir(&work)
@@ -174,8 +176,7 @@ fn copy_plugins(from: &Path, plugins: &Path) -> Result<(), CliError> {
             from.display()
         )));
     }
-    std::fs::create_dir_all(plugins)
-        .map_err(|e| runtime(format!("{}: {e}", plugins.display())))?;
+    std::fs::create_dir_all(plugins).map_err(|e| runtime(format!("{}: {e}", plugins.display())))?;
     for file in found {
         let name = file.file_name().unwrap_or_default();
         let part = plugins.join(name).with_extension("sh3f.part");

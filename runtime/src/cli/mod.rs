@@ -13,8 +13,8 @@ mod output;
 mod policy_cmd;
 mod replay_cmd;
 mod run_cmd;
-mod scene_cmd;
 mod scene_catalog_cmd;
+mod scene_cmd;
 mod scene_stats_cmd;
 mod source;
 #[cfg(feature = "model")]

@@ -41,7 +41,8 @@ pub fn run(root: &Path, threads: usize, json: bool) -> Result<(), CliError> {
                     .iter()
                     .zip(&model.obj.corner_uvs)
                     .filter(|(m, uv)| {
-                        uv.is_some() && m.is_some_and(|k| model.texture_of[usize::from(k)].is_some())
+                        uv.is_some()
+                            && m.is_some_and(|k| model.texture_of[usize::from(k)].is_some())
                     })
                     .count();
                 Ok(Loaded {
@@ -55,7 +56,11 @@ pub fn run(root: &Path, threads: usize, json: bool) -> Result<(), CliError> {
             .collect::<Result<_, CliError>>()
     })?;
     bar.finish_and_clear();
-    tracing::info!(models = loaded.len(), sources = catalog.sources.len(), "catalog loaded");
+    tracing::info!(
+        models = loaded.len(),
+        sources = catalog.sources.len(),
+        "catalog loaded"
+    );
     if json {
         output::json(&report_json(&catalog, &loaded))
     } else {

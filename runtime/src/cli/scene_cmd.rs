@@ -151,7 +151,8 @@ pub fn run(cmd: SceneCommand) -> Result<(), CliError> {
     match cmd {
         SceneCommand::Generate { seed, out, source } => {
             let config = source.load(Vec::new())?;
-            let scene = procedural::generate(seed, &config.scene)?;
+            let library = crate::dataset::furniture::library(&config)?;
+            let scene = procedural::generate_with(seed, &config.scene, library.as_ref())?;
             navigability(&scene, &config, &format!("procedural seed {seed}"))?;
             glb::save(&scene, &out)?;
             tracing::info!(scene = %scene.name, rooms = scene.rooms.len(), out = %out.display(), "scene written");
@@ -167,12 +168,7 @@ pub fn run(cmd: SceneCommand) -> Result<(), CliError> {
             let config = source.load(Vec::new())?;
             super::scene_stats_cmd::run(&config, procedural, homes, png, json)
         }
-        SceneCommand::Catalog { dir, json, source } => {
-            let config = source.load(Vec::new())?;
-            let root = dir.unwrap_or_else(|| super::assets_cmd::sweethome3d_dir(&config.run.assets_dir));
-            let threads = super::dataset_cmd::worker_threads(&config);
-            super::scene_catalog_cmd::run(&root, threads, json)
-        }
+        SceneCommand::Catalog { dir, json, source } => catalog(dir, json, source),
         SceneCommand::Import { src, out, source } => {
             let config = source.load(Vec::new())?;
             let scene = import(&src)?;
@@ -275,6 +271,14 @@ pub(super) fn navigability(
             )),
             other => other.into(),
         })
+}
+
+/// `scene catalog`: the catalog under `dir`, else the fetched one.
+fn catalog(dir: Option<PathBuf>, json: bool, source: ConfigSource) -> Result<(), CliError> {
+    let config = source.load(Vec::new())?;
+    let root = dir.unwrap_or_else(|| super::assets_cmd::sweethome3d_dir(&config.run.assets_dir));
+    let threads = super::dataset_cmd::worker_threads(&config);
+    super::scene_catalog_cmd::run(&root, threads, json)
 }
 
 fn round(v: f64, digits: i32) -> f64 {

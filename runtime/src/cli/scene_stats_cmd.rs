@@ -7,6 +7,7 @@ use std::path::PathBuf;
 use rayon::prelude::*;
 use robovln_config::Config;
 use robovln_sim::Scene;
+use robovln_sim::scene::procedural::FurnitureLibrary;
 use robovln_sim::scene::{procedural, sh3d};
 use serde_json::json;
 
@@ -36,6 +37,7 @@ pub fn run(
     json: bool,
 ) -> Result<(), CliError> {
     let plan = plan(cfg, None, procedural, homes)?;
+    let library = crate::dataset::furniture::library(cfg)?;
     let seeds = procedural_seeds(
         cfg.dataset.seed,
         (plan.seen_scenes + plan.unseen_scenes) as usize,
@@ -52,7 +54,7 @@ pub fn run(
             .par_iter()
             .enumerate()
             .map(|(i, source)| {
-                let (home, scene) = load(cfg, source)?;
+                let (home, scene) = load(cfg, library.as_ref(), source)?;
                 let stats = measure(&scene, cfg, cfg.dataset.seed ^ i as u64)?;
                 bar.inc(1);
                 Ok((home, stats))
@@ -95,9 +97,16 @@ pub fn run(
     }
 }
 
-fn load(cfg: &Config, source: &Source) -> Result<(bool, Scene), CliError> {
+fn load(
+    cfg: &Config,
+    library: Option<&FurnitureLibrary>,
+    source: &Source,
+) -> Result<(bool, Scene), CliError> {
     Ok(match source {
-        Source::Procedural(seed) => (false, procedural::generate(*seed, &cfg.scene)?),
+        Source::Procedural(seed) => (
+            false,
+            procedural::generate_with(*seed, &cfg.scene, library)?,
+        ),
         Source::Home(path) => (true, sh3d::load(path)?),
     })
 }

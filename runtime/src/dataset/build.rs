@@ -19,7 +19,9 @@ use robovln_sim::episode::generate::{Candidate, EpisodeSpec, Sampler};
 use robovln_sim::episode::vlnce::{self, EpisodeFile};
 use robovln_sim::episode::vocab::Vocabulary;
 use robovln_sim::episode::{Episode, GroundTruth, GroundTruthActions, instruction};
+use robovln_sim::nav::NavGrid;
 use robovln_sim::robot::{Robot, RobotSpec};
+use robovln_sim::scene::procedural::FurnitureLibrary;
 use robovln_sim::scene::{self, glb, procedural, sh3d};
 use robovln_sim::{Scene, SimError};
 
@@ -98,9 +100,10 @@ pub fn build(cfg: &Config, plan: &BuildPlan) -> Result<BuildStats, DatasetError>
         .map_err(|e| {
             DatasetError::Runtime(format!("cannot start {} threads: {e}", plan.threads))
         })?;
+    let library = super::furniture::library(cfg)?;
     let results: Vec<Result<JobResult, DatasetError>> = pool.install(|| {
         jobs.par_iter()
-            .map(|job| run_job(cfg, plan, job, &bar))
+            .map(|job| run_job(cfg, plan, library.as_ref(), job, &bar))
             .collect()
     });
     bar.finish_and_clear();
@@ -183,17 +186,25 @@ pub fn procedural_seeds(dataset_seed: u64, total: usize) -> Vec<u64> {
     seeds
 }
 
-/// Makes the job's scene, saves it, and draws and replays its episodes.
-fn run_job(
+/// A job's scene, its id under `D/scenes/` and its navigation grid.
+struct JobScene {
+    scene: Scene,
+    id: String,
+    grid: NavGrid,
+}
+
+/// The job's scene, saved under the benchmark; `Ok(Err(why))` for a home that cannot be
+/// imported or has no navigable floor, whose episodes are left out.
+fn job_scene(
     cfg: &Config,
     plan: &BuildPlan,
+    library: Option<&FurnitureLibrary>,
     job: &Job,
-    bar: &ProgressBar,
-) -> Result<JobResult, DatasetError> {
-    let wanted: u64 = job.wanted.iter().map(|w| u64::from(w.1)).sum();
+    spec: &RobotSpec,
+) -> Result<Result<JobScene, String>, DatasetError> {
     let (scene, scene_id) = match &job.source {
         Source::Procedural(seed) => {
-            let scene = procedural::generate(*seed, &cfg.scene)?;
+            let scene = procedural::generate_with(*seed, &cfg.scene, library)?;
             let id = format!("procedural/{}.glb", scene.name);
             (scene, id)
         }
@@ -202,10 +213,7 @@ fn run_job(
                 let id = format!("homes/{}.glb", scene.name);
                 (scene, id)
             }
-            Err(e) => {
-                bar.inc(wanted);
-                return Ok(skipped(job, format!("{e}")));
-            }
+            Err(e) => return Ok(Err(e.to_string())),
         },
     };
     let scene_file = scenes_dir(&plan.out).join(&scene_id);
@@ -214,14 +222,39 @@ fn run_job(
             .map_err(|e| DatasetError::Runtime(format!("{}: cannot create: {e}", dir.display())))?;
     }
     glb::save(&scene, &scene_file)?;
-    let spec = RobotSpec::from_config(cfg);
-    let grid = match spec.nav_grid(&scene, cfg.scene.nav_cell_m) {
-        Ok(grid) => grid,
+    match spec.nav_grid(&scene, cfg.scene.nav_cell_m) {
+        Ok(grid) => Ok(Ok(JobScene {
+            scene,
+            id: scene_id,
+            grid,
+        })),
         Err(e @ SimError::NoNavigableFloor { .. }) if matches!(job.source, Source::Home(_)) => {
-            bar.inc(wanted);
-            return Ok(skipped(job, e.to_string()));
+            Ok(Err(e.to_string()))
         }
-        Err(e) => return Err(e.into()),
+        Err(e) => Err(e.into()),
+    }
+}
+
+/// Makes the job's scene, saves it, and draws and replays its episodes.
+fn run_job(
+    cfg: &Config,
+    plan: &BuildPlan,
+    library: Option<&FurnitureLibrary>,
+    job: &Job,
+    bar: &ProgressBar,
+) -> Result<JobResult, DatasetError> {
+    let wanted: u64 = job.wanted.iter().map(|w| u64::from(w.1)).sum();
+    let spec = RobotSpec::from_config(cfg);
+    let JobScene {
+        scene,
+        id: scene_id,
+        grid,
+    } = match job_scene(cfg, plan, library, job, &spec)? {
+        Ok(loaded) => loaded,
+        Err(why) => {
+            bar.inc(wanted);
+            return Ok(skipped(job, why));
+        }
     };
     let robot = Robot::new(spec, &scene);
     let sampler = Sampler::new(&scene, &grid, EpisodeSpec::from_config(cfg));

@@ -10,6 +10,7 @@ pub mod build;
 pub mod check;
 pub mod expert;
 pub mod figure;
+pub mod furniture;
 pub mod stats;
 pub mod world;
 pub mod world_figure;

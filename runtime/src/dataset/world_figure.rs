@@ -81,7 +81,14 @@ fn panel(pm: &mut Pixmap, px: f32, py: f32, i: usize, name: &str, unit: &str, se
         if let Some(l) = line(at(s.median), y - 3.0, at(s.median), y + h + 3.0) {
             stroke(pm, &l, INK, 2.5, None);
         }
-        draw_text(pm, at(s.p75) + 6.0, y + h / 2.0 - 4.0, &short(s.median), INK, 1.0);
+        draw_text(
+            pm,
+            at(s.p75) + 6.0,
+            y + h / 2.0 - 4.0,
+            &short(s.median),
+            INK,
+            1.0,
+        );
     }
 }
 

@@ -84,7 +84,7 @@ pub fn ensure_dataset(cfg: &Config) -> Result<(), RunError> {
     let fetched = cfg
         .run
         .assets_dir
-        .join("sweethome3d")
+        .join(crate::dataset::furniture::SWEETHOME3D)
         .join(robovln_sim::scene::sh3d::EXAMPLES_DIR);
     let homes_dir = if !cfg.dataset.homes_dir.as_os_str().is_empty() {
         Some(cfg.dataset.homes_dir.clone())

@@ -91,7 +91,10 @@ impl Catalog {
             let mut files: Vec<PathBuf> = dir
                 .filter_map(Result::ok)
                 .map(|e| e.path())
-                .filter(|p| p.extension().is_some_and(|x| x.eq_ignore_ascii_case("sh3f")))
+                .filter(|p| {
+                    p.extension()
+                        .is_some_and(|x| x.eq_ignore_ascii_case("sh3f"))
+                })
                 .collect();
             files.sort();
             sources.extend(files.into_iter().map(CatalogSource::Plugin));
@@ -99,7 +102,9 @@ impl Catalog {
         if sources.is_empty() {
             return Err(SimError::format(
                 root,
-                format!("no furniture catalog here: neither {DEFAULT_CATALOG} nor {PLUGINS_DIR}/*.sh3f (robovln assets fetch brings both)"),
+                format!(
+                    "no furniture catalog here: neither {DEFAULT_CATALOG} nor {PLUGINS_DIR}/*.sh3f (robovln assets fetch brings both)"
+                ),
             ));
         }
         let mut entries = Vec::new();
@@ -121,7 +126,10 @@ impl Catalog {
         let blame = |file: &str, message: String| {
             SimError::format(
                 source.path(),
-                format!("entry #{} {:?}: {file}: {message}", entry.number, entry.name),
+                format!(
+                    "entry #{} {:?}: {file}: {message}",
+                    entry.number, entry.name
+                ),
             )
         };
         let loaded = match source {
@@ -135,8 +143,8 @@ impl Catalog {
                 FurnitureModel::load(&entry.model, &mut read)
             }
             CatalogSource::Plugin(file) => {
-                let opened = std::fs::File::open(file)
-                    .map_err(|e| SimError::io(file, "cannot read", e))?;
+                let opened =
+                    std::fs::File::open(file).map_err(|e| SimError::io(file, "cannot read", e))?;
                 let mut archive = zip::ZipArchive::new(opened)
                     .map_err(|e| SimError::format(file, format!("not a .sh3f zip: {e}")))?;
                 let mut read = |p: &str| zip_entry(&mut archive, p);
@@ -164,14 +172,18 @@ fn parse_entries(file: &Path, source: usize, bytes: &[u8]) -> Result<Vec<Catalog
     if numbers.len() > MAX_ENTRIES {
         return Err(SimError::format(
             file,
-            format!("{} entries, over the {MAX_ENTRIES} a catalog may have", numbers.len()),
+            format!(
+                "{} entries, over the {MAX_ENTRIES} a catalog may have",
+                numbers.len()
+            ),
         ));
     }
     let mut out = Vec::with_capacity(numbers.len());
     for n in numbers {
         let get = |key: &str| props.get(&format!("{key}#{n}")).map(String::as_str);
         let name = get("name").unwrap_or("").to_owned();
-        let bad = |message: String| SimError::format(file, format!("entry #{n} {name:?}: {message}"));
+        let bad =
+            |message: String| SimError::format(file, format!("entry #{n} {name:?}: {message}"));
         let model = get("model")
             .filter(|m| !m.trim().is_empty())
             .ok_or_else(|| bad(format!("no model#{n}: a catalog entry needs a mesh")))?;
@@ -183,7 +195,12 @@ fn parse_entries(file: &Path, source: usize, bytes: &[u8]) -> Result<Vec<Catalog
             value
                 .filter(|v| v.is_finite() && *v >= 0.0 && *v < 1e5)
                 .map(|v| v / 100.0)
-                .ok_or_else(|| bad(format!("{key}#{n}={:?} is not a size in cm", get(key).unwrap_or(""))))
+                .ok_or_else(|| {
+                    bad(format!(
+                        "{key}#{n}={:?} is not a size in cm",
+                        get(key).unwrap_or("")
+                    ))
+                })
         };
         let size = [
             centimetres("width", None)?,
@@ -220,7 +237,10 @@ fn read_file(path: &Path) -> Result<Vec<u8>, SimError> {
     if meta.len() > MAX_FILE_BYTES {
         return Err(SimError::format(
             path,
-            format!("{} bytes, over the {MAX_FILE_BYTES} a catalog file may have", meta.len()),
+            format!(
+                "{} bytes, over the {MAX_FILE_BYTES} a catalog file may have",
+                meta.len()
+            ),
         ));
     }
     std::fs::read(path).map_err(|e| SimError::io(path, "cannot read", e))
@@ -249,7 +269,9 @@ fn zip_entry(archive: &mut zip::ZipArchive<std::fs::File>, name: &str) -> Result
         .read_to_end(&mut bytes)
         .map_err(|e| e.to_string())?;
     if bytes.len() as u64 > MAX_FILE_BYTES {
-        return Err(format!("over the {MAX_FILE_BYTES} bytes a catalog file may have"));
+        return Err(format!(
+            "over the {MAX_FILE_BYTES} bytes a catalog file may have"
+        ));
     }
     Ok(bytes)
 }
@@ -264,12 +286,18 @@ mod tests {
     fn entries_have_category_name_size_and_model() {
         let e = parse_entries(Path::new("c.properties"), 0, PROPS).unwrap();
         assert_eq!(e.len(), 2);
-        assert_eq!((e[0].name.as_str(), e[0].category.as_str()), ("Chair", "Kitchen"));
+        assert_eq!(
+            (e[0].name.as_str(), e[0].category.as_str()),
+            ("Chair", "Kitchen")
+        );
         assert_eq!(e[0].size, [0.45, 0.5, 0.9]);
         assert_eq!(e[0].elevation, 0.02);
         assert_eq!(e[0].model, "models/chair.obj");
         assert!(!e[0].door_or_window && e[1].door_or_window);
-        assert_eq!(e[1].rotation, [1.0, 0.0, 0.0, 0.0, 0.0, 1.0, 0.0, -1.0, 0.0]);
+        assert_eq!(
+            e[1].rotation,
+            [1.0, 0.0, 0.0, 0.0, 0.0, 1.0, 0.0, -1.0, 0.0]
+        );
     }
 
     #[test]
@@ -277,7 +305,10 @@ mod tests {
         let text = String::from_utf8_lossy(PROPS).replace("model#1=/models/chair.obj\n", "");
         let err = parse_entries(Path::new("c.properties"), 0, text.as_bytes()).unwrap_err();
         let message = err.to_string();
-        assert!(message.starts_with("c.properties: entry #1 \"Chair\": no model#1"), "{message}");
+        assert!(
+            message.starts_with("c.properties: entry #1 \"Chair\": no model#1"),
+            "{message}"
+        );
     }
 
     #[test]
@@ -294,10 +325,22 @@ mod tests {
         std::fs::create_dir_all(props.parent().unwrap()).unwrap();
         std::fs::create_dir_all(root.join("models")).unwrap();
         std::fs::write(&props, PROPS).unwrap();
-        std::fs::write(root.join("models/chair.obj"), "v 0 0 0\nv 1 0 0\nv 0 1 0\nf 1 2 3\n").unwrap();
+        std::fs::write(
+            root.join("models/chair.obj"),
+            "v 0 0 0\nv 1 0 0\nv 0 1 0\nf 1 2 3\n",
+        )
+        .unwrap();
         let catalog = Catalog::load(&root).unwrap();
         assert_eq!(catalog.sources, vec![CatalogSource::Tree(root.clone())]);
-        assert_eq!(catalog.model(&catalog.entries[0]).unwrap().obj.triangles.len(), 1);
+        assert_eq!(
+            catalog
+                .model(&catalog.entries[0])
+                .unwrap()
+                .obj
+                .triangles
+                .len(),
+            1
+        );
         let err = catalog.model(&catalog.entries[1]).unwrap_err().to_string();
         assert!(err.contains("entry #2 \"Door\": models/door.obj"), "{err}");
         std::fs::remove_dir_all(&root).unwrap();
@@ -325,7 +368,8 @@ mod tests {
             ("stool/wood.png", png([120, 80, 40])),
         ];
         for (name, bytes) in files {
-            zip.start_file(name, zip::write::SimpleFileOptions::default()).unwrap();
+            zip.start_file(name, zip::write::SimpleFileOptions::default())
+                .unwrap();
             zip.write_all(&bytes).unwrap();
         }
         zip.finish().unwrap();
@@ -341,6 +385,9 @@ mod tests {
     #[test]
     fn an_empty_directory_is_not_a_catalog() {
         let err = Catalog::load(Path::new("/nonexistent/robovln")).unwrap_err();
-        assert!(err.to_string().contains("no furniture catalog here"), "{err}");
+        assert!(
+            err.to_string().contains("no furniture catalog here"),
+            "{err}"
+        );
     }
 }

@@ -106,6 +106,10 @@ mod tests {
         };
         let p = place(&corner_model(), &fit);
         // Mirrored: the file's low x lands at +1 along the width, which the turn sends to +y.
-        assert!((p[0] - Point3::new(-0.5, 1.0, 0.0)).norm() < 1e-12, "{:?}", p[0]);
+        assert!(
+            (p[0] - Point3::new(-0.5, 1.0, 0.0)).norm() < 1e-12,
+            "{:?}",
+            p[0]
+        );
     }
 }

@@ -60,7 +60,8 @@ impl FurnitureModel {
         for library in model.obj.libraries.clone() {
             let path = join(dir, &library);
             let Ok(bytes) = read(&path) else { continue };
-            let materials = mtl::parse(&String::from_utf8_lossy(&bytes)).map_err(|e| fail(&path, e))?;
+            let materials =
+                mtl::parse(&String::from_utf8_lossy(&bytes)).map_err(|e| fail(&path, e))?;
             model.resolve(&materials, dir, read)?;
         }
         Ok(model)
@@ -126,11 +127,8 @@ impl FurnitureModel {
         id: u32,
         b: &mut MeshBuilder,
     ) -> Emitted {
-        let textures: Vec<u32> = self
-            .textures
-            .iter()
-            .map(|t| b.add_texture(t.clone()))
-            .collect();
+        // Textures are added on first use, so a model drawn in override colours adds none.
+        let mut textures: Vec<Option<u32>> = vec![None; self.textures.len()];
         let mut out = Emitted::default();
         for (t, (material, uvs)) in self
             .obj
@@ -154,7 +152,9 @@ impl FurnitureModel {
                         let [u, v] = self.obj.uvs[i as usize];
                         [u, 1.0 - v]
                     });
-                    b.textured_triangle(corners, uv, textures[at], colour, id);
+                    let texture = *textures[at]
+                        .get_or_insert_with(|| b.add_texture(self.textures[at].clone()));
+                    b.textured_triangle(corners, uv, texture, colour, id);
                     out.textured += 1;
                 }
                 _ => b.textured_triangle(corners, [[0.0; 2]; 3], NO_TEXTURE, colour, id),
@@ -196,8 +196,8 @@ impl Emitted {
             .cross(&(corners[2] - corners[0]))
             .norm()
             / 2.0;
-        for k in 0..3 {
-            self.colour_sum[k] += f64::from(colour[k]) * area;
+        for (sum, &c) in self.colour_sum.iter_mut().zip(&colour) {
+            *sum += f64::from(c) * area;
         }
         self.area += area;
         for p in corners {
@@ -266,8 +266,12 @@ mod tests {
         let model = FurnitureModel::load("chair/chair.obj", &mut read).unwrap();
         assert_eq!(model.textures.len(), 1);
         assert_eq!(model.textures[0].name, "textures/red.png");
-        let world: Vec<Point3<f64>> =
-            model.obj.positions.iter().map(|p| Point3::new(p[0], p[1], p[2])).collect();
+        let world: Vec<Point3<f64>> = model
+            .obj
+            .positions
+            .iter()
+            .map(|p| Point3::new(p[0], p[1], p[2]))
+            .collect();
         let mut b = MeshBuilder::new();
         let drawn = model.emit(&world, &|_| None, &|_| [9, 9, 9], 7, &mut b);
         assert_eq!(drawn.textured, 1);
@@ -286,7 +290,11 @@ mod tests {
         let model = FurnitureModel::load("chair/chair.obj", &mut read).unwrap();
         assert!(model.textures.is_empty() && model.texture_of[0].is_none());
         assert_eq!(model.notes.len(), 1);
-        assert!(model.notes[0].contains("\"../textures/red.png\""), "{:?}", model.notes);
+        assert!(
+            model.notes[0].contains("\"../textures/red.png\""),
+            "{:?}",
+            model.notes
+        );
 
         let mut files = self::files();
         files.insert("textures/red.png", b"\x89PNG not really".to_vec());

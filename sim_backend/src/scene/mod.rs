@@ -3,16 +3,16 @@
 
 mod build;
 pub mod catalog;
+mod fit;
+pub mod furniture_model;
 pub mod glb;
 mod gltf_read;
 pub mod habitat;
-mod fit;
-pub mod furniture_model;
 mod mtl;
 mod obj;
-mod properties;
 mod palette;
 pub mod procedural;
+mod properties;
 pub mod sh3d;
 pub mod texture;
 

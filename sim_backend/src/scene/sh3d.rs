@@ -446,9 +446,8 @@ impl<'a, 'd> Importer<'a, 'd> {
         let bottom = floor_z + self.num_or(n, "elevation", 0.0)? / 100.0;
         let mirrored = n.attribute("modelMirrored") == Some("true");
         let rotation = match n.attribute("modelRotation") {
-            Some(r) => model_rotation(r).ok_or_else(|| {
-                self.error(n, format!("modelRotation={r:?} is not 9 numbers"))
-            })?,
+            Some(r) => model_rotation(r)
+                .ok_or_else(|| self.error(n, format!("modelRotation={r:?} is not 9 numbers")))?,
             None => NO_ROTATION,
         };
         let world = fit::place(
@@ -470,9 +469,8 @@ impl<'a, 'd> Importer<'a, 'd> {
             .filter_map(|m| Some((m.attribute("name")?, colour_attr(m.attribute("color"))?)))
             .collect();
         let override_of = |k: Option<usize>| {
-            piece_colour.or_else(|| {
-                k.and_then(|k| overrides.get(model.obj.materials[k].as_str()).copied())
-            })
+            piece_colour
+                .or_else(|| k.and_then(|k| overrides.get(model.obj.materials[k].as_str()).copied()))
         };
         let fallback = |name: Option<&str>| name.map_or([170, 170, 170], material_colour);
         let drawn = model.emit(&world, &override_of, &fallback, id, b);

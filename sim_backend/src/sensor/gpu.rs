@@ -457,6 +457,76 @@ impl GpuRenderer {
         ])
     }
 
+    /// Records the render pass: colour and depth cleared, the scene drawn.
+    fn draw_pass(&self, encoder: &mut wgpu::CommandEncoder) {
+        let clear = |view, c: wgpu::Color| {
+            Some(wgpu::RenderPassColorAttachment {
+                view,
+                depth_slice: None,
+                resolve_target: None,
+                ops: wgpu::Operations {
+                    load: wgpu::LoadOp::Clear(c),
+                    store: wgpu::StoreOp::Store,
+                },
+            })
+        };
+        let far = wgpu::Color {
+            r: self.camera.depth_max_m,
+            g: 0.0,
+            b: 0.0,
+            a: 0.0,
+        };
+        let mut pass = encoder.begin_render_pass(&wgpu::RenderPassDescriptor {
+            label: Some("frame"),
+            color_attachments: &[
+                clear(&self.colour_view, wgpu::Color::BLACK),
+                clear(&self.depth_out_view, far),
+            ],
+            depth_stencil_attachment: Some(wgpu::RenderPassDepthStencilAttachment {
+                view: &self.depth,
+                depth_ops: Some(wgpu::Operations {
+                    load: wgpu::LoadOp::Clear(0.0),
+                    store: wgpu::StoreOp::Discard,
+                }),
+                stencil_ops: None,
+            }),
+            timestamp_writes: None,
+            occlusion_query_set: None,
+            multiview_mask: None,
+        });
+        pass.set_pipeline(&self.pipeline);
+        pass.set_bind_group(0, &self.bind_group, &[]);
+        pass.set_vertex_buffer(0, self.vertices.slice(..));
+        pass.draw(0..self.vertex_count, 0..1);
+    }
+
+    /// Copies the mapped read-back buffers into the frame, row by row past the row padding.
+    fn read_frame(&self, frame: &mut Frame<'_>) -> Result<(), RenderError> {
+        let (w, h) = (self.camera.width as usize, self.camera.height as usize);
+        let pitch = self.row_bytes as usize;
+        let colour = self
+            .colour_readback
+            .get_mapped_range(..)
+            .map_err(|e| RenderError::Device(e.to_string()))?;
+        for y in 0..h {
+            let row = &colour[y * pitch..y * pitch + w * 4];
+            for (x, px) in row.chunks_exact(4).enumerate() {
+                frame.rgb[(y * w + x) * 3..(y * w + x) * 3 + 3].copy_from_slice(&px[..3]);
+            }
+        }
+        let depth = self
+            .depth_readback
+            .get_mapped_range(..)
+            .map_err(|e| RenderError::Device(e.to_string()))?;
+        for y in 0..h {
+            let row = &depth[y * pitch..y * pitch + w * 4];
+            for (x, px) in row.chunks_exact(4).enumerate() {
+                frame.depth[y * w + x] = f32::from_le_bytes([px[0], px[1], px[2], px[3]]);
+            }
+        }
+        Ok(())
+    }
+
     fn copy_back(
         &self,
         encoder: &mut wgpu::CommandEncoder,
@@ -505,47 +575,7 @@ impl Renderer for GpuRenderer {
             .create_command_encoder(&wgpu::CommandEncoderDescriptor {
                 label: Some("frame"),
             });
-        {
-            let clear = |view, c: wgpu::Color| {
-                Some(wgpu::RenderPassColorAttachment {
-                    view,
-                    depth_slice: None,
-                    resolve_target: None,
-                    ops: wgpu::Operations {
-                        load: wgpu::LoadOp::Clear(c),
-                        store: wgpu::StoreOp::Store,
-                    },
-                })
-            };
-            let far = wgpu::Color {
-                r: self.camera.depth_max_m,
-                g: 0.0,
-                b: 0.0,
-                a: 0.0,
-            };
-            let mut pass = encoder.begin_render_pass(&wgpu::RenderPassDescriptor {
-                label: Some("frame"),
-                color_attachments: &[
-                    clear(&self.colour_view, wgpu::Color::BLACK),
-                    clear(&self.depth_out_view, far),
-                ],
-                depth_stencil_attachment: Some(wgpu::RenderPassDepthStencilAttachment {
-                    view: &self.depth,
-                    depth_ops: Some(wgpu::Operations {
-                        load: wgpu::LoadOp::Clear(0.0),
-                        store: wgpu::StoreOp::Discard,
-                    }),
-                    stencil_ops: None,
-                }),
-                timestamp_writes: None,
-                occlusion_query_set: None,
-                multiview_mask: None,
-            });
-            pass.set_pipeline(&self.pipeline);
-            pass.set_bind_group(0, &self.bind_group, &[]);
-            pass.set_vertex_buffer(0, self.vertices.slice(..));
-            pass.draw(0..self.vertex_count, 0..1);
-        }
+        self.draw_pass(&mut encoder);
         self.copy_back(&mut encoder, &self.colour, &self.colour_readback);
         self.copy_back(&mut encoder, &self.depth_out, &self.depth_readback);
         let submission = self.queue.submit([encoder.finish()]);
@@ -570,30 +600,7 @@ impl Renderer for GpuRenderer {
             return Err(RenderError::Device("reading the frame back failed".into()));
         }
 
-        let (w, h) = (self.camera.width as usize, self.camera.height as usize);
-        let pitch = self.row_bytes as usize;
-        {
-            let colour = self
-                .colour_readback
-                .get_mapped_range(..)
-                .map_err(|e| RenderError::Device(e.to_string()))?;
-            for y in 0..h {
-                let row = &colour[y * pitch..y * pitch + w * 4];
-                for (x, px) in row.chunks_exact(4).enumerate() {
-                    frame.rgb[(y * w + x) * 3..(y * w + x) * 3 + 3].copy_from_slice(&px[..3]);
-                }
-            }
-            let depth = self
-                .depth_readback
-                .get_mapped_range(..)
-                .map_err(|e| RenderError::Device(e.to_string()))?;
-            for y in 0..h {
-                let row = &depth[y * pitch..y * pitch + w * 4];
-                for (x, px) in row.chunks_exact(4).enumerate() {
-                    frame.depth[y * w + x] = f32::from_le_bytes([px[0], px[1], px[2], px[3]]);
-                }
-            }
-        }
+        self.read_frame(frame)?;
         self.colour_readback.unmap();
         self.depth_readback.unmap();
         Ok(())

@@ -106,7 +106,10 @@ fn spanning_tree(
             let (a, b) = (room(edges[k].a), room(edges[k].b));
             let newcomer = if connected[a] { b } else { a };
             let off_corridor = plan.corridor.is_some_and(|c| a != c && b != c);
-            (usize::from(categories[newcomer] == "bathroom"), usize::from(off_corridor))
+            (
+                usize::from(categories[newcomer] == "bathroom"),
+                usize::from(off_corridor),
+            )
         });
         let k = frontier[0];
         chosen[k] = true;

@@ -55,9 +55,31 @@ pub struct House<'a> {
 
 fn furniture_for(category: &str) -> &'static [&'static str] {
     match category {
-        "bedroom" => &["bed", "wardrobe", "nightstand", "nightstand", "dresser", "desk", "chair"],
-        "living room" => &["sofa", "armchair", "tv stand", "bookshelf", "armchair", "cabinet"],
-        "kitchen" => &["fridge", "stove", "sink", "cabinet", "cabinet", "washing machine"],
+        "bedroom" => &[
+            "bed",
+            "wardrobe",
+            "nightstand",
+            "nightstand",
+            "dresser",
+            "desk",
+            "chair",
+        ],
+        "living room" => &[
+            "sofa",
+            "armchair",
+            "tv stand",
+            "bookshelf",
+            "armchair",
+            "cabinet",
+        ],
+        "kitchen" => &[
+            "fridge",
+            "stove",
+            "sink",
+            "cabinet",
+            "cabinet",
+            "washing machine",
+        ],
         "bathroom" => &["toilet", "sink", "bathtub", "shower", "washing machine"],
         "hall" => &["cabinet", "bookshelf", "chest"],
         "office" => &["desk", "chair", "bookshelf", "cabinet"],
@@ -93,7 +115,8 @@ pub fn furnish(
             passable: &passable,
         };
         let area = house.plan.room_area(room);
-        let wanted = ((area * per_m2).round() as usize).clamp(per_room.0, per_room.1.max(per_room.0));
+        let wanted =
+            ((area * per_m2).round() as usize).clamp(per_room.0, per_room.1.max(per_room.0));
         let mut choices: Vec<&str> = furniture_for(category).to_vec();
         choices[1..].shuffle(rng);
         let mut taken: Vec<Rect> = Vec::new();
@@ -107,8 +130,15 @@ pub fn furnish(
         }
         let mut n = 0;
         let fillers = fillers_for(category);
-        let fillers = fillers.iter().cycle().skip(rng.random_range(0..fillers.len()));
-        for &category in choices.iter().chain(fillers).take(wanted * 2 + choices.len()) {
+        let fillers = fillers
+            .iter()
+            .cycle()
+            .skip(rng.random_range(0..fillers.len()));
+        for &category in choices
+            .iter()
+            .chain(fillers)
+            .take(wanted * 2 + choices.len())
+        {
             if n >= wanted {
                 break;
             }
@@ -132,7 +162,12 @@ fn keep_out(house: &House<'_>, room: usize) -> Vec<Rect> {
         .doors
         .iter()
         .filter(|d| d.door.rooms.contains(&Some(room)))
-        .map(|d| Rect::around(d.door.position, (d.door.width / 2.0 + 0.2).max(DOOR_KEEP_OUT)))
+        .map(|d| {
+            Rect::around(
+                d.door.position,
+                (d.door.width / 2.0 + 0.2).max(DOOR_KEEP_OUT),
+            )
+        })
         .collect();
     let plan = house.plan;
     for s in house.walls {
@@ -292,13 +327,45 @@ fn seat_around(
         let (near, far) = (0.1, 0.1 + chair.depth);
         let sides = if along_x {
             [
-                (Rect { x0: a, x1: b, y0: f.y0 - far, y1: f.y0 - near }, 0),
-                (Rect { x0: a, x1: b, y0: f.y1 + near, y1: f.y1 + far }, 1),
+                (
+                    Rect {
+                        x0: a,
+                        x1: b,
+                        y0: f.y0 - far,
+                        y1: f.y0 - near,
+                    },
+                    0,
+                ),
+                (
+                    Rect {
+                        x0: a,
+                        x1: b,
+                        y0: f.y1 + near,
+                        y1: f.y1 + far,
+                    },
+                    1,
+                ),
             ]
         } else {
             [
-                (Rect { x0: f.x0 - far, x1: f.x0 - near, y0: a, y1: b }, 2),
-                (Rect { x0: f.x1 + near, x1: f.x1 + far, y0: a, y1: b }, 3),
+                (
+                    Rect {
+                        x0: f.x0 - far,
+                        x1: f.x0 - near,
+                        y0: a,
+                        y1: b,
+                    },
+                    2,
+                ),
+                (
+                    Rect {
+                        x0: f.x1 + near,
+                        x1: f.x1 + far,
+                        y0: a,
+                        y1: b,
+                    },
+                    3,
+                ),
             ]
         };
         for (footprint, back) in sides {

@@ -103,11 +103,11 @@ fn hash(x: u32, y: u32) -> u32 {
 /// Four planks across, each its own shade, with a dark seam and ends staggered by row.
 fn plank_level(x: u32, y: u32) -> u8 {
     let plank = x / 8;
-    if x % 8 == 0 {
+    if x.is_multiple_of(8) {
         return 150;
     }
     let offset = (plank * 11) % SIDE;
-    if (y + offset) % SIDE == 0 {
+    if (y + offset).is_multiple_of(SIDE) {
         return 160;
     }
     let shade = 215 + (hash(plank, 0) % 30) as u8;
@@ -116,7 +116,7 @@ fn plank_level(x: u32, y: u32) -> u8 {
 
 /// Two by two tiles with grout lines.
 fn tile_level(x: u32, y: u32) -> u8 {
-    if x % 16 == 0 || y % 16 == 0 {
+    if x.is_multiple_of(16) || y.is_multiple_of(16) {
         170
     } else {
         240 - (hash(x / 16, y / 16) % 12) as u8

@@ -5,6 +5,7 @@
 
 mod doors;
 mod furnish;
+mod library;
 mod materials;
 mod passage;
 mod pieces;
@@ -16,6 +17,8 @@ use rand::{RngExt, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use robovln_config::SceneConfig;
 
+pub use self::library::FurnitureLibrary;
+
 use self::furnish::House;
 use self::plan::{Plan, Rect, outline, shared_walls};
 use super::build::MeshBuilder;
@@ -26,8 +29,18 @@ use crate::SimError;
 /// Largest seed the generator takes.
 pub const MAX_SEED: u64 = u32::MAX as u64;
 
-/// Generates the house of `seed`.
+/// Generates the house of `seed`, its furniture built in parts.
 pub fn generate(seed: u64, cfg: &SceneConfig) -> Result<Scene, SimError> {
+    generate_with(seed, cfg, None)
+}
+
+/// Generates the house of `seed`, its furniture drawn from `library`'s catalog models where
+/// a category has one and built in parts where not. The layout is the same either way.
+pub fn generate_with(
+    seed: u64,
+    cfg: &SceneConfig,
+    library: Option<&FurnitureLibrary>,
+) -> Result<Scene, SimError> {
     if seed > MAX_SEED {
         return Err(SimError::SeedOutOfRange {
             seed,
@@ -60,14 +73,7 @@ pub fn generate(seed: u64, cfg: &SceneConfig) -> Result<Scene, SimError> {
         height: cfg.wall_height_m,
     };
     walls::build(&mut b, &plan, &walls, &placed_doors, &paints, spec);
-    for (k, p) in placed.iter().enumerate() {
-        let rgb = COLOURS
-            .iter()
-            .find(|c| c.name == p.colour)
-            .map_or(WALL, |c| c.rgb);
-        let height = p.piece.height;
-        pieces::emit(&mut b, p.piece.shape, &p.footprint, height, p.back, rgb, k as u32 + 1);
-    }
+    emit_furniture(&mut b, &placed, seed, library);
     build_floors(&mut b, &plan, &floors);
     let doors: Vec<Door> = placed_doors.into_iter().map(|d| d.door).collect();
     Ok(Scene {
@@ -79,6 +85,30 @@ pub fn generate(seed: u64, cfg: &SceneConfig) -> Result<Scene, SimError> {
         doors,
         notes: Vec::new(),
     })
+}
+
+/// Draws every placed piece: a catalog model from `library` where its category has one, its
+/// parts otherwise. The model is picked by a stream of its own, so the layout does not
+/// depend on the library.
+fn emit_furniture(
+    b: &mut MeshBuilder,
+    placed: &[furnish::Placed],
+    seed: u64,
+    library: Option<&FurnitureLibrary>,
+) {
+    let mut picks = ChaCha8Rng::seed_from_u64(seed ^ 0x5eed_f00d_ca7a_1065);
+    for (k, p) in placed.iter().enumerate() {
+        let rgb = COLOURS
+            .iter()
+            .find(|c| c.name == p.colour)
+            .map_or(WALL, |c| c.rgb);
+        let (f, height, id) = (&p.footprint, p.piece.height, k as u32 + 1);
+        let pick: u64 = picks.random();
+        let drawn = library.and_then(|l| l.emit(b, p, rgb, id, pick)).is_some();
+        if !drawn {
+            pieces::emit(b, p.piece.shape, f, height, p.back, rgb, id);
+        }
+    }
 }
 
 /// A room's floor: the texture it shows, its tint and the metres one copy covers.

@@ -48,12 +48,19 @@ impl Passable {
             .map(|i| {
                 let p = grid.centre(i);
                 inside.iter().any(|r| {
-                    p.x > r.x0 + CLEAR && p.x < r.x1 - CLEAR && p.y > r.y0 + CLEAR && p.y < r.y1 - CLEAR
+                    p.x > r.x0 + CLEAR
+                        && p.x < r.x1 - CLEAR
+                        && p.y > r.y0 + CLEAR
+                        && p.y < r.y1 - CLEAR
                 })
             })
             .collect();
         let mut points: Vec<Point2<f64>> = Vec::new();
-        for d in house.doors.iter().filter(|d| d.door.rooms.contains(&Some(room))) {
+        for d in house
+            .doors
+            .iter()
+            .filter(|d| d.door.rooms.contains(&Some(room)))
+        {
             let cell = d.cells.iter().find(|&&c| plan.room_of[c] == room);
             if let Some(&c) = cell {
                 let r = &plan.cells[c];

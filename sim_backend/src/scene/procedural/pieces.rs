@@ -228,8 +228,12 @@ mod tests {
         // A point under the middle of the top, low down, lies in no part.
         let inside_a_part = (0..mesh.triangles.len() / 12).any(|k| {
             let part = &mesh.vertices[k * 36..k * 36 + 36];
-            let lo = part.iter().fold([f32::MAX; 3], |m, v| [m[0].min(v.x), m[1].min(v.y), m[2].min(v.z)]);
-            let hi = part.iter().fold([f32::MIN; 3], |m, v| [m[0].max(v.x), m[1].max(v.y), m[2].max(v.z)]);
+            let lo = part.iter().fold([f32::MAX; 3], |m, v| {
+                [m[0].min(v.x), m[1].min(v.y), m[2].min(v.z)]
+            });
+            let hi = part.iter().fold([f32::MIN; 3], |m, v| {
+                [m[0].max(v.x), m[1].max(v.y), m[2].max(v.z)]
+            });
             let p = [0.6f32, 0.4, 0.3];
             (0..3).all(|a| p[a] >= lo[a] && p[a] <= hi[a])
         });
