@@ -75,6 +75,39 @@ fn houses_have_l_shaped_rooms_corridors_and_open_plans() {
 }
 
 #[test]
+fn every_room_has_a_door_and_every_room_of_8_m2_its_furniture() {
+    let (mut l_shaped, mut l_furnished) = (0, 0);
+    for scene in houses() {
+        for (r, room) in scene.rooms.iter().enumerate() {
+            let doors = scene
+                .doors
+                .iter()
+                .filter(|d| d.rooms.contains(&Some(r)))
+                .count();
+            assert!(doors >= 1, "{}: the {} has no door", scene.name, room.name);
+            let pieces = scene.objects.iter().filter(|o| o.room == Some(r)).count();
+            if room.area() >= 8.0 {
+                assert!(
+                    pieces >= 1,
+                    "{}: the {} ({:.1} m²) is empty",
+                    scene.name,
+                    room.name,
+                    room.area()
+                );
+            }
+            if room.polygon.len() == 6 {
+                l_shaped += 1;
+                l_furnished += usize::from(pieces >= 2);
+            }
+        }
+    }
+    assert!(
+        l_furnished * 10 >= l_shaped * 9,
+        "{l_furnished} of {l_shaped} L-shaped rooms furnished"
+    );
+}
+
+#[test]
 fn door_widths_vary_within_the_configured_range() {
     let cfg = Config::default();
     let widths: Vec<f64> = houses()

@@ -22,9 +22,11 @@ fn world(seed: u64) -> (robovln_sim::Scene, NavGrid, Robot) {
 fn procedural_scene_has_rooms_and_floor() {
     let (scene, grid, _) = world(7);
     assert!(scene.rooms.len() >= 3, "{} rooms", scene.rooms.len());
+    // Furnished as the homes are, about two fifths of the floor is free to drive on.
+    let floor: f64 = scene.rooms.iter().map(|r| r.area()).sum();
     assert!(
-        grid.navigable_area_m2() > 20.0,
-        "{} m²",
+        grid.navigable_area_m2() > 0.3 * floor,
+        "{} m² of {floor} m²",
         grid.navigable_area_m2()
     );
     let cats: std::collections::BTreeSet<_> =

@@ -41,7 +41,11 @@ fn generate_is_byte_identical_and_show_reports_rooms_and_area() {
             .iter()
             .all(|r| !r["name"].as_str().unwrap().is_empty())
     );
-    assert!(v["navigable_area_m2"].as_f64().unwrap() > 20.0);
+    let floor: f64 = rooms.iter().map(|r| r["area_m2"].as_f64().unwrap()).sum();
+    assert!(
+        v["navigable_area_m2"].as_f64().unwrap() > 0.3 * floor,
+        "{v}"
+    );
     assert!(v["triangles"].as_u64().unwrap() > 100);
     assert_eq!(v["spawn"].as_array().unwrap().len(), 3);
     let png = std::fs::read(&png).unwrap();

@@ -15,7 +15,7 @@ pub struct SceneConfig {
     pub wall_height_m: f64,
     /// Wall thickness of procedural apartments [m].
     pub wall_thickness_m: f64,
-    /// Widest door opening in procedural houses; each door's width is drawn from
+    /// Widest door opening in procedural houses, at most 1.5; each door's width is drawn from
     /// `door_width_min_m` to this [m].
     pub door_width_m: f64,
     /// Narrowest door opening in procedural houses [m].
@@ -56,6 +56,9 @@ impl Default for SceneConfig {
     }
 }
 
+/// The widest door a procedural house takes [m].
+const MAX_DOOR_WIDTH_M: f64 = 1.5;
+
 /// What procedural furniture is drawn as.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, JsonSchema)]
 #[serde(rename_all = "snake_case")]
@@ -73,11 +76,15 @@ impl SceneConfig {
         positive("scene.wall_height_m", self.wall_height_m)?;
         positive("scene.wall_thickness_m", self.wall_thickness_m)?;
         ensure(
-            self.door_width_m.is_finite() && self.door_width_m > 2.0 * robot_radius_m,
+            self.door_width_m.is_finite()
+                && self.door_width_m > 2.0 * robot_radius_m
+                && self.door_width_m <= MAX_DOOR_WIDTH_M,
             "scene.door_width_m",
             self.door_width_m,
             format_args!(
-                "must be wider than the robot (2 × robot.radius_m = {})",
+                "must be wider than the robot (2 × robot.radius_m = {}) and at most \
+                 {MAX_DOOR_WIDTH_M}, so the shortest wall between two rooms (2.1 m) still \
+                 takes a door with 0.3 m of wall either side",
                 2.0 * robot_radius_m
             ),
         )?;

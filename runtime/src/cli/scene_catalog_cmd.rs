@@ -28,7 +28,8 @@ pub fn run(root: &Path, threads: usize, json: bool) -> Result<(), CliError> {
         .build()
         .map_err(|e| CliError::Runtime(format!("cannot start {threads} threads: {e}")))?;
     let bar = crate::progress::bar(catalog.entries.len() as u64, "models", "loading");
-    let loaded: Vec<Loaded<'_>> = pool.install(|| {
+    // Every model's outcome in catalog order, so the error reported is the first entry's.
+    let loaded: Vec<Result<Loaded<'_>, CliError>> = pool.install(|| {
         catalog
             .entries
             .par_iter()
@@ -53,9 +54,10 @@ pub fn run(root: &Path, threads: usize, json: bool) -> Result<(), CliError> {
                     notes: model.notes,
                 })
             })
-            .collect::<Result<_, CliError>>()
-    })?;
+            .collect()
+    });
     bar.finish_and_clear();
+    let loaded = loaded.into_iter().collect::<Result<Vec<_>, _>>()?;
     tracing::info!(
         models = loaded.len(),
         sources = catalog.sources.len(),

@@ -49,20 +49,33 @@ pub fn run(
     let mut sources: Vec<Source> = seeds.into_iter().map(Source::Procedural).collect();
     sources.extend(plan.homes.iter().cloned().map(Source::Home));
     let bar = crate::progress::bar(sources.len() as u64, "scenes", "measuring");
-    let measured: Vec<Result<(bool, SceneStats), CliError>> = pool.install(|| {
+    let measured: Vec<Result<Option<(bool, SceneStats)>, CliError>> = pool.install(|| {
         sources
             .par_iter()
             .enumerate()
             .map(|(i, source)| {
                 let (home, scene) = load(cfg, library.as_ref(), source)?;
-                let stats = measure(&scene, cfg, cfg.dataset.seed ^ i as u64)?;
+                let stats = match measure(&scene, cfg, cfg.dataset.seed ^ i as u64) {
+                    Ok(stats) => stats,
+                    // As `dataset build` does, a home the robot cannot stand in is left out.
+                    Err(e) if home => {
+                        tracing::warn!("{e}; the home is left out");
+                        return Ok(None);
+                    }
+                    Err(e) => return Err(e.into()),
+                };
                 bar.inc(1);
-                Ok((home, stats))
+                Ok(Some((home, stats)))
             })
             .collect()
     });
     bar.finish_and_clear();
-    let measured = measured.into_iter().collect::<Result<Vec<_>, _>>()?;
+    let measured: Vec<(bool, SceneStats)> = measured
+        .into_iter()
+        .collect::<Result<Vec<_>, _>>()?
+        .into_iter()
+        .flatten()
+        .collect();
     let of = |home: bool| -> Vec<SceneStats> {
         measured
             .iter()

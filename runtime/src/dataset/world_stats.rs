@@ -38,7 +38,8 @@ pub struct SceneStats {
     /// Share of the surface area that shows a texture.
     pub textured_share: f64,
     /// For each expert path drawn, the free width at its narrowest point: twice the distance
-    /// from the path to the nearest obstacle there [m].
+    /// from the path to the nearest obstacle there, that distance taken from the grid's cell
+    /// centres plus half a cell's diagonal, the most a cell centre can miss the path by [m].
     pub passages_m: Vec<f64>,
 }
 

@@ -164,11 +164,13 @@ impl Catalog {
 /// model is missing or its size is not a positive finite number.
 fn parse_entries(file: &Path, source: usize, bytes: &[u8]) -> Result<Vec<CatalogEntry>, SimError> {
     let props = properties::parse(bytes);
-    let mut numbers: Vec<u32> = props
+    // Sweet Home 3D numbers an entry by its name; its id is optional.
+    let numbers: Vec<u32> = props
         .keys()
-        .filter_map(|k| k.strip_prefix("id#")?.parse().ok())
+        .filter_map(|k| k.strip_prefix("name#")?.parse().ok())
+        .collect::<std::collections::BTreeSet<u32>>()
+        .into_iter()
         .collect();
-    numbers.sort_unstable();
     if numbers.len() > MAX_ENTRIES {
         return Err(SimError::format(
             file,
@@ -232,18 +234,8 @@ fn parse_entries(file: &Path, source: usize, bytes: &[u8]) -> Result<Vec<Catalog
 }
 
 /// A file, refused over [`MAX_FILE_BYTES`] before it is read.
-fn read_file(path: &Path) -> Result<Vec<u8>, SimError> {
-    let meta = std::fs::metadata(path).map_err(|e| SimError::io(path, "cannot read", e))?;
-    if meta.len() > MAX_FILE_BYTES {
-        return Err(SimError::format(
-            path,
-            format!(
-                "{} bytes, over the {MAX_FILE_BYTES} a catalog file may have",
-                meta.len()
-            ),
-        ));
-    }
-    std::fs::read(path).map_err(|e| SimError::io(path, "cannot read", e))
+pub(crate) fn read_file(path: &Path) -> Result<Vec<u8>, SimError> {
+    super::files::read_capped(path, MAX_FILE_BYTES)
 }
 
 fn read_zip_entry(file: &Path, name: &str) -> Result<Vec<u8>, SimError> {

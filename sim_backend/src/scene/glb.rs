@@ -241,7 +241,7 @@ pub fn save(scene: &Scene, path: &Path) -> Result<(), SimError> {
 
 /// Loads a glTF or GLB file: a saved scene with its semantics, or any y-up mesh as geometry.
 pub fn load(path: &Path) -> Result<Scene, SimError> {
-    let bytes = std::fs::read(path).map_err(|e| SimError::io(path, "cannot read", e))?;
+    let bytes = super::files::read_capped(path, super::files::MAX_SCENE_FILE_BYTES)?;
     from_bytes(&bytes, path)
 }
 

@@ -109,7 +109,10 @@ fn uri_bytes(uri: &str, path: &Path, what: &'static str) -> Result<Vec<u8>, SimE
         .parent()
         .unwrap_or(Path::new("."))
         .join(decoded.as_ref());
-    std::fs::read(&file).map_err(|e| SimError::io(file, what, e))
+    super::files::read_capped(&file, super::files::MAX_SCENE_FILE_BYTES).map_err(|e| match e {
+        SimError::Io { source, .. } => SimError::io(file, what, source),
+        e => e,
+    })
 }
 
 fn load_buffers(gltf: &Gltf, path: &Path) -> Result<Vec<Vec<u8>>, SimError> {

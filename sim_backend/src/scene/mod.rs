@@ -3,6 +3,7 @@
 
 mod build;
 pub mod catalog;
+mod files;
 mod fit;
 pub mod furniture_model;
 pub mod glb;

@@ -36,7 +36,10 @@ pub fn parse(text: &str) -> Result<ObjModel, String> {
                     *v = words
                         .next()
                         .and_then(|w| w.parse::<f64>().ok())
-                        .ok_or_else(|| format!("line {}: a vertex needs three numbers", n + 1))?;
+                        .filter(|v| v.is_finite() && v.abs() < 1e9)
+                        .ok_or_else(|| {
+                            format!("line {}: a vertex needs three finite numbers", n + 1)
+                        })?;
                 }
                 m.positions.push(xyz);
             }
@@ -140,5 +143,9 @@ mod tests {
             "line 2: a face refers to a missing vertex"
         );
         assert!(parse("v 0 zero 0\n").unwrap_err().starts_with("line 1"));
+        for bad in ["nan", "inf", "1e999"] {
+            let err = parse(&format!("v 0 0 0\nv 0 {bad} 0\n")).unwrap_err();
+            assert_eq!(err, "line 2: a vertex needs three finite numbers", "{bad}");
+        }
     }
 }

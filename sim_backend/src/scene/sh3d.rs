@@ -47,8 +47,8 @@ pub fn load(path: &Path) -> Result<Scene, SimError> {
             .map_err(|_| SimError::format(path, "Home.xml is not UTF-8"))?;
         (xml, Models::Zip(entries))
     } else {
-        let xml =
-            std::fs::read_to_string(path).map_err(|e| SimError::io(path, "cannot read", e))?;
+        let xml = String::from_utf8(super::catalog::read_file(path)?)
+            .map_err(|_| SimError::format(path, "not UTF-8"))?;
         // Absolute, so the search can climb past the directory the user named.
         let absolute = std::fs::canonicalize(path).unwrap_or_else(|_| path.to_owned());
         (
@@ -506,7 +506,8 @@ impl<'a, 'd> Importer<'a, 'd> {
                     .ancestors()
                     .find(|d| d.join(relative).is_file())
                     .ok_or_else(missing)?;
-                let mut read = |p: &str| std::fs::read(base.join(p)).map_err(|e| e.to_string());
+                let mut read =
+                    |p: &str| super::catalog::read_file(&base.join(p)).map_err(|e| e.to_string());
                 FurnitureModel::load(relative, &mut read)
                     .map_err(|e| SimError::format(base.join(&e.file), e.message))?
             }

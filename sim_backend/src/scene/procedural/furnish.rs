@@ -163,10 +163,16 @@ fn keep_out(house: &House<'_>, room: usize) -> Vec<Rect> {
         .iter()
         .filter(|d| d.door.rooms.contains(&Some(room)))
         .map(|d| {
-            Rect::around(
-                d.door.position,
-                (d.door.width / 2.0 + 0.2).max(DOOR_KEEP_OUT),
-            )
+            // The door's width (and a little) along its wall, DOOR_KEEP_OUT either side of it.
+            let mut half = [DOOR_KEEP_OUT; 2];
+            half[1 - d.axis] = d.door.width / 2.0 + 0.2;
+            let p = d.door.position;
+            Rect {
+                x0: p.x - half[0],
+                y0: p.y - half[1],
+                x1: p.x + half[0],
+                y1: p.y + half[1],
+            }
         })
         .collect();
     let plan = house.plan;

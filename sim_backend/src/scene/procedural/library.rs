@@ -326,6 +326,86 @@ mod tests {
         }
     }
 
+    /// A model whose back is marked: a floor triangle, and one standing up along the back
+    /// (the file's low z; its front is +z) to the model's full height.
+    fn marked_back() -> FurnitureModel {
+        let obj = crate::scene::obj::parse(
+            "v 0 0 0\nv 1 0 0\nv 0 0 1\nv 0 0 0\nv 1 0 0\nv 0.5 1 0\nf 1 2 3\nf 4 5 6\n",
+        )
+        .unwrap();
+        FurnitureModel {
+            obj,
+            ..FurnitureModel::default()
+        }
+    }
+
+    #[test]
+    fn a_drawn_model_stands_its_back_against_the_wall() {
+        let piece = super::super::pieces::find("sofa").unwrap();
+        let mut library = FurnitureLibrary::default();
+        library.by_category.insert(
+            "sofa",
+            vec![LibraryModel {
+                name: "marked".into(),
+                size: [2.0, 0.9, 0.85],
+                rotation: crate::scene::fit::NO_ROTATION,
+                model: marked_back(),
+            }],
+        );
+        let footprint = Rect {
+            x0: 1.0,
+            y0: 2.0,
+            x1: 3.0,
+            y1: 2.9,
+        };
+        for back in 0..4 {
+            // Sides 2 and 3 are along y: the same sofa turned a quarter.
+            let f = if back < 2 {
+                footprint
+            } else {
+                Rect {
+                    x0: 1.0,
+                    y0: 2.0,
+                    x1: 1.9,
+                    y1: 4.0,
+                }
+            };
+            let placed = Placed {
+                piece,
+                footprint: f,
+                back,
+                room: 0,
+                colour: "grey",
+            };
+            let mut b = MeshBuilder::new();
+            assert_eq!(
+                library.emit(&mut b, &placed, [1, 2, 3], 7, 0),
+                Some("marked")
+            );
+            let mesh = b.finish();
+            let top = mesh
+                .vertices
+                .iter()
+                .copied()
+                .max_by(|p, q| p.z.total_cmp(&q.z))
+                .unwrap()
+                .cast::<f64>();
+            assert!((top.z - piece.height).abs() < 1e-5, "back {back}: {top}");
+            let (wall, at) = match back {
+                0 => (f.y0, top.y),
+                1 => (f.y1, top.y),
+                2 => (f.x0, top.x),
+                _ => (f.x1, top.x),
+            };
+            assert!(
+                (at - wall).abs() < 1e-5,
+                "back {back}: the top {top} is off the wall"
+            );
+            assert!(mesh.colours.iter().all(|&c| c == [1, 2, 3]));
+            assert!(mesh.object_ids.iter().all(|&id| id == 7));
+        }
+    }
+
     #[test]
     fn the_nearest_proportions_stretch_least() {
         let target = [1.6, 2.0, 0.55];

@@ -11,6 +11,18 @@ use super::plan::Rect;
 const CLEAR: f64 = 0.2;
 /// Grid cell of the check [m].
 const CELL: f64 = 0.1;
+/// The point itself and the eight directions around it, each as far as the clearance reaches.
+const AROUND: [(f64, f64); 9] = [
+    (0.0, 0.0),
+    (1.0, 0.0),
+    (-1.0, 0.0),
+    (0.0, 1.0),
+    (0.0, -1.0),
+    (1.0, 1.0),
+    (1.0, -1.0),
+    (-1.0, 1.0),
+    (-1.0, -1.0),
+];
 
 /// One room's grid and the cells of its ways in.
 pub struct Passable {
@@ -27,9 +39,10 @@ impl Passable {
     /// The grid over `room` of `house`.
     pub fn new(house: &House<'_>, room: usize) -> Self {
         let plan = house.plan;
-        let inside: Vec<Rect> = plan
-            .cells_of(room)
-            .map(|(_, c)| c.shrunk(house.wall_thickness / 2.0))
+        let cells: Vec<Rect> = plan.cells_of(room).map(|(_, c)| *c).collect();
+        let inside: Vec<Rect> = cells
+            .iter()
+            .map(|c| c.shrunk(house.wall_thickness / 2.0))
             .collect();
         let x0 = inside.iter().map(|r| r.x0).fold(f64::MAX, f64::min);
         let y0 = inside.iter().map(|r| r.y0).fold(f64::MAX, f64::min);
@@ -44,15 +57,21 @@ impl Passable {
             floor: Vec::new(),
             ways: Vec::new(),
         };
+        // Walls stand on the room's outline, not on the edges its cells share inside it, so a
+        // point is floor when everything within the clearance of it (and the wall's half
+        // thickness) lies inside the room's cells.
+        let reach = CLEAR + house.wall_thickness / 2.0;
+        let in_room = |p: Point2<f64>| {
+            cells
+                .iter()
+                .any(|r| p.x >= r.x0 && p.x <= r.x1 && p.y >= r.y0 && p.y <= r.y1)
+        };
         grid.floor = (0..width * height)
             .map(|i| {
                 let p = grid.centre(i);
-                inside.iter().any(|r| {
-                    p.x > r.x0 + CLEAR
-                        && p.x < r.x1 - CLEAR
-                        && p.y > r.y0 + CLEAR
-                        && p.y < r.y1 - CLEAR
-                })
+                AROUND
+                    .iter()
+                    .all(|&(dx, dy)| in_room(p + Vector2::new(dx, dy) * reach))
             })
             .collect();
         let mut points: Vec<Point2<f64>> = Vec::new();

@@ -57,7 +57,7 @@ const fn piece(
 }
 
 pub const CATALOGUE: [Piece; 25] = [
-    piece("bed", (1.4, 1.8), 2.0, 0.55, Shape::Bed),
+    piece("bed", (1.4, 1.8), 2.0, 1.0, Shape::Bed),
     piece("nightstand", (0.45, 0.5), 0.4, 0.55, Shape::Solid),
     piece("wardrobe", (1.0, 1.6), 0.6, 2.0, Shape::Solid),
     piece("dresser", (0.9, 1.2), 0.5, 0.85, Shape::Solid),
@@ -131,11 +131,12 @@ pub fn emit(
             part(strip(f, back, 0.06), seat, height);
         }
         Shape::Bed => {
-            part(*f, 0.2, height);
+            let mattress = 0.55;
+            part(*f, 0.2, mattress);
             for leg in legs(f, 0.03) {
                 part(leg, 0.0, 0.2);
             }
-            part(strip(f, back, 0.08), height, height + 0.45);
+            part(strip(f, back, 0.08), mattress, height);
         }
         Shape::Sofa => {
             let seat = 0.42;

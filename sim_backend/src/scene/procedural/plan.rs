@@ -141,9 +141,10 @@ pub fn draw(rng: &mut ChaCha8Rng, wanted: usize) -> Plan {
     split_until(rng, &mut cells, wanted + usize::from(want_l), &[], false);
     let mut room_of: Vec<usize> = (0..cells.len()).collect();
     if want_l && cells.len() > wanted && !join_l_shape(rng, &cells, &mut room_of) {
-        // No pair makes an L: two neighbours become one room all the same, so the house keeps
-        // the room count drawn.
-        if let Some(s) = shared_walls(&cells, 0.0).first() {
+        // No pair makes an L: the two neighbours sharing the longest wall become one room all
+        // the same, so the house keeps the room count drawn.
+        let walls = shared_walls(&cells, 0.0);
+        if let Some(s) = walls.iter().max_by(|p, q| p.len().total_cmp(&q.len())) {
             room_of[s.b] = room_of[s.a];
         }
     }
