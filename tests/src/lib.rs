@@ -142,7 +142,7 @@ pub fn small_benchmark() -> &'static Path {
             "--set",
             "run.assets_dir=/nonexistent",
             "--set",
-            "dataset.train_per_scene=3",
+            "dataset.train_per_scene=2",
             "--set",
             "dataset.val_seen_per_scene=1",
             "--set",

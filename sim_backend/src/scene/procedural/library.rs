@@ -150,7 +150,7 @@ pub const MAX_MODEL_TRIANGLES: usize = 6000;
 /// One catalog model a category draws from.
 #[derive(Debug)]
 struct LibraryModel {
-    /// Its catalog name, for notes.
+    /// Its catalog name, which [`FurnitureLibrary::emit`] returns.
     name: String,
     /// Width, depth and height [m], as the catalog gives them.
     size: [f64; 3],
