@@ -165,11 +165,9 @@ impl Catalog {
 fn parse_entries(file: &Path, source: usize, bytes: &[u8]) -> Result<Vec<CatalogEntry>, SimError> {
     let props = properties::parse(bytes);
     // Sweet Home 3D numbers an entry by its name; its id is optional.
-    let numbers: Vec<u32> = props
+    let numbers: std::collections::BTreeSet<u32> = props
         .keys()
         .filter_map(|k| k.strip_prefix("name#")?.parse().ok())
-        .collect::<std::collections::BTreeSet<u32>>()
-        .into_iter()
         .collect();
     if numbers.len() > MAX_ENTRIES {
         return Err(SimError::format(
@@ -271,6 +269,7 @@ fn zip_entry(archive: &mut zip::ZipArchive<std::fs::File>, name: &str) -> Result
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::scene::texture::solid_png;
 
     const PROPS: &[u8] = b"id=Test\nid#1=t#chair\nname#1=Chair\ncategory#1=Kitchen\nmodel#1=/models/chair.obj\nwidth#1=45\ndepth#1=50\nheight#1=90\nelevation#1=2\n\nid#2=t#door\nname#2=Door\ncategory#2=Doors and windows\nmodel#2=/models/door.obj\nwidth#2=90\ndepth#2=10\nheight#2=210\ndoorOrWindow#2=true\nmodelRotation#2=1 0 0 0 0 1 0 -1 0\n";
 
@@ -338,14 +337,6 @@ mod tests {
         std::fs::remove_dir_all(&root).unwrap();
     }
 
-    fn png(rgb: [u8; 3]) -> Vec<u8> {
-        let mut out = Vec::new();
-        image::RgbImage::from_pixel(2, 2, image::Rgb(rgb))
-            .write_to(&mut std::io::Cursor::new(&mut out), image::ImageFormat::Png)
-            .unwrap();
-        out
-    }
-
     #[test]
     fn a_plugin_catalog_is_read_inside_its_zip_with_textures() {
         use std::io::Write as _;
@@ -357,7 +348,7 @@ mod tests {
             (PLUGIN_CATALOG, b"id#1=p#stool\nname#1=Stool\ncategory#1=Kitchen\nmodel#1=/stool/stool.obj\nwidth#1=40\ndepth#1=40\nheight#1=60\n".to_vec()),
             ("stool/stool.obj", b"mtllib stool.mtl\nv 0 0 0\nv 1 0 0\nv 0 1 0\nvt 0 0\nvt 1 0\nvt 0 1\nusemtl wood\nf 1/1 2/2 3/3\n".to_vec()),
             ("stool/stool.mtl", b"newmtl wood\nmap_Kd wood.png\n".to_vec()),
-            ("stool/wood.png", png([120, 80, 40])),
+            ("stool/wood.png", solid_png([120, 80, 40])),
         ];
         for (name, bytes) in files {
             zip.start_file(name, zip::write::SimpleFileOptions::default())

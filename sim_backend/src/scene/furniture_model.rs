@@ -235,15 +235,8 @@ fn join(dir: &str, relative: &str) -> String {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::scene::texture::solid_png;
     use std::collections::BTreeMap;
-
-    fn png(rgb: [u8; 3]) -> Vec<u8> {
-        let mut out = Vec::new();
-        image::RgbImage::from_pixel(2, 2, image::Rgb(rgb))
-            .write_to(&mut std::io::Cursor::new(&mut out), image::ImageFormat::Png)
-            .unwrap();
-        out
-    }
 
     fn files() -> BTreeMap<&'static str, Vec<u8>> {
         BTreeMap::from([
@@ -255,7 +248,7 @@ mod tests {
                 "chair/chair.mtl",
                 b"newmtl seat\nmap_Kd ../textures/red.png\nnewmtl legs\nKd 0 0 1\n".to_vec(),
             ),
-            ("textures/red.png", png([200, 10, 10])),
+            ("textures/red.png", solid_png([200, 10, 10])),
         ])
     }
 

@@ -187,6 +187,17 @@ fn wrap(mode: Wrap, i: i32, n: i32) -> i32 {
     }
 }
 
+/// A 2×2 PNG of one colour, for tests that need an image file.
+#[cfg(test)]
+#[allow(clippy::unwrap_used)] // encoding four pixels into memory cannot fail
+pub(crate) fn solid_png(rgb: [u8; 3]) -> Vec<u8> {
+    let mut out = Vec::new();
+    image::RgbImage::from_pixel(2, 2, image::Rgb(rgb))
+        .write_to(&mut std::io::Cursor::new(&mut out), image::ImageFormat::Png)
+        .unwrap();
+    out
+}
+
 #[cfg(test)]
 mod tests {
     #![allow(clippy::unwrap_used)]
