@@ -91,6 +91,48 @@ fn astar_is_consistent_with_the_field() {
 }
 
 #[test]
+fn the_carrot_lies_down_the_field_at_its_reach_in_the_free_space() {
+    let (_, grid, _) = world(5);
+    let mut rng = ChaCha8Rng::seed_from_u64(3);
+    let cells: Vec<_> = grid.navigable_cells().collect();
+    let mut checked = 0;
+    for _ in 0..40 {
+        let s = grid.centre(cells[rng.random_range(0..cells.len())]);
+        let g = grid.centre(cells[rng.random_range(0..cells.len())]);
+        let field = GeodesicField::toward(&grid, &g).unwrap();
+        let (from, to) = (field.at(&grid, &s), field.at(&grid, &g));
+        let carrot = field.carrot(&grid, &s, 0.4).unwrap();
+        let there = field.at(&grid, &carrot);
+        assert!(grid.is_navigable_at(&carrot));
+        if from <= 0.4 {
+            // Within reach of the goal the carrot is the goal.
+            assert!((carrot - g).norm() <= grid.cell, "{carrot} vs {g}");
+            continue;
+        }
+        // Going down the field: nearer the goal by about its straight distance from here.
+        let reach = (carrot - s).norm();
+        assert!(
+            (0.4..0.4 + 2.0 * grid.cell).contains(&reach),
+            "reach {reach}"
+        );
+        assert!(there < from - 0.3, "{there} from {from}");
+        assert!(there >= to);
+        checked += 1;
+    }
+    assert!(
+        checked > 20,
+        "{checked} episodes far enough from their goal"
+    );
+    // Far off the navigable area there is none.
+    assert!(
+        GeodesicField::toward(&grid, &grid.centre(cells[0]))
+            .unwrap()
+            .carrot(&grid, &Point2::new(-1e3, -1e3), 0.4)
+            .is_none()
+    );
+}
+
+#[test]
 fn oracle_brings_the_robot_to_the_goal() {
     // 1,000 random reachable starts over four apartments, each toward a random goal, executed
     // as discrete moves with collision checking.

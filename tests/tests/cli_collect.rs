@@ -256,6 +256,70 @@ fn a_recorded_run_adds_its_episodes_with_the_oracles_labels_and_no_low_level_tar
 }
 
 #[test]
+fn with_expert_commands_the_agents_poses_teach_the_low_level_the_experts_commands_from_there() {
+    let tmp = tempfile::tempdir().unwrap();
+    let demos_dir = tmp.path().join("demos");
+    assert!(collect(&demos_dir, &["--split", "train"]).status.success());
+    // The expert drove: taught from its own poses, the labels must be near its own commands.
+    let record = record_run(&tmp.path().join("run"), "train");
+    let o = along_with(&demos_dir, &record, &["--expert-commands"]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let m = demos::open(&demos_dir, small_benchmark()).unwrap();
+    assert!(m.aggregated[0].expert_commands, "the manifest says so");
+    let chunk = demos::read_chunk(&demos_dir, &m.aggregated[0].chunks[0]).unwrap();
+    let stop = HighLevelAction::Stop as u8;
+    for (k, (&g, &e)) in chunk.subgoal.iter().zip(&chunk.expert).enumerate() {
+        assert_eq!(
+            e,
+            u8::from(g != stop),
+            "step {k}: taught outside the stop phase"
+        );
+    }
+    let channels = robovln_runtime::replay::read_channels(&record).unwrap();
+    let driven: Vec<[f32; 2]> = channels["/cmd"]
+        .iter()
+        .map(|m| {
+            [
+                m["v"].as_f64().unwrap() as f32,
+                m["omega"].as_f64().unwrap() as f32,
+            ]
+        })
+        .collect();
+    let taught: Vec<_> = (0..chunk.steps())
+        .filter(|&k| chunk.expert[k] == 1)
+        .collect();
+    assert!(taught.len() > 100, "{} steps taught", taught.len());
+    let turning: Vec<_> = taught
+        .iter()
+        .filter(|&&k| driven[k][1].abs() > 0.2)
+        .collect();
+    let agree = turning
+        .iter()
+        .filter(|&&&k| chunk.action[k][1].signum() == driven[k][1].signum())
+        .count();
+    assert!(
+        agree * 10 >= turning.len() * 8,
+        "{agree} of {} turns to the same side",
+        turning.len()
+    );
+    let speed_gap: f32 = taught
+        .iter()
+        .map(|&k| (chunk.action[k][0] - driven[k][0]).abs())
+        .sum::<f32>()
+        / taught.len() as f32;
+    assert!(speed_gap < 0.15, "mean speed gap {speed_gap} m/s");
+    // Not the recorded commands copied: the labels are the controller's own.
+    assert_ne!(
+        taught.iter().map(|&k| chunk.action[k]).collect::<Vec<_>>(),
+        taught.iter().map(|&k| driven[k]).collect::<Vec<_>>()
+    );
+    // Without the flag nothing is taught, and the manifest says that too.
+    assert!(along(&demos_dir, &record).status.success());
+    let m = demos::open(&demos_dir, small_benchmark()).unwrap();
+    assert!(!m.aggregated[1].expert_commands);
+}
+
+#[test]
 fn the_oracles_stop_radius_widens_the_stop_phase_and_a_record_must_share_it() {
     let tmp = tempfile::tempdir().unwrap();
     let (near, wide) = (tmp.path().join("near"), tmp.path().join("wide"));

@@ -157,6 +157,15 @@ pub struct AgentConfig {
     /// draws of six epochs, its stop phase fired in the first seconds of a quarter of the
     /// episodes, and it drove worse (docs/results.md) [bool].
     pub goal_query: bool,
+    /// The HCM's low level also reads a range scan of each depth frame in this many bands
+    /// of image columns: in each, the nearest hit between 0.1 m above the floor and
+    /// `robot.height_m`, within 3 m, as a ROS robot's `depthimage_to_laserscan` gives it.
+    /// The global depth feature says what the scene is; the scan says where the furniture
+    /// beside the robot is. The reasoner measures it with `sensor.hfov_deg` and
+    /// `robot.camera_height_m` and sends it after the global features; the weights record
+    /// it. 0 for none; the hierarchical agents but `hcm_novision` have it, the flat ones
+    /// refuse it [bands].
+    pub depth_scan_bins: u32,
     /// A high level with a progress head enters the stop phase, whatever its probability,
     /// once it estimates more than this share of the episode done; 1 never [share].
     pub stop_phase_progress: f64,
@@ -309,6 +318,7 @@ impl Default for AgentConfig {
             top_down_floor_colour: false,
             attention_match: false,
             goal_query: false,
+            depth_scan_bins: 0,
             stop_phase_progress: 1.0,
             stop_phase_floor: 1.0,
             stop_phase_floor_tick: 0,
@@ -356,6 +366,7 @@ impl AgentConfig {
         within_int("agent.low_layers", self.low_layers, 1, 8)?;
         within_int("agent.rgb_feature_dim", self.rgb_feature_dim, 1, 8192)?;
         within_int("agent.depth_feature_dim", self.depth_feature_dim, 1, 8192)?;
+        within_int("agent.depth_scan_bins", self.depth_scan_bins, 0, 64)?;
         ensure(
             self.stop_probability > 0.0 && self.stop_probability <= 1.0,
             "agent.stop_probability",

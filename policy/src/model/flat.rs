@@ -522,6 +522,7 @@ impl FlatReasoner {
             rgb: &rgb_tensor(rgb, 1, h, w, d)?,
             depth: &depth_tensor(depth_m, 1, h, w, d)?,
             rgb_map: None,
+            depth_scan: None,
             tokens,
             subgoal: &sub,
             previous_subgoal: &sub,

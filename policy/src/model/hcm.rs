@@ -17,6 +17,7 @@ use super::high_level::{CHOICES, Frames, HighLevel, HighLevelDims, Instruction};
 use super::low_level::{CandleLowLevel, CandleState, LowLevelDims};
 use super::odometry::{ODOMETRY, odometry};
 use super::top_down::{MAP_CELLS, MapSpec, TopDownMap};
+use crate::rt::depth_scan::{self, MAX_BINS as MAX_SCAN_BINS, ScanSpec};
 use crate::rt::low_level::NO_SUBGOAL;
 use crate::rt::weights::TensorFile;
 
@@ -133,6 +134,12 @@ pub const TEXT_ENCODER_MINILM: &str = "minilm";
 /// ([`HighLevelDims::top_down`]); files without them have no memory.
 pub const TOP_DOWN_HFOV_KEY: &str = "top_down_hfov_deg";
 pub const TOP_DOWN_HEIGHT_KEY: &str = "top_down_camera_height_m";
+/// The metadata keys of the range scan a reasoner sends its low level
+/// ([`HighLevelDims::depth_scan`]); files without them send none.
+pub const DEPTH_SCAN_BINS_KEY: &str = crate::rt::low_level::DEPTH_SCAN_BINS_KEY;
+pub const DEPTH_SCAN_HFOV_KEY: &str = "depth_scan_hfov_deg";
+pub const DEPTH_SCAN_HEIGHT_KEY: &str = "depth_scan_camera_height_m";
+pub const DEPTH_SCAN_TOP_KEY: &str = "depth_scan_top_m";
 /// The metadata key saying a top-down memory keeps the floor's colour
 /// ([`MapSpec::floor_colour`]); files without it keep none.
 pub const TOP_DOWN_FLOOR_KEY: &str = "top_down_floor_colour";
@@ -210,6 +217,49 @@ pub fn write_high_metadata(file: &mut TensorFile, dims: &HighLevelDims) {
             file.metadata.insert(TOP_DOWN_FLOOR_KEY.into(), "1".into());
         }
     }
+    if let Some(s) = dims.depth_scan {
+        for (k, v) in [
+            (DEPTH_SCAN_BINS_KEY, s.bins.to_string()),
+            (DEPTH_SCAN_HFOV_KEY, s.hfov_deg.to_string()),
+            (DEPTH_SCAN_HEIGHT_KEY, s.camera_height_m.to_string()),
+            (DEPTH_SCAN_TOP_KEY, s.top_m.to_string()),
+        ] {
+            file.metadata.insert(k.into(), v);
+        }
+    }
+}
+
+/// The range scan [`write_high_metadata`] recorded, if it did.
+fn depth_scan_spec(file: &TensorFile) -> Result<Option<ScanSpec>> {
+    if !file.metadata.contains_key(DEPTH_SCAN_BINS_KEY) {
+        return Ok(None);
+    }
+    let get = |k: &str| -> Result<f64> {
+        file.meta::<f64>(k)
+            .map_err(|e| candle_core::Error::Msg(e.to_string()))
+    };
+    let bins = file
+        .meta::<usize>(DEPTH_SCAN_BINS_KEY)
+        .map_err(|e| candle_core::Error::Msg(e.to_string()))?;
+    let spec = ScanSpec {
+        bins,
+        hfov_deg: get(DEPTH_SCAN_HFOV_KEY)?,
+        camera_height_m: get(DEPTH_SCAN_HEIGHT_KEY)?,
+        top_m: get(DEPTH_SCAN_TOP_KEY)?,
+    };
+    let sane = (1..=MAX_SCAN_BINS).contains(&bins)
+        && spec.hfov_deg > 0.0
+        && spec.hfov_deg < 180.0
+        && spec.camera_height_m > 0.0
+        && spec.top_m.is_finite();
+    if !sane {
+        return Err(candle_core::Error::Msg(format!(
+            "metadata {DEPTH_SCAN_BINS_KEY}, {DEPTH_SCAN_HFOV_KEY}, {DEPTH_SCAN_HEIGHT_KEY}, \
+             {DEPTH_SCAN_TOP_KEY}: {spec:?} is no range scan (1 to {MAX_SCAN_BINS} bands, a \
+             field of view under 180°, a camera above the floor)"
+        )));
+    }
+    Ok(Some(spec))
 }
 
 /// The memory [`write_high_metadata`] recorded, if it did.
@@ -277,6 +327,7 @@ pub fn read_high_metadata(file: &TensorFile) -> Result<HighLevelDims> {
         lookahead_head: meta_flag(file, META[15], false)?,
         goal_query: meta_flag(file, META[16], false)?,
         top_down: top_down_spec(file)?,
+        depth_scan: depth_scan_spec(file)?,
         pretrained_rgb: named(
             file,
             RGB_ENCODER_KEY,
@@ -350,7 +401,8 @@ pub struct Decision {
     /// unless that is an unsure stop phase (see [`choose`]).
     pub subgoal: usize,
     pub probabilities: [f32; CHOICES],
-    /// The global RGB then depth features, for the low level.
+    /// The global RGB then depth features, then the range scan when the high level sends
+    /// one, for the low level.
     pub features: Vec<f32>,
     /// The share of the episode done, when the high level estimates it.
     pub progress: Option<f32>,
@@ -513,6 +565,11 @@ impl HcmReasoner {
         let [r, d] = globals;
         let mut features = r.flatten_all()?.to_vec1::<f32>()?;
         features.extend(d.flatten_all()?.to_vec1::<f32>()?);
+        if let Some(spec) = self.high.dims().depth_scan {
+            let from = features.len();
+            features.resize(from + spec.bins, 0.0);
+            depth_scan::scan(&spec, |i| depth_m[i], h, w, &mut features[from..]);
+        }
         Ok(Decision {
             subgoal,
             probabilities,
@@ -685,6 +742,9 @@ pub struct WindowInputs<'a> {
     /// `[B·T, 3, H, W]` and `[B·T, 1, H, W]`.
     pub rgb: &'a Tensor,
     pub depth: &'a Tensor,
+    /// `[B·T, S]` the range scan of every depth frame, for a low level that reads one
+    /// ([`HighLevelDims::depth_scan`]).
+    pub depth_scan: Option<&'a Tensor>,
     /// `[B·T, 1280, h, w]` frozen MobileNetV2's feature maps of `rgb`, cached at collection;
     /// `None` computes what the RGB encoder needs from `rgb`.
     pub rgb_map: Option<&'a Tensor>,
@@ -770,6 +830,13 @@ impl Hcm {
             0 | 1 => None,
             n => Some(Answers::new(b, t, n, x.subgoal.device())?),
         };
+        let scan = match &answers {
+            None => x.depth_scan.cloned(),
+            Some(a) => x
+                .depth_scan
+                .map(|s| s.index_select(&a.rows, 0))
+                .transpose()?,
+        };
         let (rgb, depth, rgb_map, odometry, map, previous_subgoal, th) = match &answers {
             None => (
                 x.rgb.clone(),
@@ -837,8 +904,9 @@ impl Hcm {
                 (hidden, last, None)
             }
         };
-        let features =
-            hold(Tensor::cat(&[&rgb.global, &depth.global], 1)?.reshape((b, th, ()))?)?;
+        let mut globals = vec![&rgb.global, &depth.global];
+        globals.extend(scan.as_ref());
+        let features = hold(Tensor::cat(&globals, 1)?.reshape((b, th, ()))?)?;
         let logits = hold(self.high.logits(&hidden)?)?;
         let progress = self.high.progress(&hidden)?.map(hold).transpose()?;
         let lookahead = self.high.lookahead(&hidden)?.map(hold).transpose()?;
@@ -896,6 +964,9 @@ mod reasoner_tests;
 
 #[cfg(test)]
 mod period_tests;
+
+#[cfg(test)]
+mod depth_scan_tests;
 
 #[cfg(test)]
 mod ensemble_tests;

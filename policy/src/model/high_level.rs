@@ -40,6 +40,7 @@ use super::lookahead::LOOKAHEAD;
 use super::odometry::ODOMETRY;
 use super::pretrained::minilm::{self, MiniLm};
 use super::top_down::{MAP_CELLS, MapSpec};
+use crate::rt::depth_scan::ScanSpec;
 use crate::rt::low_level::{NO_SUBGOAL, SUBGOALS};
 
 /// The four sub-goals the high level chooses among: forward, left, right, stop phase.
@@ -99,6 +100,10 @@ pub struct HighLevelDims {
     /// A learned query of its own pools the tokens' contexts as a further input, beside the
     /// LSTM state's. Needs `instruction_attention` and vision.
     pub goal_query: bool,
+    /// The reasoner sends its low level a range scan of each frame ([`crate::rt::depth_scan`])
+    /// after the global depth features; `None` sends none. The high level itself does not
+    /// read it.
+    pub depth_scan: Option<ScanSpec>,
 }
 
 /// What the high level is given at each of `B·T` steps, in sequence-major order.

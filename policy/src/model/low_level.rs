@@ -5,7 +5,7 @@ use candle_core::{DType, Device, Tensor};
 use candle_nn::rnn::{LSTM, LSTMConfig, LSTMState, RNN};
 use candle_nn::{Linear, Module, VarBuilder};
 
-use crate::rt::low_level::SUBGOALS;
+use crate::rt::low_level::{DEPTH_SCAN_BINS_KEY, SUBGOALS};
 use crate::rt::weights::TensorFile;
 
 /// The low-level policy as candle modules.
@@ -16,6 +16,7 @@ pub struct CandleLowLevel {
     action_head: Linear,
     stop_head: Linear,
     rgb: usize,
+    /// The depth input's width: the global depth features, then the scan's bands.
     depth: usize,
     v_max: f32,
     w_max: f32,
@@ -28,6 +29,9 @@ pub struct LowLevelDims {
     /// F_rgb, F_depth, E, H, stacked layers.
     pub rgb: usize,
     pub depth: usize,
+    /// Bands of the depth frame's range scan after the depth features
+    /// ([`crate::rt::depth_scan`]); 0 for none.
+    pub depth_scan_bins: usize,
     pub embedding: usize,
     pub hidden: usize,
     pub layers: usize,
@@ -65,6 +69,10 @@ impl CandleLowLevel {
             parse("rgb_features")? as usize,
             parse("depth_features")? as usize,
         );
+        let depth_scan_bins = match file.metadata.contains_key(DEPTH_SCAN_BINS_KEY) {
+            true => parse(DEPTH_SCAN_BINS_KEY)? as usize,
+            false => 0,
+        };
         let embedding = vb.get_unchecked("subgoal_embedding.weight")?;
         let mut layers = 0;
         while file
@@ -76,6 +84,7 @@ impl CandleLowLevel {
         let dims = LowLevelDims {
             rgb,
             depth,
+            depth_scan_bins,
             embedding: embedding.dim(1)?,
             hidden: vb.get_unchecked("lstm.weight_hh_l0")?.dim(1)?,
             layers,
@@ -97,7 +106,7 @@ impl CandleLowLevel {
         let mut layers = Vec::new();
         for k in 0..dims.layers {
             let inputs = if k == 0 {
-                dims.rgb + dims.depth + e
+                dims.rgb + dims.depth + dims.depth_scan_bins + e
             } else {
                 hidden
             };
@@ -119,14 +128,14 @@ impl CandleLowLevel {
             stop_head: head("stop_head", 1)?,
             layers,
             rgb: dims.rgb,
-            depth: dims.depth,
+            depth: dims.depth + dims.depth_scan_bins,
             v_max: dims.v_max,
             w_max: dims.w_max,
             device: device.clone(),
         })
     }
 
-    /// A whole sequence at once, for training: `features` `[B, T, F_rgb + F_depth]`,
+    /// A whole sequence at once, for training: `features` `[B, T, F_rgb + F_depth + S]`,
     /// `subgoals` `[B, T]` (u32 rows of the embedding), `previous` `[B, T, 2]` the previous
     /// (v, ω) already normalised, from `init` (zero when `None`). Returns the normalised (v, ω)
     /// `[B, T, 2]` (after tanh), the stop logits `[B, T, 1]` and the final state.

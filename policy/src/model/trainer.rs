@@ -31,6 +31,7 @@ use super::odometry::ODOMETRY;
 use super::shares::shares;
 use super::top_down::MAP_CELLS;
 use crate::feature_maps::FeatureMaps;
+use crate::rt::depth_scan::{self, ScanSpec};
 use crate::rt::weights::TensorFile;
 
 /// A window of `B` lanes of `T` steps of `H × W` frames. Lanes whose episode ends early are
@@ -585,6 +586,12 @@ impl Trainer {
         ] {
             file.metadata.insert(k.to_owned(), v);
         }
+        if d.depth_scan_bins > 0 {
+            file.metadata.insert(
+                crate::rt::low_level::DEPTH_SCAN_BINS_KEY.to_owned(),
+                d.depth_scan_bins.to_string(),
+            );
+        }
         Ok(Some(file))
     }
 
@@ -598,6 +605,19 @@ impl Trainer {
         }
         Ok(file)
     }
+}
+
+/// `[B·T, S]` the range scan of each of `batch`'s depth frames, as the reasoner measures it.
+fn depth_scans(spec: &ScanSpec, batch: &Batch, d: &Device) -> candle_core::Result<Tensor> {
+    let px = batch.height * batch.width;
+    let frames = batch.lanes * batch.steps;
+    let mut scans = vec![0.0f32; frames * spec.bins];
+    for (k, out) in scans.chunks_exact_mut(spec.bins).enumerate() {
+        let depth = &batch.depth_mm[k * px..(k + 1) * px];
+        let metres = |i: usize| f32::from(depth[i]) / 1000.0;
+        depth_scan::scan(spec, metres, batch.height, batch.width, out);
+    }
+    Tensor::from_vec(scans, (frames, spec.bins), d)
 }
 
 /// What a window's pass reads of a trainer: the agent and how it learns, not the optimiser
@@ -651,6 +671,14 @@ impl Pass<'_> {
                 .transpose()?,
             _ => None,
         };
+        let scan = match self.dims {
+            AgentDims::Hcm(h) => h
+                .high
+                .depth_scan
+                .map(|spec| depth_scans(&spec, batch, d))
+                .transpose()?,
+            _ => None,
+        };
         let keep: Vec<f32> = batch.starts.iter().map(|&s| f32::from(!s)).collect();
         let keep = Tensor::from_vec(keep, (b, 1), d)?;
         let start = carried.for_next(&keep)?;
@@ -667,6 +695,7 @@ impl Pass<'_> {
             rgb: &rgb,
             depth: &depth,
             rgb_map: rgb_map.as_ref(),
+            depth_scan: scan.as_ref(),
             tokens: &tokens,
             subgoal: &subgoal,
             previous_subgoal: &previous_subgoal,
@@ -879,10 +908,12 @@ pub(crate) mod tests {
             top_down: None,
             attention_match: false,
             goal_query: false,
+            depth_scan: None,
         },
         low: LowLevelDims {
             rgb: 16,
             depth: 8,
+            depth_scan_bins: 0,
             embedding: 4,
             hidden: 12,
             layers: 1,

@@ -214,17 +214,8 @@ impl FeedbackController {
                 done: true,
             };
         }
-        let heading = heading_error(target - position, yaw);
-        let angular = if heading.abs() > s.saturation_rad {
-            s.w_max.copysign(heading)
-        } else {
-            s.gain * heading
-        };
-        if heading.abs() < s.slow_heading_rad {
-            self.speed += s.smoothing * (s.v_max - self.speed);
-        } else {
-            self.speed *= 0.5;
-        }
+        let (angular, speed) = steer(&s, self.speed, heading_error(target - position, yaw));
+        self.speed = speed;
         if braking {
             // Arrive rather than coast: no faster than the remaining distance per second.
             self.speed = self.speed.min(to_end);
@@ -237,8 +228,24 @@ impl FeedbackController {
     }
 }
 
+/// The controller's law on a tick it neither brakes nor arrives: the angular velocity for a
+/// heading error `heading` [rad] toward its target, and the speed that follows `speed` [m/s].
+pub fn steer(s: &ControllerSpec, speed: f64, heading: f64) -> (f64, f64) {
+    let angular = if heading.abs() > s.saturation_rad {
+        s.w_max.copysign(heading)
+    } else {
+        s.gain * heading
+    };
+    let speed = if heading.abs() < s.slow_heading_rad {
+        speed + s.smoothing * (s.v_max - speed)
+    } else {
+        speed * 0.5
+    };
+    (angular, speed)
+}
+
 /// The angle from heading `yaw` to direction `d`, in (-π, π].
-fn heading_error(d: Vector2<f64>, yaw: f64) -> f64 {
+pub fn heading_error(d: Vector2<f64>, yaw: f64) -> f64 {
     let e = d.y.atan2(d.x) - yaw;
     e.sin().atan2(e.cos())
 }

@@ -6,14 +6,16 @@
 //!
 //! ```text
 //! subgoal_embedding.weight  [5, E]      rows: forward, left, right, stop phase, none
-//! lstm.weight_ih_l{k}       [4H, IN_k]  IN_0 = F_rgb + F_depth + E, IN_k = H
+//! lstm.weight_ih_l{k}       [4H, IN_k]  IN_0 = F_rgb + F_depth + S + E, IN_k = H
 //! lstm.weight_hh_l{k}       [4H, H]
 //! lstm.bias_ih_l{k}, lstm.bias_hh_l{k}  [4H]
 //! action_head.weight [2, H + 2], action_head.bias [2]
 //! stop_head.weight   [1, H + 2], stop_head.bias   [1]
 //! ```
 //!
-//! `__metadata__`: `profile`, `v_max`, `w_max`, `rgb_features`, `depth_features`.
+//! `__metadata__`: `profile`, `v_max`, `w_max`, `rgb_features`, `depth_features`, and
+//! `depth_scan_bins` S (0 when absent): the bands of a range scan from the depth frame
+//! ([`super::depth_scan`]) that follow the depth features in the input.
 
 use std::path::Path;
 
@@ -28,6 +30,8 @@ pub const SUBGOALS: usize = 5;
 pub const NO_SUBGOAL: usize = 4;
 /// The high-level action "stop phase" (after forward 0, left 1 and right 2).
 pub const STOP_PHASE: usize = 3;
+/// The metadata key of the range scan's bands ([`LowLevelSpec::depth_scan_bins`]).
+pub const DEPTH_SCAN_BINS_KEY: &str = "depth_scan_bins";
 
 /// The sizes and limits of a low-level policy.
 #[derive(Debug, Clone, PartialEq)]
@@ -38,6 +42,8 @@ pub struct LowLevelSpec {
     pub rgb_features: usize,
     /// Global depth feature width F_depth.
     pub depth_features: usize,
+    /// Bands of the depth frame's range scan S after the depth features; 0 for none.
+    pub depth_scan_bins: usize,
     /// Sub-goal embedding width E.
     pub embedding: usize,
     /// LSTM width H.
@@ -51,9 +57,14 @@ pub struct LowLevelSpec {
 }
 
 impl LowLevelSpec {
+    /// The depth input's width: the global depth features, then the scan's bands.
+    pub fn depth_inputs(&self) -> usize {
+        self.depth_features + self.depth_scan_bins
+    }
+
     /// LSTM input width IN_0.
     pub fn lstm_inputs(&self) -> usize {
-        self.rgb_features + self.depth_features + self.embedding
+        self.rgb_features + self.depth_inputs() + self.embedding
     }
 }
 
@@ -122,10 +133,15 @@ impl LowLevelPolicy {
         let [_, inputs] = file.matrix_shape("lstm.weight_ih_l0")?;
         let rgb_features: usize = file.meta("rgb_features")?;
         let depth_features: usize = file.meta("depth_features")?;
+        let depth_scan_bins: usize = match file.metadata.contains_key(DEPTH_SCAN_BINS_KEY) {
+            true => file.meta(DEPTH_SCAN_BINS_KEY)?,
+            false => 0,
+        };
         let spec = LowLevelSpec {
             profile: file.meta("profile")?,
             rgb_features,
             depth_features,
+            depth_scan_bins,
             embedding,
             hidden,
             layers: (0..)
@@ -240,6 +256,10 @@ impl LowLevelPolicy {
         ] {
             f.metadata.insert(k.into(), v);
         }
+        if s.depth_scan_bins > 0 {
+            f.metadata
+                .insert(DEPTH_SCAN_BINS_KEY.into(), s.depth_scan_bins.to_string());
+        }
         f
     }
 
@@ -267,7 +287,8 @@ impl LowLevelPolicy {
         }
     }
 
-    /// One control step: features of the current frame, the current sub-goal (0 forward,
+    /// One control step: features of the current frame (`depth` holds the depth features,
+    /// then the scan's bands), the current sub-goal (0 forward,
     /// 1 left, 2 right, 3 stop phase, 4 none) and the previous command [m/s, rad/s].
     /// Allocates nothing.
     pub fn step(
@@ -281,7 +302,7 @@ impl LowLevelPolicy {
         let s = &self.spec;
         for (input, found, expected) in [
             ("rgb", rgb.len(), s.rgb_features),
-            ("depth", depth.len(), s.depth_features),
+            ("depth", depth.len(), s.depth_inputs()),
         ] {
             if found != expected {
                 return Err(InputError {
@@ -299,7 +320,7 @@ impl LowLevelPolicy {
             });
         }
         let (a, rest) = state.input.split_at_mut(s.rgb_features);
-        let (b, e) = rest.split_at_mut(s.depth_features);
+        let (b, e) = rest.split_at_mut(s.depth_inputs());
         a.copy_from_slice(rgb);
         b.copy_from_slice(depth);
         e.copy_from_slice(&self.embedding[subgoal * s.embedding..(subgoal + 1) * s.embedding]);

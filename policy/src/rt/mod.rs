@@ -6,6 +6,7 @@
 //! allocates nothing.
 
 pub mod controller;
+pub mod depth_scan;
 pub mod kernels;
 pub mod linear;
 pub mod low_level;

@@ -35,7 +35,7 @@ pub fn check(
     let s = policy.spec();
     let [steps, _] = reference.matrix_shape("inputs_rgb")?;
     let rgb = reference.get_shaped("inputs_rgb", &[steps, s.rgb_features])?;
-    let depth = reference.get_shaped("inputs_depth", &[steps, s.depth_features])?;
+    let depth = reference.get_shaped("inputs_depth", &[steps, s.depth_inputs()])?;
     let prev = reference.get_shaped("prev_actions", &[steps, 2])?;
     let actions = reference.get_shaped("actions", &[steps, 2])?;
     let stops = reference.get_shaped("stop_probs", &[steps])?;
@@ -74,7 +74,7 @@ pub fn check(
             .step(
                 &mut state,
                 &rgb.values[t * s.rgb_features..(t + 1) * s.rgb_features],
-                &depth.values[t * s.depth_features..(t + 1) * s.depth_features],
+                &depth.values[t * s.depth_inputs()..(t + 1) * s.depth_inputs()],
                 g,
                 [prev.values[2 * t], prev.values[2 * t + 1]],
             )

@@ -35,6 +35,13 @@ pub struct CollectArgs {
     /// radius. Without it such a record exits 2.
     #[arg(long, requires = "along")]
     pub wider_stop: bool,
+    /// With --along: teach the low level too. Each of the agent's poses outside the stop
+    /// phase is labelled with the command the expert's feedback controller gives from there,
+    /// toward a carrot on the shortest path to the goal, so the low level learns to steer
+    /// back from where its own commands took it (near furniture, off the expert's path).
+    /// Without it the agent's poses teach the high level alone.
+    #[arg(long, requires = "along")]
+    pub expert_commands: bool,
     /// Splits to collect, in order (default: train and val_seen).
     #[arg(long = "split", value_name = "SPLIT")]
     pub splits: Vec<String>,
@@ -59,6 +66,7 @@ pub fn run(args: CollectArgs) -> Result<(), CliError> {
             demos: args.out,
             records: args.along,
             wider_stop: args.wider_stop,
+            expert_commands: args.expert_commands,
         };
         let m = collect_along(&cfg, &plan, encoder)?;
         return report(&m, &plan.demos, args.json);

@@ -4,10 +4,14 @@
 //! Taught only along the expert's path, the high level never sees the states its own mistakes
 //! lead to, and on its own trajectories it keeps the wrong side once it has drifted. Along the
 //! agent's trajectory the oracle still labels every pose with its sub-goal, so those steps
-//! teach the high level to recover. The low level's targets there are not the expert's (the
-//! commands are the agent's own), so the chunks mark them `expert = 0` and training leaves
-//! the (v, ω) and stop terms out on them. Frames are rendered again from the recorded poses,
-//! so a record needs no images.
+//! teach the high level to recover. The commands recorded are the agent's own, not targets,
+//! so by default the chunks mark them `expert = 0` and training leaves the (v, ω) and stop
+//! terms out on them. With [`AlongPlan::expert_commands`] the low level is taught there too:
+//! each pose short of the stop phase gets the command the feedback controller gives toward a
+//! carrot on the shortest path from that pose (the goal's geodesic field, followed down for
+//! the carrot's reach), from the speed the robot had, so the low level learns to come back
+//! from the furniture its own commands drove it against. Frames are rendered again from the
+//! recorded poses, so a record needs no images.
 
 use std::collections::{BTreeMap, BTreeSet};
 use std::path::{Path, PathBuf};
@@ -15,8 +19,12 @@ use std::path::{Path, PathBuf};
 use rayon::prelude::*;
 use serde_json::Value;
 
+use nalgebra::Point2;
 use robovln_config::Config;
+use robovln_policy::rt::controller::{self, ControllerSpec};
 use robovln_sim::episode::Episode;
+use robovln_sim::nav::{GeodesicField, NavGrid};
+use robovln_sim::oracle::HighLevelAction;
 use robovln_sim::sensor::Camera;
 
 use super::collect::{Frames, Scenes};
@@ -43,6 +51,9 @@ pub struct AlongPlan {
     /// Whether a record may have labelled the stop phase within a wider radius than the
     /// demos directory's (`collect --along --wider-stop`).
     pub wider_stop: bool,
+    /// Whether the agent's poses outside the stop phase are labelled with the expert's
+    /// command from there, for the low level (`collect --along --expert-commands`).
+    pub expert_commands: bool,
 }
 
 /// One recorded tick of an episode.
@@ -127,6 +138,7 @@ pub fn collect_along(
         .build()
         .map_err(|e| DatasetError::Runtime(format!("cannot start {threads} threads: {e}")))?;
     let clock = MonotonicClock;
+    let controller = ControllerSpec::from_config(cfg);
     for record in &plan.records {
         let began = clock.now_ns();
         let bad = |what: String| DatasetError::BadInput(format!("{}: {what}", record.display()));
@@ -166,7 +178,9 @@ pub fn collect_along(
                 .par_iter()
                 .enumerate()
                 .map(|(k, group)| {
-                    let (mut chunk, drawn_by) = render(cfg, &plan.data, &camera, &episodes, group)?;
+                    let teach = plan.expert_commands.then_some(&controller);
+                    let (mut chunk, drawn_by) =
+                        render(cfg, &plan.data, &camera, &episodes, group, teach)?;
                     chunk.cache_maps(encoder, &format!("chunk {}", index + k))?;
                     bar.inc(group.len() as u64);
                     let steps = chunk.steps() as u64;
@@ -205,6 +219,7 @@ pub fn collect_along(
             chunks,
             seconds: (clock.now_ns() - began) as f64 / 1e9,
             oracle_stop_radius_m: wider.then_some(radius),
+            expert_commands: plan.expert_commands,
         });
     }
     write_manifest(&plan.demos, &manifest)?;
@@ -212,13 +227,15 @@ pub fn collect_along(
 }
 
 /// Renders `group`'s episodes along their recorded poses into one chunk, and says what drew
-/// its frames.
+/// its frames; with `teach`, labels the poses outside the stop phase with its expert's
+/// commands ([`expert_commands`]).
 fn render(
     cfg: &Config,
     data: &Path,
     camera: &Camera,
     episodes: &BTreeMap<u64, &Episode>,
     group: &[Driven],
+    teach: Option<&ControllerSpec>,
 ) -> Result<(Chunk, BTreeSet<String>), DatasetError> {
     let mut chunk = Chunk::new(camera.width as usize, camera.height as usize);
     let mut scenes = Scenes::new(cfg, data);
@@ -231,19 +248,65 @@ fn render(
             )));
         };
         let world = scenes.get(&e.scene_id)?;
-        for t in &d.ticks {
+        let taught = match teach {
+            Some(spec) => expert_commands(spec, &world.grid, &e.goal_xy(), &d.ticks),
+            None => vec![None; d.ticks.len()],
+        };
+        for (t, expert) in d.ticks.iter().zip(taught) {
             let [x, y, yaw] = t.pose;
             frames.push(&mut chunk, world, x, y, yaw)?;
             chunk.subgoal.push(t.oracle);
-            chunk.action.push(t.command);
-            chunk.stop.push(u8::from(t.stop));
             chunk.pose.push([x as f32, y as f32, yaw as f32]);
-            chunk.expert.push(0);
+            match expert {
+                Some(command) => {
+                    chunk.action.push(command);
+                    chunk.stop.push(0);
+                    chunk.expert.push(1);
+                }
+                None => {
+                    chunk.action.push(t.command);
+                    chunk.stop.push(u8::from(t.stop));
+                    chunk.expert.push(0);
+                }
+            }
         }
         chunk.episode_id.push(d.id);
         chunk.offset.push(chunk.steps() as u64);
     }
     Ok((chunk, scenes.renderers))
+}
+
+/// The feedback controller's command at each of an episode's recorded ticks, toward a carrot
+/// its reach down the goal's geodesic field from the tick's pose, from the speed of the
+/// command before; `None` in the stop phase (the oracle's label 3), where the goal cannot be
+/// reached, or off the navigable area.
+fn expert_commands(
+    spec: &ControllerSpec,
+    grid: &NavGrid,
+    goal: &Point2<f64>,
+    ticks: &[Tick],
+) -> Vec<Option<[f32; 2]>> {
+    let Some(field) = GeodesicField::toward(grid, goal) else {
+        return vec![None; ticks.len()];
+    };
+    let mut speed = 0.0;
+    ticks
+        .iter()
+        .map(|t| {
+            let [x, y, yaw] = t.pose;
+            let here = Point2::new(x, y);
+            let command = (t.oracle != HighLevelAction::Stop as u8)
+                .then(|| field.carrot(grid, &here, spec.reach_m))
+                .flatten()
+                .map(|carrot| {
+                    let heading = controller::heading_error(carrot - here, yaw);
+                    let (angular, v) = controller::steer(spec, speed, heading);
+                    [v as f32, angular as f32]
+                });
+            speed = f64::from(t.command[0]);
+            command
+        })
+        .collect()
 }
 
 /// The episodes of a record's `/observation` and `/cmd` channels, in the order they ran, each

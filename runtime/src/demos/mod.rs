@@ -128,6 +128,11 @@ pub struct Aggregated {
     /// (`collect --along --wider-stop`), that radius [m]; else the manifest's holds.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub oracle_stop_radius_m: Option<f64>,
+    /// Whether its poses outside the stop phase teach the low level the expert's commands
+    /// from there (`collect --along --expert-commands`); else only the high level learns
+    /// from them.
+    #[serde(default, skip_serializing_if = "std::ops::Not::not")]
+    pub expert_commands: bool,
 }
 
 /// One split's demonstrations.

@@ -358,7 +358,9 @@ fn hcm_reasoner(
             camera.hfov_deg, camera.height_m, cfg.sensor.hfov_deg, cfg.robot.camera_height_m
         )));
     }
-    if dims.rgb + dims.depth > msg::MAX_FEATURES
+    check_depth_scan(cfg, &dims, bad)?;
+    let scan_bins = dims.depth_scan.map_or(0, |s| s.bins);
+    if dims.rgb + dims.depth + scan_bins > msg::MAX_FEATURES
         || dims.rgb != a.rgb_feature_dim as usize
         || dims.depth != a.depth_feature_dim as usize
     {
@@ -373,6 +375,54 @@ fn hcm_reasoner(
         )));
     }
     Ok((reasoner, frozen))
+}
+
+/// Refuses a high level whose range scan for the low level is measured with another camera
+/// than `cfg`'s, or that the low level beside it in `agent.weights_dir` does not read (the
+/// controller would stop the robot on every tick).
+#[cfg(feature = "model")]
+fn check_depth_scan(
+    cfg: &Config,
+    dims: &robovln_policy::model::high_level::HighLevelDims,
+    bad: &dyn Fn(String) -> RoleError,
+) -> Result<(), RoleError> {
+    use robovln_policy::rt::low_level::DEPTH_SCAN_BINS_KEY;
+    let sent = dims.depth_scan.map_or(0, |s| s.bins);
+    if let Some(scan) = dims.depth_scan {
+        let camera = (
+            cfg.sensor.hfov_deg,
+            cfg.robot.camera_height_m,
+            cfg.robot.height_m,
+        );
+        if (scan.hfov_deg, scan.camera_height_m, scan.top_m) != camera {
+            return Err(bad(format!(
+                "its range scan is measured by a camera of {}° {} m above the floor on a robot \
+                 {} m tall; sensor.hfov_deg, robot.camera_height_m and robot.height_m are {}, \
+                 {} and {}",
+                scan.hfov_deg, scan.camera_height_m, scan.top_m, camera.0, camera.1, camera.2
+            )));
+        }
+    }
+    let low = cfg.agent.weights_dir.join(super::LOW_LEVEL_FILE);
+    if !low.exists() {
+        return Ok(());
+    }
+    let file = robovln_policy::rt::weights::TensorFile::read(&low)
+        .map_err(|e| RoleError::BadInput(e.to_string()))?;
+    let read: usize = match file.metadata.contains_key(DEPTH_SCAN_BINS_KEY) {
+        true => file
+            .meta(DEPTH_SCAN_BINS_KEY)
+            .map_err(|e| RoleError::BadInput(e.to_string()))?,
+        false => 0,
+    };
+    if read != sent {
+        return Err(RoleError::BadInput(format!(
+            "{}: reads a range scan of {read} bands beside its features; the high level beside \
+             it sends {sent} (weights of two different runs?)",
+            low.display()
+        )));
+    }
+    Ok(())
 }
 
 /// The frozen encoders the weights' high level reads, MobileNetV2 at the side it was trained
@@ -475,4 +525,73 @@ pub fn run(ctx: &RoleContext) -> Result<u64, RoleError> {
         &serde_json::json!({ "sent": sent, "subgoals": agreement.to_json() }),
     )?;
     Ok(sent)
+}
+
+#[cfg(all(test, feature = "model"))]
+mod tests {
+    #![allow(clippy::unwrap_used)]
+
+    use robovln_policy::model::hcm::read_high_metadata;
+    use robovln_policy::rt::depth_scan::ScanSpec;
+    use robovln_policy::rt::low_level::DEPTH_SCAN_BINS_KEY;
+    use robovln_policy::rt::weights::TensorFile;
+
+    use super::*;
+
+    const SHIPPED: &str = concat!(env!("CARGO_MANIFEST_DIR"), "/../assets/small");
+
+    /// The shipped weights copied into a directory of `cfg`'s, the low level's scan set to
+    /// `bins` bands.
+    fn weights_with_low_scan(dir: &std::path::Path, bins: Option<usize>) -> Config {
+        let shipped = std::path::Path::new(SHIPPED);
+        let mut low = TensorFile::read(&shipped.join(super::super::LOW_LEVEL_FILE)).unwrap();
+        if let Some(b) = bins {
+            low.metadata
+                .insert(DEPTH_SCAN_BINS_KEY.into(), b.to_string());
+        }
+        low.write(&dir.join(super::super::LOW_LEVEL_FILE)).unwrap();
+        let mut cfg = Config::default();
+        cfg.agent.weights_dir = dir.to_owned();
+        cfg
+    }
+
+    #[test]
+    fn a_scan_the_low_level_does_not_read_or_another_cameras_scan_is_refused() {
+        let tmp = tempfile::tempdir().unwrap();
+        let high =
+            TensorFile::read(&std::path::Path::new(SHIPPED).join(super::super::HIGH_LEVEL_FILE))
+                .unwrap();
+        let plain = read_high_metadata(&high).unwrap();
+        let cfg = weights_with_low_scan(tmp.path(), None);
+        let scan = ScanSpec {
+            bins: 8,
+            hfov_deg: cfg.sensor.hfov_deg,
+            camera_height_m: cfg.robot.camera_height_m,
+            top_m: cfg.robot.height_m,
+        };
+        let scanning = robovln_policy::model::high_level::HighLevelDims {
+            depth_scan: Some(scan),
+            ..plain
+        };
+        let bad = |why: String| RoleError::BadInput(why);
+        assert!(check_depth_scan(&cfg, &plain, &bad).is_ok());
+        let err = check_depth_scan(&cfg, &scanning, &bad)
+            .unwrap_err()
+            .to_string();
+        assert!(
+            err.contains("low_level.safetensors")
+                && err.contains("0 bands")
+                && err.contains("sends 8"),
+            "{err}"
+        );
+        let cfg = weights_with_low_scan(tmp.path(), Some(8));
+        assert!(check_depth_scan(&cfg, &scanning, &bad).is_ok());
+        assert!(check_depth_scan(&cfg, &plain, &bad).is_err());
+        let mut other = cfg.clone();
+        other.robot.camera_height_m = 0.5;
+        let err = check_depth_scan(&other, &scanning, &bad)
+            .unwrap_err()
+            .to_string();
+        assert!(err.contains("robot.camera_height_m"), "{err}");
+    }
 }

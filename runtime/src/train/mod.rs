@@ -30,6 +30,7 @@ use robovln_policy::model::pretrained::minilm::{self, MiniLm};
 use robovln_policy::model::pretrained::mobilenet::{self, MobileNetV2};
 use robovln_policy::model::top_down::MapSpec;
 use robovln_policy::model::trainer::{AgentDims, Losses, TrainSettings, Trainer};
+use robovln_policy::rt::depth_scan::ScanSpec;
 use robovln_policy::rt::weights::TensorFile;
 use serde::{Deserialize, Serialize};
 
@@ -623,8 +624,14 @@ fn resume(
 /// The agent `cfg` names and its sizes over a vocabulary of `vocabulary` words; an agent
 /// that does not train is bad input.
 fn agent_dims(cfg: &Config, vocabulary: usize) -> Result<AgentDims, DatasetError> {
-    let kind = cfg.agent.kind;
     check_encoders(cfg)?;
+    check_agent_options(cfg)?;
+    agent_dims_checked(cfg, hcm_dims(cfg, vocabulary))
+}
+
+/// Refuses options of the agent `cfg` names that it has not, or that need another.
+fn check_agent_options(cfg: &Config) -> Result<(), DatasetError> {
+    let kind = cfg.agent.kind;
     if cfg.agent.progress_head && kind.is_flat() {
         return Err(DatasetError::BadInput(format!(
             "agent.progress_head = true: a head on a hierarchical high level, which {} has not \
@@ -666,6 +673,13 @@ fn agent_dims(cfg: &Config, vocabulary: usize) -> Result<AgentDims, DatasetError
             kind.name()
         )));
     }
+    if cfg.agent.depth_scan_bins > 0 && (kind.is_flat() || kind == AgentKind::HcmNovision) {
+        return Err(DatasetError::BadInput(format!(
+            "agent.depth_scan_bins = {}: a range scan for the HCM's low level, which {} has not",
+            cfg.agent.depth_scan_bins,
+            kind.name()
+        )));
+    }
     if cfg.agent.goal_query && (kind.is_flat() || kind == AgentKind::HcmNovision) {
         return Err(DatasetError::BadInput(format!(
             "agent.goal_query = true: a query of the HCM high level's own over the words' \
@@ -686,7 +700,12 @@ fn agent_dims(cfg: &Config, vocabulary: usize) -> Result<AgentDims, DatasetError
             kind.name()
         )));
     }
-    let hcm = hcm_dims(cfg, vocabulary);
+    Ok(())
+}
+
+/// The agent `dims` of `cfg` in full, once its options have passed [`check_agent_options`].
+fn agent_dims_checked(cfg: &Config, hcm: HcmDims) -> Result<AgentDims, DatasetError> {
+    let kind = cfg.agent.kind;
     let flat = |kind| {
         AgentDims::Flat(FlatDims {
             kind,
@@ -854,10 +873,17 @@ fn hcm_dims(cfg: &Config, vocabulary: usize) -> HcmDims {
             }),
             attention_match: a.attention_match,
             goal_query: a.goal_query,
+            depth_scan: (a.depth_scan_bins > 0).then_some(ScanSpec {
+                bins: a.depth_scan_bins as usize,
+                hfov_deg: cfg.sensor.hfov_deg,
+                camera_height_m: cfg.robot.camera_height_m,
+                top_m: cfg.robot.height_m,
+            }),
         },
         low: LowLevelDims {
             rgb: a.rgb_feature_dim as usize,
             depth: a.depth_feature_dim as usize,
+            depth_scan_bins: a.depth_scan_bins as usize,
             embedding: a.subgoal_embedding_dim as usize,
             hidden: a.low_hidden as usize,
             layers: a.low_layers as usize,

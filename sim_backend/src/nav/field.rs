@@ -59,6 +59,30 @@ impl GeodesicField {
         Some(Self { goal, distance })
     }
 
+    /// Where a robot at `from` heads on its shortest path to the goal: the first cell, going
+    /// down the field from the navigable cell nearest `from` (within 1 m), at least `reach_m`
+    /// from it in a straight line, or the goal's cell if it comes first. `None` off the
+    /// navigable area or where the goal cannot be reached.
+    pub fn carrot(&self, grid: &NavGrid, from: &Point2<f64>, reach_m: f64) -> Option<Point2<f64>> {
+        let mut c = grid.nearest_navigable(from, 1.0)?;
+        if !self.at_cell(grid, c).is_finite() {
+            return None;
+        }
+        while c != self.goal && (grid.centre(c) - from).norm() < reach_m {
+            let here = self.at_cell(grid, c);
+            let next = grid
+                .moves(&grid.navigable, c)
+                .map(|(n, _)| (self.at_cell(grid, n), n))
+                .filter(|(d, _)| *d < here)
+                .min_by(|a, b| a.0.total_cmp(&b.0).then_with(|| a.1.cmp(&b.1)));
+            match next {
+                Some((_, n)) => c = n,
+                None => break,
+            }
+        }
+        Some(grid.centre(c))
+    }
+
     /// Distance from a cell's centre [m].
     pub fn at_cell(&self, grid: &NavGrid, c: Cell) -> f64 {
         self.distance[grid.index(c)]

@@ -162,7 +162,7 @@ impl ControlStage {
         let Some(g) = goal else { return still };
         let spec = policy.spec();
         let n = (g.feature_len as usize).min(g.features.len());
-        if n != spec.rgb_features + spec.depth_features {
+        if n != spec.rgb_features + spec.depth_inputs() {
             return still;
         }
         let (rgb, depth) = g.features[..n].split_at(spec.rgb_features);
