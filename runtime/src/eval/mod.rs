@@ -281,11 +281,14 @@ enum Column {
     Mean(&'static str),
     /// The 95% interval of this success rate over the split's episodes.
     Interval(&'static str),
+    /// The share of the split's steps this per-episode count of steps makes up.
+    StepShare(&'static str),
 }
 
-/// The columns of the table. The last is the high level's agreement with the oracle, blank
-/// for agents that choose no sub-goals.
-const COLUMNS: [(&str, Column); 8] = [
+/// The columns of the table. "contact" is the share of steps on which the robot touched an
+/// obstacle; the last is the high level's agreement with the oracle, blank for agents that
+/// choose no sub-goals.
+const COLUMNS: [(&str, Column); 9] = [
     ("SR", Column::Mean("success_paper")),
     ("SR strict", Column::Mean("success_strict")),
     ("strict 95%", Column::Interval("success_strict")),
@@ -293,6 +296,7 @@ const COLUMNS: [(&str, Column); 8] = [
     ("nDTW", Column::Mean("ndtw")),
     ("TL m", Column::Mean("tl")),
     ("NE m", Column::Mean("ne")),
+    ("contact", Column::StepShare("collisions")),
     ("sub-goal acc", Column::Mean(report::SUBGOAL_AGREEMENT)),
 ];
 
@@ -306,7 +310,19 @@ fn cell(s: &SplitResult, column: Column) -> Option<String> {
             .map(|v| format!("{v:.3}")),
         Column::Interval(key) => interval::success_interval95(&s.episodes, key)
             .map(|[lo, hi]| format!("{lo:.3}–{hi:.3}")),
+        Column::StepShare(key) => step_share(&s.episodes, key).map(|v| format!("{v:.3}")),
     }
+}
+
+/// Σ `key` over Σ `steps` of `episodes`; none where an episode lacks either (files from
+/// before it was recorded) or no step was taken.
+fn step_share(episodes: &[Value], key: &str) -> Option<f64> {
+    let (mut counted, mut steps) = (0.0, 0.0);
+    for e in episodes {
+        counted += e.get(key)?.as_f64()?;
+        steps += e.get("steps")?.as_f64()?;
+    }
+    (steps > 0.0).then(|| counted / steps)
 }
 
 /// The paper-style table as Markdown: a row per agent and split.
@@ -370,4 +386,22 @@ pub fn text(reports: &[EvalReport]) -> String {
     t.push_str(&ne_notes(reports));
     t.push_str(INTERVAL_NOTE);
     t
+}
+
+#[cfg(test)]
+mod tests {
+    use serde_json::json;
+
+    use super::step_share;
+
+    #[test]
+    fn the_contact_share_is_over_all_steps_and_blank_without_counts() {
+        let episodes = [
+            json!({"collisions": 30.0, "steps": 100.0}),
+            json!({"collisions": 0.0, "steps": 300.0}),
+        ];
+        assert_eq!(step_share(&episodes, "collisions"), Some(0.075));
+        assert_eq!(step_share(&episodes[..0], "collisions"), None);
+        assert_eq!(step_share(&[json!({"steps": 10.0})], "collisions"), None);
+    }
 }
