@@ -12,6 +12,7 @@ use robovln_runtime::dataset::{SPLITS, Split, check, scenes_dir, split_file, spl
 use robovln_sim::episode::GroundTruthActions;
 use robovln_sim::episode::generate::EpisodeSpec;
 use robovln_sim::episode::vlnce;
+use robovln_sim::episode::vocab::Vocabulary;
 use robovln_sim::metrics::{self, DrivenTrajectory, MetricSpec};
 use robovln_sim::nav::GeodesicField;
 use robovln_sim::robot::{Robot, RobotSpec};
@@ -111,6 +112,67 @@ fn files_load_back_into_equal_episodes() {
             assert!(matches!(truth.actions, GroundTruthActions::Velocity(_)));
         }
     }
+}
+
+#[test]
+fn a_given_vocabulary_encodes_every_split_and_a_bad_one_exits_2_naming_the_file() {
+    let vocab: Value =
+        serde_json::from_slice(&std::fs::read(dataset().join("vocab.json")).unwrap()).unwrap();
+    let mut words: Vec<String> = serde_json::from_value(vocab["word_list"].clone()).unwrap();
+    // A word no instruction uses, sorted in: every later word's index moves by one.
+    let at = 2 + words[2..].partition_point(|w| w.as_str() < "aardvark");
+    words.insert(at, "aardvark".into());
+    let tmp = tempfile::tempdir().unwrap();
+    let given = tmp.path().join("vocab.json");
+    std::fs::write(
+        &given,
+        serde_json::json!({ "word_list": words }).to_string(),
+    )
+    .unwrap();
+    let out = tmp.path().join("benchmark");
+    let (out_arg, given_arg) = (out.to_str().unwrap(), given.to_str().unwrap());
+    let build = |extra: &[&str]| {
+        let mut args = vec!["dataset", "build", "--out", out_arg, "--procedural", "2"];
+        args.extend_from_slice(&["--set", "run.assets_dir=/nonexistent"]);
+        args.extend_from_slice(extra);
+        robovln(&args)
+    };
+    let o = build(&["--vocab", given_arg]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let written: Value =
+        serde_json::from_slice(&std::fs::read(out.join("vocab.json")).unwrap()).unwrap();
+    assert_eq!(written["word_list"], serde_json::json!(words));
+    let vocabulary = Vocabulary::from_word_list(words).unwrap();
+    let mut moved = 0;
+    for split in [Split::Train, Split::ValUnseen] {
+        for e in vlnce::read_episodes(&split_file(&out, split))
+            .unwrap()
+            .episodes
+        {
+            let tokens = &e.instruction_tokens;
+            assert_eq!(
+                *tokens,
+                vocabulary.encode(&e.instruction_text, tokens.len()),
+                "{}",
+                e.instruction_text
+            );
+            moved += tokens.iter().filter(|&&t| t as usize > at).count();
+        }
+    }
+    assert!(moved > 0, "some words sort after the one inserted");
+
+    std::fs::write(
+        &given,
+        r#"{"word_list": ["<PAD>", "<UNK>", "stop", "left"]}"#,
+    )
+    .unwrap();
+    let o = build(&["--vocab", given_arg]);
+    assert_eq!(o.status.code(), Some(2));
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(
+        err.contains("vocab.json") && err.contains("sorted"),
+        "{err}"
+    );
 }
 
 #[test]

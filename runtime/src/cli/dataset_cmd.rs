@@ -4,6 +4,7 @@ use std::path::PathBuf;
 
 use clap::Subcommand;
 use robovln_config::{Config, Override};
+use robovln_sim::episode::vocab::Vocabulary;
 
 use super::{CliError, ConfigSource, output};
 use crate::dataset::build::{BuildPlan, build, homes_in};
@@ -31,6 +32,11 @@ pub enum DatasetCommand {
         /// Seed of scenes, episodes and instructions (default: dataset.seed).
         #[arg(long, value_name = "S")]
         seed: Option<u64>,
+        /// Encode every split with this vocabulary (another dataset's `vocab.json`) instead of
+        /// the words of this one's train instructions, so that weights trained on either read
+        /// both. Train words it lacks encode as <UNK>, and are named in a warning.
+        #[arg(long, value_name = "VOCAB_JSON")]
+        vocab: Option<PathBuf>,
         /// Print the statistics as one JSON object.
         #[arg(long)]
         json: bool,
@@ -75,6 +81,7 @@ pub fn run(cmd: DatasetCommand) -> Result<(), CliError> {
             procedural,
             homes,
             seed,
+            vocab,
             json,
             source,
         } => {
@@ -86,7 +93,8 @@ pub fn run(cmd: DatasetCommand) -> Result<(), CliError> {
                 flags.push(Override::new("dataset.seed", s, "--seed"));
             }
             let cfg = source.load(flags)?;
-            let plan = plan(&cfg, out, procedural, homes)?;
+            let mut plan = plan(&cfg, out, procedural, homes)?;
+            plan.vocabulary = vocab.as_deref().map(read_vocab).transpose()?;
             tracing::info!(
                 "building {} seen and {} unseen procedural scenes and {} homes into {} on {} threads",
                 plan.seen_scenes,
@@ -142,6 +150,28 @@ pub fn run(cmd: DatasetCommand) -> Result<(), CliError> {
         }
     }
 }
+
+/// A `vocab.json` (`{"word_list": [...]}`), checked before it is used.
+fn read_vocab(path: &std::path::Path) -> Result<Vocabulary, CliError> {
+    let bad = |why: String| CliError::BadInput(format!("{}: {why}", path.display()));
+    let size = std::fs::metadata(path)
+        .map_err(|e| bad(format!("cannot read: {e}")))?
+        .len();
+    if size > MAX_VOCAB_BYTES {
+        return Err(bad(format!("{size} bytes, more than {MAX_VOCAB_BYTES}")));
+    }
+    let text = std::fs::read_to_string(path).map_err(|e| bad(format!("cannot read: {e}")))?;
+    #[derive(serde::Deserialize)]
+    struct File {
+        word_list: Vec<String>,
+    }
+    let file: File = serde_json::from_str(&text)
+        .map_err(|e| bad(format!("not a vocab.json with a \"word_list\": {e}")))?;
+    Vocabulary::from_word_list(file.word_list).map_err(bad)
+}
+
+/// The largest `vocab.json` read [bytes].
+const MAX_VOCAB_BYTES: u64 = 64 << 20;
 
 fn report(stats: &BuildStats, json: bool) -> Result<(), CliError> {
     if json {
@@ -211,6 +241,7 @@ pub(super) fn plan(
         unseen_scenes,
         homes,
         threads,
+        vocabulary: None,
     })
 }
 

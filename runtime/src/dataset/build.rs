@@ -47,6 +47,10 @@ pub struct BuildPlan {
     pub homes: Vec<PathBuf>,
     /// Threads to build with.
     pub threads: usize,
+    /// The vocabulary to encode every split with, as another dataset's `vocab.json` gives it
+    /// (`dataset build --vocab`), so that weights trained on one dataset read the other's
+    /// tokens; `None` takes every word of this dataset's train instructions.
+    pub vocabulary: Option<Vocabulary>,
 }
 
 /// Where a scene comes from.
@@ -54,6 +58,23 @@ pub struct BuildPlan {
 enum Source {
     Procedural(u64),
     Home(PathBuf),
+}
+
+/// Names the train words a given vocabulary lacks: they encode as the unknown word.
+fn warn_of_unknown_words(train: &Vocabulary, given: &Vocabulary) {
+    let missing: Vec<&str> = train.words[2..]
+        .iter()
+        .filter(|w| given.index(w) == robovln_sim::episode::vocab::UNK)
+        .map(String::as_str)
+        .collect();
+    if !missing.is_empty() {
+        tracing::warn!(
+            "{} train words are not in the given vocabulary and encode as {}: {}",
+            missing.len(),
+            robovln_sim::episode::vocab::UNK_WORD,
+            missing.join(", ")
+        );
+    }
 }
 
 /// One scene and the episodes wanted in it.
@@ -119,11 +140,18 @@ pub fn build(cfg: &Config, plan: &BuildPlan) -> Result<BuildStats, DatasetError>
         }
     }
     let kept: Vec<Kept> = results.into_iter().flat_map(|r| r.kept).collect();
-    let vocabulary = Vocabulary::from_texts(
+    let train_words = Vocabulary::from_texts(
         kept.iter()
             .filter(|k| k.split == Split::Train)
             .map(|k| k.text.as_str()),
     );
+    let vocabulary = match &plan.vocabulary {
+        Some(given) => {
+            warn_of_unknown_words(&train_words, given);
+            given.clone()
+        }
+        None => train_words,
+    };
     for split in SPLITS {
         let mine: Vec<&Kept> = kept.iter().filter(|k| k.split == split).collect();
         if mine.is_empty() && split == Split::TestHomes {

@@ -105,6 +105,7 @@ pub fn ensure_dataset(cfg: &Config) -> Result<(), RunError> {
         unseen_scenes: cfg.dataset.unseen_scenes,
         homes,
         threads: threads(cfg),
+        vocabulary: None,
     };
     let stats = build(cfg, &plan)?;
     tracing::info!(

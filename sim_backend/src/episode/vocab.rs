@@ -42,7 +42,34 @@ pub struct Vocabulary {
     pub words: Vec<String>,
 }
 
+/// The most words a vocabulary may hold, and the longest word [characters].
+pub const MAX_WORDS: usize = 1_000_000;
+pub const MAX_WORD_CHARS: usize = 256;
+
 impl Vocabulary {
+    /// A word list as `vocab.json` holds it: the two special words first, then distinct words
+    /// in sorted order, as [`Vocabulary::index`] looks them up. Says what is wrong otherwise.
+    pub fn from_word_list(words: Vec<String>) -> Result<Self, String> {
+        if words.len() > MAX_WORDS {
+            return Err(format!("{} words, more than {MAX_WORDS}", words.len()));
+        }
+        if words.len() < 2 || words[0] != PAD_WORD || words[1] != UNK_WORD {
+            return Err(format!(
+                "the first two words must be {PAD_WORD} and {UNK_WORD}"
+            ));
+        }
+        if let Some(w) = words.iter().find(|w| w.chars().count() > MAX_WORD_CHARS) {
+            return Err(format!("a word of {} characters", w.chars().count()));
+        }
+        if let Some(pair) = words[2..].windows(2).find(|p| p[0] >= p[1]) {
+            return Err(format!(
+                "{:?} before {:?}: the words after the special two must be distinct and sorted",
+                pair[0], pair[1]
+            ));
+        }
+        Ok(Self { words })
+    }
+
     /// Every token of `texts`, sorted, after the two special words.
     pub fn from_texts<'a>(texts: impl IntoIterator<Item = &'a str>) -> Self {
         let set: BTreeSet<String> = texts.into_iter().flat_map(tokenize).collect();
@@ -94,5 +121,24 @@ mod tests {
         let v = Vocabulary::from_texts(["turn left", "stop"]);
         assert_eq!(v.words, ["<PAD>", "<UNK>", "left", "stop", "turn"]);
         assert_eq!(v.encode("Turn right", 4), [4, UNK, PAD, PAD]);
+    }
+
+    #[test]
+    fn a_word_list_is_taken_only_in_the_order_index_looks_words_up() {
+        let words = |w: &[&str]| w.iter().map(|s| s.to_string()).collect::<Vec<_>>();
+        let v = Vocabulary::from_word_list(words(&["<PAD>", "<UNK>", "left", "stop"])).unwrap();
+        assert_eq!(v.encode("stop left", 2), [3, 2]);
+        for (bad, why) in [
+            (&["<UNK>", "<PAD>", "left"][..], "first two"),
+            (&["<PAD>", "<UNK>", "stop", "left"][..], "sorted"),
+            (&["<PAD>", "<UNK>", "left", "left"][..], "distinct"),
+            (&["<PAD>"][..], "first two"),
+        ] {
+            let err = Vocabulary::from_word_list(words(bad)).unwrap_err();
+            assert!(err.contains(why), "{bad:?}: {err}");
+        }
+        let long = "a".repeat(MAX_WORD_CHARS + 1);
+        let err = Vocabulary::from_word_list(words(&["<PAD>", "<UNK>", &long])).unwrap_err();
+        assert!(err.contains("characters"), "{err}");
     }
 }
