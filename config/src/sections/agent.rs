@@ -367,6 +367,17 @@ impl AgentConfig {
         within_int("agent.rgb_feature_dim", self.rgb_feature_dim, 1, 8192)?;
         within_int("agent.depth_feature_dim", self.depth_feature_dim, 1, 8192)?;
         within_int("agent.depth_scan_bins", self.depth_scan_bins, 0, 64)?;
+        within_int(
+            "agent.subgoal_embedding_dim",
+            self.subgoal_embedding_dim,
+            1,
+            1024,
+        )?;
+        self.validate_stop_rule()
+    }
+
+    /// The stop settings: thresholds within [0, 1], tick counts bounded.
+    fn validate_stop_rule(&self) -> Rule {
         ensure(
             self.stop_probability > 0.0 && self.stop_probability <= 1.0,
             "agent.stop_probability",
@@ -403,12 +414,6 @@ impl AgentConfig {
             self.stop_phase_floor_tick,
             0,
             100_000,
-        )?;
-        within_int(
-            "agent.subgoal_embedding_dim",
-            self.subgoal_embedding_dim,
-            1,
-            1024,
         )
     }
 }

@@ -229,23 +229,23 @@ pub fn write_high_metadata(file: &mut TensorFile, dims: &HighLevelDims) {
     }
 }
 
+/// Metadata `key` of `file`, parsed, as a candle error when missing or unreadable.
+fn meta<T: std::str::FromStr>(file: &TensorFile, key: &str) -> Result<T> {
+    file.meta::<T>(key)
+        .map_err(|e| candle_core::Error::Msg(e.to_string()))
+}
+
 /// The range scan [`write_high_metadata`] recorded, if it did.
 fn depth_scan_spec(file: &TensorFile) -> Result<Option<ScanSpec>> {
     if !file.metadata.contains_key(DEPTH_SCAN_BINS_KEY) {
         return Ok(None);
     }
-    let get = |k: &str| -> Result<f64> {
-        file.meta::<f64>(k)
-            .map_err(|e| candle_core::Error::Msg(e.to_string()))
-    };
-    let bins = file
-        .meta::<usize>(DEPTH_SCAN_BINS_KEY)
-        .map_err(|e| candle_core::Error::Msg(e.to_string()))?;
+    let bins: usize = meta(file, DEPTH_SCAN_BINS_KEY)?;
     let spec = ScanSpec {
         bins,
-        hfov_deg: get(DEPTH_SCAN_HFOV_KEY)?,
-        camera_height_m: get(DEPTH_SCAN_HEIGHT_KEY)?,
-        top_m: get(DEPTH_SCAN_TOP_KEY)?,
+        hfov_deg: meta(file, DEPTH_SCAN_HFOV_KEY)?,
+        camera_height_m: meta(file, DEPTH_SCAN_HEIGHT_KEY)?,
+        top_m: meta(file, DEPTH_SCAN_TOP_KEY)?,
     };
     let sane = (1..=MAX_SCAN_BINS).contains(&bins)
         && spec.hfov_deg > 0.0
@@ -267,13 +267,9 @@ fn top_down_spec(file: &TensorFile) -> Result<Option<MapSpec>> {
     if !file.metadata.contains_key(TOP_DOWN_HFOV_KEY) {
         return Ok(None);
     }
-    let get = |k: &str| -> Result<f64> {
-        file.meta::<f64>(k)
-            .map_err(|e| candle_core::Error::Msg(e.to_string()))
-    };
     Ok(Some(MapSpec {
-        hfov_deg: get(TOP_DOWN_HFOV_KEY)?,
-        height_m: get(TOP_DOWN_HEIGHT_KEY)?,
+        hfov_deg: meta(file, TOP_DOWN_HFOV_KEY)?,
+        height_m: meta(file, TOP_DOWN_HEIGHT_KEY)?,
         floor_colour: meta_flag(file, TOP_DOWN_FLOOR_KEY, false)?,
     }))
 }

@@ -5,7 +5,7 @@ use candle_core::{DType, Device, Tensor};
 use candle_nn::rnn::{LSTM, LSTMConfig, LSTMState, RNN};
 use candle_nn::{Linear, Module, VarBuilder};
 
-use crate::rt::low_level::{DEPTH_SCAN_BINS_KEY, SUBGOALS};
+use crate::rt::low_level::{SUBGOALS, depth_scan_bins};
 use crate::rt::weights::TensorFile;
 
 /// The low-level policy as candle modules.
@@ -69,10 +69,8 @@ impl CandleLowLevel {
             parse("rgb_features")? as usize,
             parse("depth_features")? as usize,
         );
-        let depth_scan_bins = match file.metadata.contains_key(DEPTH_SCAN_BINS_KEY) {
-            true => parse(DEPTH_SCAN_BINS_KEY)? as usize,
-            false => 0,
-        };
+        let depth_scan_bins =
+            depth_scan_bins(file).map_err(|e| candle_core::Error::Msg(e.to_string()))?;
         let embedding = vb.get_unchecked("subgoal_embedding.weight")?;
         let mut layers = 0;
         while file

@@ -33,6 +33,14 @@ pub const STOP_PHASE: usize = 3;
 /// The metadata key of the range scan's bands ([`LowLevelSpec::depth_scan_bins`]).
 pub const DEPTH_SCAN_BINS_KEY: &str = "depth_scan_bins";
 
+/// The range scan's bands a weights file records; 0 for files without the key.
+pub fn depth_scan_bins(file: &TensorFile) -> Result<usize, WeightsError> {
+    match file.metadata.contains_key(DEPTH_SCAN_BINS_KEY) {
+        true => file.meta(DEPTH_SCAN_BINS_KEY),
+        false => Ok(0),
+    }
+}
+
 /// The sizes and limits of a low-level policy.
 #[derive(Debug, Clone, PartialEq)]
 pub struct LowLevelSpec {
@@ -133,10 +141,7 @@ impl LowLevelPolicy {
         let [_, inputs] = file.matrix_shape("lstm.weight_ih_l0")?;
         let rgb_features: usize = file.meta("rgb_features")?;
         let depth_features: usize = file.meta("depth_features")?;
-        let depth_scan_bins: usize = match file.metadata.contains_key(DEPTH_SCAN_BINS_KEY) {
-            true => file.meta(DEPTH_SCAN_BINS_KEY)?,
-            false => 0,
-        };
+        let depth_scan_bins = depth_scan_bins(file)?;
         let spec = LowLevelSpec {
             profile: file.meta("profile")?,
             rgb_features,

@@ -386,7 +386,6 @@ fn check_depth_scan(
     dims: &robovln_policy::model::high_level::HighLevelDims,
     bad: &dyn Fn(String) -> RoleError,
 ) -> Result<(), RoleError> {
-    use robovln_policy::rt::low_level::DEPTH_SCAN_BINS_KEY;
     let sent = dims.depth_scan.map_or(0, |s| s.bins);
     if let Some(scan) = dims.depth_scan {
         let camera = (
@@ -409,12 +408,8 @@ fn check_depth_scan(
     }
     let file = robovln_policy::rt::weights::TensorFile::read(&low)
         .map_err(|e| RoleError::BadInput(e.to_string()))?;
-    let read: usize = match file.metadata.contains_key(DEPTH_SCAN_BINS_KEY) {
-        true => file
-            .meta(DEPTH_SCAN_BINS_KEY)
-            .map_err(|e| RoleError::BadInput(e.to_string()))?,
-        false => 0,
-    };
+    let read = robovln_policy::rt::low_level::depth_scan_bins(&file)
+        .map_err(|e| RoleError::BadInput(e.to_string()))?;
     if read != sent {
         return Err(RoleError::BadInput(format!(
             "{}: reads a range scan of {read} bands beside its features; the high level beside \

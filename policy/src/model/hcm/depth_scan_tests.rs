@@ -3,11 +3,12 @@
 //! reasoner sends reproduces what trained, at a reasoner period.
 #![allow(clippy::unwrap_used)]
 
+use super::period_tests::rt_drives_as_trained;
 use super::{Carried, HcmDims, HcmReasoner};
 use crate::model::encoders::Frozen;
 use crate::model::high_level::HighLevelDims;
 use crate::model::low_level::LowLevelDims;
-use crate::model::trainer::tests::{DIMS, SETTINGS, batch, first_lane, frame, pose};
+use crate::model::trainer::tests::{DIMS, SETTINGS, batch, first_lane};
 use crate::model::trainer::{TrainSettings, Trainer};
 use crate::rt::depth_scan::{self, ScanSpec};
 use crate::rt::low_level::LowLevelPolicy;
@@ -32,10 +33,6 @@ fn dims() -> HcmDims {
             ..DIMS.low
         },
     }
-}
-
-fn flat(t: &candle_core::Tensor) -> Vec<f32> {
-    t.flatten_all().unwrap().to_vec1::<f32>().unwrap()
 }
 
 #[test]
@@ -79,50 +76,17 @@ fn the_reasoner_sends_the_scan_and_rt_drives_with_it_as_it_trained() {
     }
     let mut lane = first_lane(data);
     lane.starts = vec![true];
-    let out = trainer.predict(&lane).unwrap();
-    let (action, stop) = (
-        flat(&out.action),
-        flat(&candle_nn::ops::sigmoid(&out.stop).unwrap()),
-    );
-    let rt =
-        LowLevelPolicy::from_tensors(&trainer.export_low_level("test").unwrap().unwrap()).unwrap();
-    let high = trainer.export_high_level("hcm", "test").unwrap();
-    let mut reasoner = HcmReasoner::from_file(&high, &Frozen::default()).unwrap();
-    reasoner.start_episode(&lane.tokens).unwrap();
-    let mut state = rt.zero_state();
-    let mut features = Vec::new();
-    for k in 0..lane.steps {
-        let answer = k - k % PERIOD;
-        if k == answer {
-            let (rgb, depth) = frame(&lane, k);
-            features = reasoner
-                .observe(k as u64, pose(k), rgb, &depth, 64, 64)
-                .unwrap()
-                .features;
-            let mut expected = [0.0; SCAN.bins];
-            depth_scan::scan(&SCAN, |i| depth[i], 64, 64, &mut expected);
-            assert_eq!(features.len(), DIMS.low.rgb + DIMS.low.depth + SCAN.bins);
-            assert_eq!(features[features.len() - SCAN.bins..], expected, "step {k}");
-            assert!(
-                expected.iter().any(|&r| r < 1.0),
-                "the frames have near hits"
-            );
-        }
-        let (rgb, depth) = features.split_at(DIMS.low.rgb);
-        let goal = lane.subgoal[answer] as usize;
-        let r = rt
-            .step(&mut state, rgb, depth, goal, lane.previous_action[k])
-            .unwrap();
-        let trained = [action[2 * k] * DIMS.low.v_max, action[2 * k + 1], stop[k]];
-        for (i, (a, b)) in [r.linear, r.angular, r.stop_prob]
-            .iter()
-            .zip(trained)
-            .enumerate()
-        {
-            assert!(
-                (a - b).abs() <= 1e-5,
-                "step {k} output {i}: rt {a}, trained {b}"
-            );
-        }
-    }
+    let mut answers = 0;
+    rt_drives_as_trained(&mut trainer, &lane, PERIOD, |k, features, depth| {
+        let mut expected = [0.0; SCAN.bins];
+        depth_scan::scan(&SCAN, |i| depth[i], 64, 64, &mut expected);
+        assert_eq!(features.len(), DIMS.low.rgb + DIMS.low.depth + SCAN.bins);
+        assert_eq!(features[features.len() - SCAN.bins..], expected, "step {k}");
+        assert!(
+            expected.iter().any(|&r| r < 1.0),
+            "the frames have near hits"
+        );
+        answers += 1;
+    });
+    assert_eq!(answers, lane.steps.div_ceil(PERIOD));
 }

@@ -104,7 +104,20 @@ fn only_the_answered_steps_teach_the_sub_goal() {
 #[test]
 fn the_low_level_holds_the_answer_and_runs_in_rt_as_it_trained() {
     let (mut trainer, lane) = trained(6);
-    let out = trainer.predict(&lane).unwrap();
+    rt_drives_as_trained(&mut trainer, &lane, PERIOD, |_, _, _| {});
+}
+
+/// Drives `lane` step by step through the exported reasoner, answering one step in `period`,
+/// and `rt`'s low level fed what it sends, and checks every command against the trained
+/// window's within 1e-5. `on_answer(step, features, depth)` sees each answer's features
+/// and frame.
+pub(super) fn rt_drives_as_trained(
+    trainer: &mut Trainer,
+    lane: &Batch,
+    period: usize,
+    mut on_answer: impl FnMut(usize, &[f32], &[f32]),
+) {
+    let out = trainer.predict(lane).unwrap();
     let (action, stop) = (
         flat(&out.action),
         flat(&candle_nn::ops::sigmoid(&out.stop).unwrap()),
@@ -118,13 +131,14 @@ fn the_low_level_holds_the_answer_and_runs_in_rt_as_it_trained() {
     let mut features = Vec::new();
     let v_max = DIMS.low.v_max;
     for k in 0..lane.steps {
-        let answer = k - k % PERIOD;
+        let answer = k - k % period;
         if k == answer {
-            let (rgb, depth) = frame(&lane, k);
+            let (rgb, depth) = frame(lane, k);
             features = reasoner
                 .observe(k as u64, pose(k), rgb, &depth, 64, 64)
                 .unwrap()
                 .features;
+            on_answer(k, &features, &depth);
         }
         let (rgb, depth) = features.split_at(DIMS.low.rgb);
         // Taught with the oracle's sub-goal at the answer it holds.
